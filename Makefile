@@ -1,0 +1,44 @@
+# Set-up and entry points. `make demo` and `make test` work on a fresh machine: they install the
+# system packages (as root, with apt-get), create .venv with Python 3.12 and install the project.
+
+VENV    := .venv
+BIN     := $(VENV)/bin
+# Python 3.12: on PATH, or from pyenv's versions folder (where a bare `python3.12` shim may refuse).
+PYTHON  ?= $(shell for p in python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.12 /usr/local/bin/python3.12 /usr/bin/python3.12; do \
+             $$p -c 'import sys; assert sys.version_info[:2] == (3, 12)' >/dev/null 2>&1 && { echo $$p; break; }; done)
+APT_PKGS := libusb-1.0-0 libegl1 libgl1 libglx-mesa0 libegl-mesa0 libgomp1 chromium
+DEMO    := scenes/demo.yaml
+
+.PHONY: demo test bench system-deps venv clean
+
+demo: venv
+	$(BIN)/bestview sense $(DEMO) --phi 55 --theta 244 --out out/demo
+
+test: venv
+	$(BIN)/python -m pytest -q
+
+bench: venv
+	$(BIN)/python bench/foundation.py --out bench/foundation.md
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml | system-deps
+	@test -n "$(PYTHON)" || { echo "Python 3.12 not found: install it or pass PYTHON=/path/to/python3.12"; exit 1; }
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@
+
+system-deps:
+	@missing=$$(for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "Installing system packages: $$missing"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	  else \
+	    echo "Missing system packages (install them with apt-get as root): $$missing"; \
+	  fi; \
+	fi
+
+clean:
+	rm -rf $(VENV) out

@@ -1,0 +1,22 @@
+"""User-facing errors.
+
+Every error a user can cause (a bad scenario file, a broken mesh, an empty point cloud) is raised
+as a subclass of `BestviewError`. The CLI prints its message and exits with status 2, without a
+traceback. Messages name the file, the field and what was expected.
+"""
+
+
+class BestviewError(Exception):
+    """Base class of the errors caused by user input."""
+
+
+class ScenarioError(BestviewError):
+    """A scenario YAML file is invalid: unknown key, wrong type, bad value, missing file."""
+
+
+class MeshError(BestviewError):
+    """A mesh file is missing, unreadable, empty or has implausible units."""
+
+
+class PointCloudError(BestviewError):
+    """A point cloud is empty or malformed."""

@@ -1,0 +1,235 @@
+"""Reachability of a sensor pose: Drake inverse kinematics with joint limits and clearance.
+
+A sensor pose X_WS is reachable when some joint vector q within the Panda's joint limits puts
+the sensor frame S within `position_tolerance_m` and `orientation_tolerance_deg` of X_WS while
+every pair of robot and scene geometries (robot links, flange and camera housing against the
+scene, the part and each other, minus the SRDF's disabled pairs) stays at least
+`min_distance_m` apart.
+
+The check, cheapest first:
+1. a sound reach bound: the sensor can be no farther from the shoulder (panda_joint2) than
+   the sum of the arm's link offsets plus |p_ES|; beyond it -> "out of workspace";
+2. IK with all constraints from the home configuration; a solution is accepted only after
+   forward kinematics and an exact distance query confirm it;
+3. else IK without the clearance constraint (home and `restarts` random initial guesses). If
+   it fails too, the pose cannot be met even through collisions: IK on the position alone tells
+   "joint limits" (the orientation cannot be met) from "out of workspace";
+4. else the full IK again from that collision-blind solution and from `restarts` random initial
+   guesses; if all fail -> "collision".
+Random initial guesses are seeded by the scenario seed and the target pose, so the answer does
+not depend on the order of the calls.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.solvers import SnoptSolver
+from pydrake.systems.framework import Context, Diagram
+
+from bestview_drake.config import ReachabilityConfig
+from bestview_drake.station.panda import ARM_JOINTS
+
+_log = logging.getLogger(__name__)
+
+MAJOR_ITERATIONS = 60
+
+REACHABLE = "reachable"
+OUT_OF_WORKSPACE = "out of workspace"
+COLLISION = "collision"
+JOINT_LIMITS = "joint limits"
+
+
+@dataclass(frozen=True)
+class Reachability:
+    """The answer of one reachability check.
+
+    Fields:
+        reachable: whether a valid joint vector was found.
+        reason: REACHABLE, OUT_OF_WORKSPACE, COLLISION or JOINT_LIMITS.
+        q: the Panda's 7 joint angles (radians) when reachable, else None.
+        position_error_m, orientation_error_deg: |X_WS(q) - target| of the solution (NaN if none).
+        min_distance_m: the smallest signed distance between checked geometry pairs at q (NaN if none).
+        solves: how many IK programs were solved.
+        time_s: wall time of the check.
+    """
+
+    reachable: bool
+    reason: str
+    q: np.ndarray | None
+    position_error_m: float
+    orientation_error_deg: float
+    min_distance_m: float
+    solves: int
+    time_s: float
+
+
+class _IkProgram:
+    """One IK program whose target is updated in place between solves."""
+
+    def __init__(self, plant, context, sensor_frame, config: ReachabilityConfig, *, orientation: bool, clearance: bool):
+        self._ik = InverseKinematics(plant, context, with_joint_limits=True)
+        self._plant, self._frame, self._config = plant, sensor_frame, config
+        # The solver meets constraints only to its feasibility tolerance: aim 10% inside them, and
+        # make the position box's half diagonal the tolerance.
+        half = 0.9 * config.position_tolerance_m / np.sqrt(3.0)
+        self._half = half
+        self._position = self._ik.AddPositionConstraint(
+            sensor_frame, np.zeros(3), plant.world_frame(), -half * np.ones(3), half * np.ones(3)
+        )
+        self._orientation = None
+        self._use_orientation = orientation
+        if clearance:
+            self._ik.AddMinimumDistanceLowerBoundConstraint(config.min_distance_m, 0.01)
+        self._solver = SnoptSolver()
+        # A feasible IK converges in a few tens of major iterations; capping them bounds the time
+        # spent on infeasible targets.
+        self._ik.prog().SetSolverOption(self._solver.solver_id(), "Major iterations limit", MAJOR_ITERATIONS)
+
+    def solve(self, X_WS: RigidTransform, q0: np.ndarray) -> tuple[bool, np.ndarray]:
+        prog = self._ik.prog()
+        p = X_WS.translation()
+        self._position.evaluator().UpdateLowerBound(p - self._half)
+        self._position.evaluator().UpdateUpperBound(p + self._half)
+        if self._use_orientation:
+            if self._orientation is not None:
+                prog.RemoveConstraint(self._orientation)
+            self._orientation = self._ik.AddOrientationConstraint(
+                self._plant.world_frame(), X_WS.rotation(), self._frame, RotationMatrix(),
+                0.9 * np.deg2rad(self._config.orientation_tolerance_deg),
+            )
+        prog.SetInitialGuess(self._ik.q(), q0)
+        result = self._solver.Solve(prog)
+        return result.is_success(), result.GetSolution(self._ik.q())
+
+
+class ReachabilityChecker:
+    """Checks sensor poses against the station's plant.
+
+    Args:
+        diagram: the station (`make_station`); its plant and scene graph answer the queries.
+        config: tolerances, clearance and restarts.
+        q_home: the first initial guess, 7 angles in radians.
+        seed: seeds the random restarts (combined with each target pose).
+    """
+
+    def __init__(self, diagram: Diagram, config: ReachabilityConfig, q_home, seed: int = 0):
+        self._diagram = diagram
+        self._plant: MultibodyPlant = diagram.GetSubsystemByName("plant")
+        self._context: Context = diagram.CreateDefaultContext()
+        self._plant_context = self._plant.GetMyMutableContextFromRoot(self._context)
+        self._config = config
+        self._q_home = np.asarray(q_home, dtype=float)
+        self._seed = seed
+        self._sensor_frame = self._plant.GetFrameByName("depth")
+        self._lower = self._plant.GetPositionLowerLimits()
+        self._upper = self._plant.GetPositionUpperLimits()
+        self._p_W_shoulder, self._reach_bound = self._reach_sphere()
+        args = (self._plant, self._plant_context, self._sensor_frame, config)
+        self._full = _IkProgram(*args, orientation=True, clearance=True)
+        self._no_clearance = _IkProgram(*args, orientation=True, clearance=False)
+        self._position_only = _IkProgram(*args, orientation=False, clearance=False)
+
+    @property
+    def reach_bound_m(self) -> float:
+        """The largest possible distance of the sensor origin from the shoulder, metres."""
+        return self._reach_bound
+
+    def check(self, X_WS: RigidTransform) -> Reachability:
+        """Whether the sensor can be placed at X_WS; see the module docstring."""
+        start = time.perf_counter()
+        distance = np.linalg.norm(X_WS.translation() - self._p_W_shoulder)
+        if distance > self._reach_bound:
+            return self._answer(False, OUT_OF_WORKSPACE, None, X_WS, 0, start)
+        guesses = self._initial_guesses(X_WS)
+        ok, q = self._full.solve(X_WS, guesses[0])
+        solves = 1
+        if ok and self._verify(q, X_WS):
+            return self._answer(True, REACHABLE, q, X_WS, solves, start)
+        # Without clearance first: if the pose cannot be met even through collisions, restarts of
+        # the full program are pointless, and the position alone tells workspace from joint limits.
+        q_free = None
+        for q0 in guesses:
+            ok, q = self._no_clearance.solve(X_WS, q0)
+            solves += 1
+            if ok:
+                q_free = q
+                break
+        if q_free is None:
+            reached = False
+            for q0 in guesses[:2]:
+                solves += 1
+                if self._position_only.solve(X_WS, q0)[0]:
+                    reached = True
+                    break
+            return self._answer(False, JOINT_LIMITS if reached else OUT_OF_WORKSPACE, None, X_WS, solves, start)
+        for q0 in [q_free, *guesses[1:]]:  # Near the collision-blind solution first.
+            ok, q = self._full.solve(X_WS, q0)
+            solves += 1
+            if ok and self._verify(q, X_WS):
+                return self._answer(True, REACHABLE, q, X_WS, solves, start)
+        return self._answer(False, COLLISION, None, X_WS, solves, start)
+
+    def sensor_pose_at(self, q: np.ndarray) -> RigidTransform:
+        """X_WS by forward kinematics at the joint vector q."""
+        self._plant.SetPositions(self._plant_context, q)
+        return self._sensor_frame.CalcPoseInWorld(self._plant_context)
+
+    def min_distance_at(self, q: np.ndarray) -> float:
+        """The smallest signed distance between unfiltered geometry pairs at q, metres."""
+        self._plant.SetPositions(self._plant_context, q)
+        query = self._plant.get_geometry_query_input_port().Eval(self._plant_context)
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(max_distance=1.0)
+        return min((pair.distance for pair in pairs), default=np.inf)
+
+    def _initial_guesses(self, X_WS: RigidTransform) -> list[np.ndarray]:
+        key = np.round(np.concatenate([X_WS.translation(), X_WS.rotation().matrix().ravel()]), 6)
+        rng = np.random.default_rng([self._seed, zlib.crc32(key.tobytes())])
+        randoms = [rng.uniform(self._lower, self._upper) for _ in range(self._config.restarts)]
+        return [self._q_home, *randoms]
+
+    def _verify(self, q: np.ndarray, X_WS: RigidTransform) -> bool:
+        if np.any(q < self._lower - 1e-6) or np.any(q > self._upper + 1e-6):
+            return False
+        position_error, angle_error = _pose_error(self.sensor_pose_at(q), X_WS)
+        return (
+            position_error <= self._config.position_tolerance_m
+            and angle_error <= self._config.orientation_tolerance_deg
+            and self.min_distance_at(q) >= self._config.min_distance_m * 0.99
+        )
+
+    def _answer(self, ok, reason, q, X_WS, solves, start) -> Reachability:
+        if q is None:
+            position_error = angle_error = min_distance = float("nan")
+        else:
+            position_error, angle_error = _pose_error(self.sensor_pose_at(q), X_WS)
+            min_distance = self.min_distance_at(q)
+        return Reachability(ok, reason, q, position_error, angle_error, min_distance, solves, time.perf_counter() - start)
+
+    def _reach_sphere(self) -> tuple[np.ndarray, float]:
+        """The shoulder (origin of panda_joint2) in W and the sound reach bound (metres)."""
+        plant, context = self._plant, self._plant_context
+        plant.SetPositions(context, self._q_home)
+        joint2 = plant.GetJointByName(ARM_JOINTS[1])
+        p_W_shoulder = joint2.frame_on_child().CalcPoseInWorld(context).translation()
+        bound = 0.0
+        for name in ARM_JOINTS[2:]:
+            bound += np.linalg.norm(plant.GetJointByName(name).frame_on_parent().GetFixedPoseInBodyFrame().translation())
+        link7 = plant.GetBodyByName("panda_link7").body_frame()
+        bound += np.linalg.norm(self._sensor_frame.CalcPose(context, link7).translation())
+        return p_W_shoulder, bound + self._config.position_tolerance_m
+
+
+def _pose_error(X_a: RigidTransform, X_b: RigidTransform) -> tuple[float, float]:
+    """(translation distance in metres, rotation angle in degrees) between two poses."""
+    position_error = float(np.linalg.norm(X_a.translation() - X_b.translation()))
+    R_ab = X_a.rotation().inverse() @ X_b.rotation()
+    angle = np.degrees(R_ab.ToAngleAxis().angle())
+    return position_error, float(angle)
