@@ -175,6 +175,28 @@ class ReachabilityConfig:
 
 
 @dataclass
+class FixedModelConfig:
+    """An extra model welded to the world: a fixture, a calibration target, an obstacle.
+
+    Fields:
+        name: the model instance name, unique in the station.
+        file: an SDFormat/URDF model (its first body is welded at X_WM; `package://bestview_drake/`
+            resolves to models/) or a mesh (OBJ, STL, PLY), relative to the YAML file.
+        units: "m" or "mm", for a mesh.
+        X_WM: pose of the model (or mesh) frame M in the world.
+        color: RGBA in [0, 1] of a mesh.
+        collision: whether a mesh takes part in collision queries (as convex pieces).
+    """
+
+    name: str = ""
+    file: str = ""
+    units: str = "m"
+    X_WM: Transform = field(default_factory=_transform)
+    color: list[float] = field(default_factory=lambda: [0.6, 0.6, 0.6, 1.0])
+    collision: bool = True
+
+
+@dataclass
 class Scenario:
     """A whole inspection scenario. See scenes/demo.yaml for an example."""
 
@@ -184,6 +206,7 @@ class Scenario:
     sensor: SensorConfig = field(default_factory=SensorConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     reachability: ReachabilityConfig = field(default_factory=ReachabilityConfig)
+    extra_models: list[FixedModelConfig] = field(default_factory=list)
     seed: int = 0
     # The file this scenario was read from, set by load_scenario (not a YAML key).
     source: str = ""
@@ -222,7 +245,11 @@ def resolve_paths(scenario: Scenario, path: Path) -> Scenario:
     part = dataclasses.replace(
         scenario.part, file=_resolve(base, scenario.part.file, "part.file", path, required=True)
     )
-    result = dataclasses.replace(scenario, scene=scene, part=part, source=str(path))
+    extras = [
+        dataclasses.replace(extra, file=_resolve(base, extra.file, f"extra_models[{i}].file", path, required=True))
+        for i, extra in enumerate(scenario.extra_models)
+    ]
+    result = dataclasses.replace(scenario, scene=scene, part=part, extra_models=extras, source=str(path))
     validate(result, path)
     return result
 
@@ -275,6 +302,15 @@ def validate(scenario: Scenario, path: Path) -> None:
         fail("robot.model", f"expected 'panda', got {robot.model!r}")
     if len(robot.q_home) != 7:
         fail("robot.q_home", f"expected 7 joint angles in radians, got {len(robot.q_home)} values")
+    names = {"scene", "part", "panda", "flange"}
+    for index, extra in enumerate(scenario.extra_models):
+        if not extra.name or extra.name in names:
+            fail(f"extra_models[{index}].name", f"expected a unique name other than {sorted(names)}, got {extra.name!r}")
+        names.add(extra.name)
+        if extra.units not in ("m", "mm"):
+            fail(f"extra_models[{index}].units", f"expected 'm' or 'mm', got {extra.units!r}")
+        if len(extra.color) != 4:
+            fail(f"extra_models[{index}].color", f"expected [r, g, b, a] in [0, 1], got {extra.color}")
     reach = scenario.reachability
     if reach.position_tolerance_m <= 0 or reach.orientation_tolerance_deg <= 0:
         fail("reachability", "expected position_tolerance_m > 0 and orientation_tolerance_deg > 0")

@@ -111,3 +111,15 @@ def test_broken_or_empty_mesh(box_scenario, tmp_path, content):
     with pytest.raises(BestviewError) as error:
         make_station(load_scenario(path), render=False)
     assert "part.file" in str(error.value) and "broken.stl" in str(error.value)
+
+
+def test_extra_models_are_checked(box_scenario):
+    path = box_scenario("extra_models:\n  - {name: scene, file: part.obj}\n", name="dup.yaml")
+    with pytest.raises(ScenarioError, match=r"extra_models\[0\]\.name"):
+        load_scenario(path)
+    path = box_scenario("extra_models:\n  - {name: tag, file: tag.obj}\n", name="missing.yaml")
+    with pytest.raises(ScenarioError, match=r"extra_models\[0\]\.file: file 'tag.obj' not found"):
+        load_scenario(path)
+    path = box_scenario("extra_models:\n  - {name: tag, fiel: tag.obj}\n", name="typo.yaml")
+    with pytest.raises(ScenarioError, match=r"unknown key 'extra_models\[0\]\.fiel'"):
+        load_scenario(path)

@@ -6,7 +6,8 @@ station):
 1. a MultibodyPlant (kinematic: time step 0, never simulated) and SceneGraph;
 2. the Panda arm welded at its base pose X_WB, the flange welded to panda_link8 (the end-effector
    frame E) and the RealSense housing welded so that its depth frame S sits at X_ES; the scene
-   welded at X_WA (full mesh for rendering, convex pieces for collision) and the part at X_WP;
+   welded at X_WA (full mesh for rendering, convex pieces for collision), the part at X_WP
+   (its convex hull for collision) and the scenario's extra models at their poses;
 3. Finalize, then the SRDF's disabled collision pairs as collision filters;
 4. an RgbdSensor on the camera's depth frame (intrinsics, clipping and depth range from the
    sensor preset), the D400 effects on its depth image, and a DepthImageToPointCloud that gives
@@ -145,12 +146,15 @@ def make_station(
     camera_frame = _add_flange_and_camera(plant, scenario)
     _add_fixed_mesh_body(
         plant, "scene", scenario.scene.file, scenario.scene.units, pose(scenario.scene.X_WA),
-        SCENE_COLOR, source, cache_dir, collision_file=scenario.scene.collision_file,
+        SCENE_COLOR, source, cache_dir, field="scene.file", collision="pieces",
+        collision_file=scenario.scene.collision_file,
     )
     _add_fixed_mesh_body(
         plant, "part", scenario.part.file, scenario.part.units, pose(scenario.part.X_WP),
-        PART_COLOR, source, cache_dir,
+        PART_COLOR, source, cache_dir, field="part.file", collision="hull",
     )
+    for index, extra in enumerate(scenario.extra_models):
+        _add_extra_model(plant, index, extra, source, cache_dir)
     plant.Finalize()
     plant.SetDefaultPositions(panda, np.asarray(scenario.robot.q_home, dtype=float))
     _apply_srdf_filters(plant, scene_graph)
@@ -198,31 +202,53 @@ def _add_fixed_mesh_body(
     color: np.ndarray,
     source: Path | None,
     cache_dir: Path,
+    *,
+    field: str,
+    collision: str,
     collision_file: str = "",
 ) -> None:
-    """A body welded to the world at X_WB: the full mesh to see, convex pieces to collide with.
+    """A body welded to the world at X_WB: the full mesh to see, convex shapes to collide with.
 
-    For the part (no collision_file) the collision shape is the mesh's convex hull. For the scene,
-    the pieces come from collision_file when given, else from a CoACD decomposition of the mesh.
+    Args:
+        field: the scenario field of mesh_file, for error messages (e.g. "scene.file").
+        collision: "hull" (the mesh's convex hull), "pieces" (collision_file's connected
+            components if given, else a cached CoACD decomposition of the mesh) or "none".
     """
     instance = plant.AddModelInstance(name)
     body = plant.AddRigidBody(name, instance, SpatialInertia.SolidBoxWithMass(1.0, 0.1, 0.1, 0.1))
-    obj, _ = drake_obj(mesh_file, units=units, field=f"{name}.file", source=source, cache_dir=cache_dir)
+    obj, _ = drake_obj(mesh_file, units=units, field=field, source=source, cache_dir=cache_dir)
     plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(str(obj)), f"{name}_visual", color)
-    friction = CoulombFriction(0.5, 0.5)
-    if name == "part":
+    if collision == "hull":
         pieces = [obj]
-    elif collision_file:
-        collision_obj, _ = drake_obj(
-            collision_file, units=units, field=f"{name}.collision_file", source=source, cache_dir=cache_dir
-        )
+    elif collision == "pieces" and collision_file:
+        collision_field = field.replace(".file", ".collision_file")
+        collision_obj, _ = drake_obj(collision_file, units=units, field=collision_field, source=source, cache_dir=cache_dir)
         pieces = convex_pieces(collision_obj, cache_dir / "convex", decompose=False)
-    else:
+    elif collision == "pieces":
         _log.info("Decomposing %s into convex pieces for collision (cached)", mesh_file)
         pieces = convex_pieces(obj, cache_dir / "convex")
+    else:
+        pieces = []
+    friction = CoulombFriction(0.5, 0.5)
     for index, piece in enumerate(pieces):
         plant.RegisterCollisionGeometry(body, RigidTransform(), Convex(str(piece)), f"{name}_collision_{index}", friction)
     plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WB)
+
+
+def _add_extra_model(plant: MultibodyPlant, index: int, extra, source: Path | None, cache_dir: Path) -> None:
+    """An extra model of the scenario (FixedModelConfig) welded to the world."""
+    X_WM = pose(extra.X_WM)
+    if Path(extra.file).suffix.lower() in (".sdf", ".urdf", ".xml"):
+        parser = Parser(plant, extra.name)
+        parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
+        (instance,) = parser.AddModels(extra.file)
+        body = plant.get_body(plant.GetBodyIndices(instance)[0])
+        plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WM)
+    else:
+        _add_fixed_mesh_body(
+            plant, extra.name, extra.file, extra.units, X_WM, np.asarray(extra.color), source, cache_dir,
+            field=f"extra_models[{index}].file", collision="pieces" if extra.collision else "none",
+        )
 
 
 def _apply_srdf_filters(plant: MultibodyPlant, scene_graph) -> None:
