@@ -178,3 +178,26 @@ def test_extra_models_are_welded_and_collide(box_scenario, tmp_path):
     assert diagram.GetSubsystemByName("plant").HasModelInstanceNamed("obstacle")
     checker = ReachabilityChecker(diagram, blocked.reachability, blocked.robot.q_home)
     assert checker.check(X).reason == COLLISION
+
+
+def test_srdf_pairs_are_filtered_and_others_are_not(box_scenario):
+    from bestview_drake.station.panda import srdf_disabled_pairs
+
+    diagram = make_station(load_scenario(box_scenario()), render=False)
+    plant = diagram.GetSubsystemByName("plant")
+    context = diagram.CreateDefaultContext()
+    inspector = plant.get_geometry_query_input_port().Eval(plant.GetMyContextFromRoot(context)).inspector()
+
+    def filtered(link_a, link_b):
+        (a,) = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(link_a))
+        (b,) = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(link_b))
+        return inspector.CollisionFiltered(a, b)
+
+    pairs = srdf_disabled_pairs()
+    assert ("panda_link0", "panda_link4") in pairs and len(pairs) >= 15
+    assert all(filtered(a, b) for a, b in pairs)
+    assert not filtered("panda_link1", "panda_link7")  # not in the SRDF: it must be checked
+    # The camera housing collides with the scene and with the arm's forearm.
+    housing = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("camera_body"))
+    (link4,) = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("panda_link4"))
+    assert housing and not inspector.CollisionFiltered(housing[0], link4)
