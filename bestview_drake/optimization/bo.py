@@ -1,0 +1,263 @@
+"""Bayesian optimization of the view direction on the sphere (thesis sections 4.2 and 6.4 to 6.5).
+
+The search space is the patch of the unit sphere inside the phi/theta limits, represented by a
+dense Fibonacci-sphere candidate set. A view is a unit direction d = e_r(phi, theta), and the
+Gaussian process works on d itself: a Matern 5/2 kernel of the Euclidean (chordal) distance
+between unit vectors is positive definite on the sphere and has neither the seam at theta = +-180
+nor the pole singularity of a kernel on (phi, theta) boxes.
+
+The GP (scikit-learn) has a learned amplitude, length scale and noise term, on standardized
+targets. The acquisition is maximized over the candidate set:
+
+- UCB, mu + kappa sigma (equation 6.3). The thesis used Limbo with alpha = 1e4: Limbo's GP has a
+  unit-variance kernel, so its sigma is in kernel units while mu is in cost units, and alpha only
+  offsets the (unstandardized, thousands-large) costs. On standardized targets the same trade-off
+  is kappa = alpha / std(observed costs): that is our mapping, applied at every iteration
+  (`ucb_kappa`). Setting `kappa` directly bypasses it.
+- EI, the expected improvement over the best observation.
+
+Reachability is a known, cheap constraint: a proposed candidate is first checked by the caller's
+`feasible` function; an infeasible one is removed from the candidates and never enters the GP,
+and the next best candidate is tried. `thesis_mode` keeps the thesis's behaviour instead: the
+unreachable view enters the GP with the penalty cost given by the caller.
+
+The state of a run (`BoState`) is an immutable value, so the controller LeafSystem can keep it in
+its Context.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+from scipy.stats import norm
+
+from bestview_drake.geometry.viewpoints import SphereLimits
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass
+class BoConfig:
+    """Bayesian optimization settings (table 6.2).
+
+    Fields:
+        initial_views: views of the space-filling initial design ("BO samples").
+        iterations: views proposed by the acquisition after them ("BO iterations").
+        acquisition: "ucb" or "ei".
+        alpha: the thesis's UCB alpha (cost units); kappa = alpha / std(costs).
+        kappa: if > 0, the UCB weight used as is (no mapping from alpha).
+        xi: EI's exploration margin, in standardized cost units.
+        candidates: Fibonacci points on the whole sphere; those inside the limits are the
+            candidate set.
+        thesis_mode: feed unreachable views to the GP with the penalty cost (the thesis)
+            instead of treating reachability as a known constraint.
+        gp_restarts: restarts of the GP hyperparameter fit.
+    """
+
+    initial_views: int = 10
+    iterations: int = 40
+    acquisition: str = "ucb"
+    alpha: float = 1e4
+    kappa: float = 0.0
+    xi: float = 0.01
+    candidates: int = 6000
+    thesis_mode: bool = False
+    gp_restarts: int = 2
+
+
+def fibonacci_sphere(n: int) -> np.ndarray:
+    """n nearly uniform unit vectors (n, 3) on the sphere (the golden-angle spiral)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(1.0 - z * z)
+    azimuth = np.pi * (1.0 + 5**0.5) * i
+    return np.column_stack([r * np.cos(azimuth), r * np.sin(azimuth), z])
+
+
+def direction(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Unit view directions e_r (..., 3) of polar angles phi and azimuths theta (radians)."""
+    phi, theta = np.asarray(phi), np.asarray(theta)
+    return np.stack([np.sin(phi) * np.cos(theta), np.sin(phi) * np.sin(theta), np.cos(phi)], axis=-1)
+
+
+def angles(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(phi, theta) in radians of unit directions d (..., 3); theta in (-pi, pi]."""
+    phi = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
+    theta = np.arctan2(d[..., 1], d[..., 0])
+    return phi, theta
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """The candidate views: phi, theta (n,) in radians and unit directions d (n, 3)."""
+
+    phi: np.ndarray
+    theta: np.ndarray
+    d: np.ndarray
+
+
+def candidate_views(limits: SphereLimits, n_sphere: int) -> Candidates:
+    """The Fibonacci points of an n_sphere-point sphere that lie inside the limits."""
+    d = fibonacci_sphere(n_sphere)
+    phi, theta = angles(d)
+    inside = (phi >= limits.phi_min) & (phi <= limits.phi_max) & (theta >= limits.theta_min) & (theta <= limits.theta_max)
+    if not inside.any():
+        raise ValueError("no candidate view lies inside the phi/theta limits: widen them or add candidates")
+    return Candidates(phi[inside], theta[inside], d[inside])
+
+
+def farthest_point_design(d: np.ndarray, k: int, rng: np.random.Generator, exclude=()) -> list[int]:
+    """k indices into d (n, 3) spread out by greedy farthest-point sampling from a random start."""
+    available = np.ones(len(d), dtype=bool)
+    available[list(exclude)] = False
+    if not available.any():
+        return []
+    start = rng.choice(np.flatnonzero(available))
+    chosen = [int(start)]
+    distance = np.linalg.norm(d - d[start], axis=1)
+    distance[~available] = -1.0
+    while len(chosen) < k:
+        nxt = int(np.argmax(distance))
+        if distance[nxt] <= 0:
+            break
+        chosen.append(nxt)
+        distance = np.minimum(distance, np.linalg.norm(d - d[nxt], axis=1))
+        distance[~available] = -1.0
+    return chosen
+
+
+def fit_gp(X: np.ndarray, y: np.ndarray, seed: int, restarts: int) -> GaussianProcessRegressor:
+    """A GP with a Matern 5/2 kernel, amplitude and noise learned, on standardized targets."""
+    kernel = (
+        ConstantKernel(1.0, (1e-2, 1e2)) * Matern(length_scale=0.5, length_scale_bounds=(0.05, 5.0), nu=2.5)
+        + WhiteKernel(1e-2, (1e-6, 1.0))
+    )
+    gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=restarts, random_state=seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        gp.fit(X, y)
+    return gp
+
+
+def ucb_kappa(config: BoConfig, y: np.ndarray) -> float:
+    """The UCB weight on standardized targets: kappa, or alpha / std(y) (see the module docstring)."""
+    if config.kappa > 0:
+        return config.kappa
+    spread = float(np.std(y))
+    return config.alpha / spread if spread > 0 else 1.0
+
+
+def acquisition(gp: GaussianProcessRegressor, X: np.ndarray, y: np.ndarray, config: BoConfig) -> np.ndarray:
+    """The acquisition values (n,) at candidate inputs X (n, dim), on standardized targets."""
+    mu, sigma = gp.predict(X, return_std=True)
+    scale = float(np.std(y)) or 1.0
+    mu_z, sigma_z = (mu - np.mean(y)) / scale, sigma / scale
+    if config.acquisition == "ucb":
+        return mu_z + ucb_kappa(config, y) * sigma_z
+    if config.acquisition == "ei":
+        best = (np.max(y) - np.mean(y)) / scale
+        improvement = mu_z - best - config.xi
+        z = np.divide(improvement, sigma_z, out=np.zeros_like(improvement), where=sigma_z > 0)
+        return improvement * norm.cdf(z) + sigma_z * norm.pdf(z)
+    raise ValueError(f"acquisition must be 'ucb' or 'ei', got {config.acquisition!r}")
+
+
+@dataclass(frozen=True)
+class BoState:
+    """The optimizer's state: observed candidate indices and costs, candidates found infeasible.
+
+    Fields:
+        observed: indices into the candidates of the views in the GP, in order.
+        costs: their costs (same length).
+        infeasible: indices found unreachable (known-constraint mode: never in the GP).
+        design: the initial design's indices still to evaluate.
+        evaluations: views evaluated (rendered, or fed to the GP as penalties in thesis mode).
+    """
+
+    observed: tuple[int, ...] = ()
+    costs: tuple[float, ...] = ()
+    infeasible: frozenset[int] = frozenset()
+    design: tuple[int, ...] = ()
+    evaluations: int = 0
+
+
+def initial_state(candidates: Candidates, config: BoConfig, seed: int) -> BoState:
+    """The state before the first view: the space-filling design drawn."""
+    rng = np.random.default_rng(seed)
+    return BoState(design=tuple(farthest_point_design(candidates.d, config.initial_views, rng)))
+
+
+def budget_spent(state: BoState, config: BoConfig) -> bool:
+    return state.evaluations >= config.initial_views + config.iterations
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """The next view to evaluate: its candidate index, and the feasibility answer (any type)."""
+
+    index: int
+    feasibility: object
+    state: BoState
+
+
+def propose(
+    state: BoState,
+    candidates: Candidates,
+    config: BoConfig,
+    feasible: Callable[[int], tuple[bool, object]],
+    seed: int,
+    on_infeasible: Callable[[int, object], None] | None = None,
+) -> Proposal | None:
+    """The next view: from the design first, then by the acquisition; None when nothing is left.
+
+    `feasible(index)` returns (reachable, answer). In known-constraint mode an infeasible
+    candidate is recorded in `state.infeasible` (and reported to `on_infeasible`) and the next best
+    one is tried. In thesis mode the first proposal is returned whatever its reachability.
+    """
+    excluded = set(state.observed) | set(state.infeasible)
+    design = [i for i in state.design if i not in excluded]
+    order = design + _acquisition_order(state, candidates, config, seed, excluded)
+    infeasible = set(state.infeasible)
+    for index in order:
+        if index in infeasible:
+            continue
+        ok, answer = feasible(index)
+        if ok or config.thesis_mode:
+            rest = tuple(i for i in design if i != index)
+            return Proposal(index, answer, replace(state, infeasible=frozenset(infeasible), design=rest))
+        infeasible.add(index)
+        if on_infeasible is not None:
+            on_infeasible(index, answer)
+    return None
+
+
+def observe(state: BoState, index: int, cost: float) -> BoState:
+    """The state after the view `index` was evaluated with `cost` (enters the GP)."""
+    return replace(
+        state,
+        observed=state.observed + (index,),
+        costs=state.costs + (float(cost),),
+        evaluations=state.evaluations + 1,
+    )
+
+
+def _acquisition_order(state: BoState, candidates: Candidates, config: BoConfig, seed: int, excluded: set) -> list[int]:
+    """Candidate indices not yet excluded, best acquisition value first (random if no data)."""
+    remaining = np.array([i for i in range(len(candidates.d)) if i not in excluded], dtype=int)
+    if len(remaining) == 0:
+        return []
+    if len(state.observed) < 2:
+        rng = np.random.default_rng([seed, len(state.observed), len(excluded)])
+        return [int(i) for i in rng.permutation(remaining)]
+    X = candidates.d[list(state.observed)]
+    y = np.array(state.costs)
+    gp = fit_gp(X, y, seed, config.gp_restarts)
+    values = acquisition(gp, candidates.d[remaining], y, config)
+    return [int(i) for i in remaining[np.argsort(-values, kind="stable")]]

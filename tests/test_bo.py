@@ -1,0 +1,126 @@
+"""The Bayesian optimizer on synthetic objectives with a known optimum on the sphere."""
+
+import numpy as np
+import pytest
+
+from bestview_drake.geometry.viewpoints import SphereLimits
+from bestview_drake.optimization.bo import (
+    BoConfig,
+    angles,
+    budget_spent,
+    candidate_views,
+    direction,
+    fibonacci_sphere,
+    initial_state,
+    observe,
+    propose,
+    ucb_kappa,
+)
+from bestview_drake.optimization.costs import CostConfig, cost, j1, j2
+
+LIMITS = SphereLimits()
+
+
+def _run(objective, config, seed, feasible=lambda d: True):
+    candidates = candidate_views(LIMITS, config.candidates)
+    state = initial_state(candidates, config, seed)
+    checks = []
+    history = []
+    while not budget_spent(state, config):
+        def check(i):
+            checks.append(i)
+            return feasible(candidates.d[i]), None
+
+        proposal = propose(state, candidates, config, check, seed)
+        if proposal is None:
+            break
+        value = objective(candidates.d[proposal.index])
+        history.append((proposal.index, value))
+        state = observe(proposal.state, proposal.index, value)
+    return candidates, state, history, checks
+
+
+def _bump(d_star, width=0.35):
+    return lambda d: float(np.exp(-np.sum((d - d_star) ** 2) / width**2))
+
+
+def _angle_deg(a, b):
+    return np.degrees(np.arccos(np.clip(np.dot(a, b), -1, 1)))
+
+
+def test_fibonacci_candidates_cover_the_patch_evenly():
+    d = fibonacci_sphere(6000)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0)
+    c = candidate_views(LIMITS, 6000)
+    phi, theta = angles(c.d)
+    assert np.rad2deg(phi).min() >= 5 and np.rad2deg(phi).max() <= 90
+    assert np.rad2deg(theta).min() >= -150 and np.rad2deg(theta).max() <= 150
+    # The patch covers (1 - cos 5 deg ... cos 90) of a hemisphere times 300/360 of the azimuths.
+    fraction = (np.cos(np.deg2rad(5)) - np.cos(np.deg2rad(90))) / 2 * 300 / 360
+    assert len(c.d) == pytest.approx(6000 * fraction, rel=0.02)
+    np.testing.assert_allclose(direction(phi, theta), c.d, atol=1e-12)
+
+
+def test_bo_finds_a_known_optimum_within_3_deg_in_30_evaluations():
+    d_star = direction(np.deg2rad(55.0), np.deg2rad(-116.0))
+    config = BoConfig(initial_views=10, iterations=20, kappa=2.0)
+    hits = 0
+    for seed in range(6):
+        candidates, state, history, _ = _run(_bump(d_star), config, seed)
+        assert len(history) == 30
+        best = max(history, key=lambda h: h[1])[0]
+        hits += _angle_deg(candidates.d[best], d_star) <= 3.0
+    assert hits >= 5
+
+
+def test_unreachable_candidates_are_never_evaluated():
+    # Views with theta > 0 are "unreachable"; the optimum of the objective lies among them, the
+    # best reachable view is at the boundary theta = 0.
+    d_star = direction(np.deg2rad(50.0), np.deg2rad(30.0))
+    reachable = lambda d: angles(d)[1] <= 0.0
+    config = BoConfig(initial_views=10, iterations=15, kappa=2.0)
+    candidates, state, history, checks = _run(_bump(d_star, 0.6), config, 0, reachable)
+    evaluated = [i for i, _ in history]
+    assert all(reachable(candidates.d[i]) for i in evaluated)
+    assert len(evaluated) == 25
+    assert state.infeasible and not set(state.infeasible) & set(state.observed)
+    assert len(checks) == len(evaluated) + len(state.infeasible)
+
+
+def test_thesis_mode_feeds_unreachable_views_to_the_gp():
+    reachable = lambda d: angles(d)[1] <= 0.0
+    config = BoConfig(initial_views=10, iterations=5, kappa=2.0, thesis_mode=True)
+    candidates, state, history, _ = _run(_bump(direction(0.8, 0.5)), config, 1, reachable)
+    assert len(history) == 15 and not state.infeasible
+    assert any(not reachable(candidates.d[i]) for i, _ in history)
+
+
+def test_runs_are_deterministic_for_a_seed():
+    objective = _bump(direction(0.9, -1.0))
+    config = BoConfig(initial_views=5, iterations=5)
+    a = _run(objective, config, 3)[2]
+    b = _run(objective, config, 3)[2]
+    c = _run(objective, config, 4)[2]
+    assert a == b and a != c
+
+
+def test_alpha_mapping():
+    y = np.array([-5000.0, -4000.0, -3000.0])
+    assert ucb_kappa(BoConfig(alpha=1e4), y) == pytest.approx(1e4 / np.std(y))
+    assert ucb_kappa(BoConfig(alpha=1e4, kappa=3.0), y) == 3.0
+
+
+def test_cost_functions_reproduce_hand_computed_values():
+    c = CostConfig()  # tables 6.2 and 6.4: K_r 3000, K_s 5000, K_p 1000, K_b 2500, S_p 0.2, S_b 0.4
+    # J1 = K_r R + K_s (S - 1)
+    assert j1(0.0, 0.552, c) == pytest.approx(-2240.0)
+    assert j1(-1.0, 0.552, c) == pytest.approx(-5240.0)
+    assert j1(0.0, 1.0, c) == 0.0
+    # J2 adds -(K_p (S - S_p))^2 below S_p and K_b (S - S_b) above S_b.
+    assert j2(0.0, 0.552, c) == pytest.approx(-2240.0 + 2500 * 0.152)
+    assert j2(0.0, 0.1, c) == pytest.approx(-4500.0 - (1000 * -0.1) ** 2)
+    assert j2(0.0, 0.3, c) == pytest.approx(-3500.0)
+    assert j2(-1.0, 0.0, c) == pytest.approx(-3000.0 - 5000.0 - 200.0**2)
+    assert cost(0.0, 0.3, CostConfig(function="J1")) == pytest.approx(-3500.0)
+    with pytest.raises(ValueError):
+        cost(0.0, 0.3, CostConfig(function="J3"))
