@@ -201,3 +201,22 @@ def test_srdf_pairs_are_filtered_and_others_are_not(box_scenario):
     housing = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("camera_body"))
     (link4,) = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("panda_link4"))
     assert housing and not inspector.CollisionFiltered(housing[0], link4)
+
+
+def test_position_input_station_renders_what_the_plant_context_does(box_scenario):
+    scenario = load_scenario(box_scenario())
+    plain = make_station(scenario)
+    driven = make_station(scenario, position_input=True)
+    checker = ReachabilityChecker(plain, scenario.reachability, scenario.robot.q_home)
+    reach = checker.check(view_sphere(scenario).sensor_pose(0.3, -2.0))
+    assert reach.reachable
+    context = plain.CreateDefaultContext()
+    expected = take_scan(plain, context, reach.q)
+    driven_context = driven.CreateDefaultContext()
+    driven.GetInputPort("panda.position").FixValue(driven_context, reach.q)
+    depth = driven.GetOutputPort("camera.depth_image").Eval(driven_context).data[:, :, 0]
+    np.testing.assert_array_equal(depth, expected.depth)
+    X = driven.GetOutputPort("camera.body_pose_in_world").Eval(driven_context)
+    np.testing.assert_allclose(X.GetAsMatrix4(), expected.X_WS.GetAsMatrix4(), atol=1e-12)
+    with pytest.raises(ValueError):
+        ReachabilityChecker(driven, scenario.reachability, scenario.robot.q_home)

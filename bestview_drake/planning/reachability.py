@@ -121,6 +121,8 @@ class ReachabilityChecker:
     """
 
     def __init__(self, diagram: Diagram, config: ReachabilityConfig, q_home, seed: int = 0):
+        if diagram.HasInputPort("panda.position"):
+            raise ValueError("ReachabilityChecker needs a station built without position_input")
         self._diagram = diagram
         self._plant: MultibodyPlant = diagram.GetSubsystemByName("plant")
         self._context: Context = diagram.CreateDefaultContext()

@@ -16,6 +16,7 @@ station):
 6. Build.
 
 Exported ports (named `{instance}.{signal}`):
+    input (with position_input=True): panda.position (7 joint angles, radians);
     outputs: camera.depth_image (with D400 effects, metres, 0 = no data),
              camera.depth_image_ideal (as rendered), camera.color_image, camera.point_cloud
              (world frame, from camera.depth_image), camera.body_pose_in_world (X_WS),
@@ -46,6 +47,7 @@ from pydrake.geometry import (
     RenderCameraCore,
     RenderEngineVtkParams,
     Role,
+    SceneGraph,
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
@@ -53,6 +55,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.perception import BaseField, DepthImageToPointCloud
 from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraInfo, PixelType, RgbdSensor
 
 from bestview_drake.config import Scenario, pose
@@ -120,7 +123,12 @@ def d400_effects(scenario: Scenario) -> D400Effects:
 
 
 def make_station(
-    scenario: Scenario, meshcat=None, *, cache_dir: Path | None = None, render: bool = True
+    scenario: Scenario,
+    meshcat=None,
+    *,
+    cache_dir: Path | None = None,
+    render: bool = True,
+    position_input: bool = False,
 ) -> Diagram:
     """Builds the station diagram of a scenario.
 
@@ -130,6 +138,11 @@ def make_station(
         cache_dir: where converted meshes and convex pieces are kept (default: ~/.cache).
         render: add the renderer and camera systems (False gives a lighter diagram for
             pure collision and kinematics work).
+        position_input: drive the geometry from an input port `panda.position` (7 joint
+            angles, radians) through MultibodyPositionToGeometryPose, for diagrams where another
+            system commands the arm. The plant's own context then no longer moves the geometry,
+            so such a station is not for inverse kinematics (ReachabilityChecker refuses it) and
+            has no `panda.state` output.
 
     Returns:
         The Diagram, with subsystems named "plant", "scene_graph", "camera", "d400" and
@@ -138,9 +151,15 @@ def make_station(
     cache_dir = cache_dir or default_cache_dir()
     source = Path(scenario.source) if scenario.source else None
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    plant.set_name("plant")
-    scene_graph.set_name("scene_graph")
+    if position_input:
+        plant = builder.AddNamedSystem("plant", MultibodyPlant(time_step=0.0))
+        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+        plant.RegisterAsSourceForSceneGraph(scene_graph)
+        builder.Connect(scene_graph.get_query_output_port(), plant.get_geometry_query_input_port())
+    else:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+        plant.set_name("plant")
+        scene_graph.set_name("scene_graph")
 
     panda = _add_panda(plant, scenario, cache_dir)
     camera_frame = _add_flange_and_camera(plant, scenario)
@@ -159,7 +178,12 @@ def make_station(
     plant.SetDefaultPositions(panda, np.asarray(scenario.robot.q_home, dtype=float))
     _apply_srdf_filters(plant, scene_graph)
 
-    builder.ExportOutput(plant.get_state_output_port(panda), "panda.state")
+    if position_input:
+        to_pose = builder.AddNamedSystem("to_pose", MultibodyPositionToGeometryPose(plant))
+        builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+        builder.ExportInput(to_pose.get_input_port(), "panda.position")
+    else:
+        builder.ExportOutput(plant.get_state_output_port(panda), "panda.state")
     builder.ExportOutput(scene_graph.get_query_output_port(), "scene_graph.query")
     if render:
         _add_camera(builder, plant, scene_graph, camera_frame, scenario)
