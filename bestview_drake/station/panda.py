@@ -3,7 +3,8 @@
 Drake reads neither STL nor COLLADA, so at first use the arm's meshes are converted to OBJ
 (trimesh + pycollada) and a URDF that points at them is written into a cache folder. The
 Franka Hand and its fingers are left out: the camera flange replaces the gripper on
-`panda_link8`, whose frame is the end-effector frame E of the thesis (equation 4.5).
+`panda_link8`, whose frame is the end-effector frame E of the thesis (equation 4.5). The visual
+meshes are decimated to a tenth (`decimate`); the collision meshes are kept as they are.
 
 The SRDF's `disable_collisions` pairs are read by `srdf_disabled_pairs` and applied as
 collision filters by the station builder.
@@ -31,7 +32,11 @@ ARM_LINKS = tuple(f"panda_link{i}" for i in range(9))
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 END_EFFECTOR_LINK = "panda_link8"
 # Bumped whenever the conversion below changes, so that old caches are not reused.
-_CONVERSION_VERSION = "5"
+_CONVERSION_VERSION = "6"
+#: The COLLADA visuals have 127k triangles (30 MB of OBJ), which Meshcat sends to every browser
+#: that connects; a tenth of them (about 1.2 MB) keeps the arm's outline.
+VISUAL_FACE_FRACTION = 0.1
+VISUAL_MIN_FACES = 200
 
 
 def default_cache_dir() -> Path:
@@ -139,6 +144,25 @@ def _convert_visual(dae_file: Path, out_dir: Path, stem: str) -> list[tuple[np.n
     outputs = []
     for index, (rgba, meshes) in enumerate(sorted(by_color.items())):
         obj = out_dir / f"{stem}_visual_{index}.obj"
-        trimesh.util.concatenate(meshes).export(obj, include_normals=True, include_color=False, include_texture=False)
+        mesh = decimate(trimesh.util.concatenate(meshes), VISUAL_FACE_FRACTION, VISUAL_MIN_FACES)
+        mesh.export(obj, include_normals=True, include_color=False, include_texture=False)
         outputs.append((np.array(rgba) / 255.0, obj))
     return outputs
+
+
+def decimate(mesh: trimesh.Trimesh, fraction: float, min_faces: int) -> trimesh.Trimesh:
+    """Quadric edge-collapse decimation (open3d) to `fraction` of the faces, at least `min_faces`.
+
+    Duplicated vertices are merged first; normals are smoothed across edges sharper than 30 deg
+    only, so that flat faces stay flat.
+    """
+    import open3d as o3d
+
+    mesh = trimesh.Trimesh(mesh.vertices, mesh.faces)  # merges duplicated vertices
+    target = max(int(len(mesh.faces) * fraction), min_faces)
+    if target < len(mesh.faces):
+        simple = o3d.geometry.TriangleMesh(
+            o3d.utility.Vector3dVector(mesh.vertices), o3d.utility.Vector3iVector(mesh.faces)
+        ).simplify_quadric_decimation(target)
+        mesh = trimesh.Trimesh(np.asarray(simple.vertices), np.asarray(simple.triangles))
+    return trimesh.graph.smooth_shade(mesh, angle=np.radians(30.0))
