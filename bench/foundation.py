@@ -24,7 +24,7 @@ import numpy as np
 from bestview_drake.config import load_scenario
 from bestview_drake.geometry.viewpoints import sphere_grid
 from bestview_drake.paths import SCENES_DIR
-from bestview_drake.planning.reachability import ReachabilityChecker
+from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.station.builder import make_station
 from bestview_drake.views import view_sphere
 
@@ -42,7 +42,7 @@ def main() -> int:
     scenario = load_scenario(args.scenario)
     diagram = make_station(scenario)
     sphere = view_sphere(scenario)
-    checker = ReachabilityChecker(diagram, scenario.reachability, scenario.robot.q_home, scenario.seed)
+    checker = reachability_checker(scenario)
     grid = sphere_grid(sphere.limits, 20, 20)
     checker.check(sphere.sensor_pose(*grid[0]))  # warm-up
     results = []
@@ -91,7 +91,8 @@ def main() -> int:
         "",
         f"Command: `.venv/bin/python bench/foundation.py --out bench/foundation.md` "
         f"(scenario `{os.path.relpath(args.scenario)}`, 20 x 20 grid of table 6.1).",
-        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}.",
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}; "
+        f"load average at the end {os.getloadavg()[0]:.1f}.",
         "",
         "| step | median ms | p90 ms | budget ms |",
         "|---|---|---|---|",

@@ -9,13 +9,14 @@ scene, the part and each other, minus the SRDF's disabled pairs) stays at least
 The check, cheapest first:
 1. a sound reach bound: the sensor can be no farther from the shoulder (panda_joint2) than
    the sum of the arm's link offsets plus |p_ES|; beyond it -> "out of workspace";
-2. IK with all constraints from the home configuration; a solution is accepted only after
-   forward kinematics and an exact distance query confirm it;
-3. else IK without the clearance constraint (home and `restarts` random initial guesses). If
-   it fails too, the pose cannot be met even through collisions: IK on the position alone tells
-   "joint limits" (the orientation cannot be met) from "out of workspace";
-4. else the full IK again from that collision-blind solution and from `restarts` random initial
-   guesses; if all fail -> "collision".
+2. IK without the clearance constraint from the home configuration, then from `restarts`
+   random initial guesses, until one succeeds. If none does, the pose cannot be met even
+   through collisions: IK on the position alone tells "joint limits" (the orientation cannot be
+   met) from "out of workspace";
+3. a solution is accepted only after forward kinematics and an exact distance query confirm it
+   (pose within the tolerances, clearance at least `min_distance_m`);
+4. else the IK with the clearance constraint, from that collision-blind solution and from the
+   other initial guesses; if all fail -> "collision".
 Random initial guesses are seeded by the scenario seed and the target pose, so the answer does
 not depend on the order of the calls.
 """
@@ -115,6 +116,7 @@ class ReachabilityChecker:
 
     Args:
         diagram: the station (`make_station`); its plant and scene graph answer the queries.
+            A station without renderer is much faster: see `reachability_checker`.
         config: tolerances, clearance and restarts.
         q_home: the first initial guess, 7 angles in radians.
         seed: seeds the random restarts (combined with each target pose).
@@ -151,13 +153,10 @@ class ReachabilityChecker:
         if distance > self._reach_bound:
             return self._answer(False, OUT_OF_WORKSPACE, None, X_WS, 0, start)
         guesses = self._initial_guesses(X_WS)
-        ok, q = self._full.solve(X_WS, guesses[0])
-        solves = 1
-        if ok and self._verify(q, X_WS):
-            return self._answer(True, REACHABLE, q, X_WS, solves, start)
-        # Without clearance first: if the pose cannot be met even through collisions, restarts of
-        # the full program are pointless, and the position alone tells workspace from joint limits.
-        q_free = None
+        # The pose without clearance first: cheap, and most solutions clear the scene anyway.
+        # If the pose cannot be met even through collisions, the full program is pointless, and
+        # the position alone tells workspace from joint limits.
+        q_free, solves = None, 0
         for q0 in guesses:
             ok, q = self._no_clearance.solve(X_WS, q0)
             solves += 1
@@ -172,7 +171,9 @@ class ReachabilityChecker:
                     reached = True
                     break
             return self._answer(False, JOINT_LIMITS if reached else OUT_OF_WORKSPACE, None, X_WS, solves, start)
-        for q0 in [q_free, *guesses[1:]]:  # Near the collision-blind solution first.
+        if self._verify(q_free, X_WS):
+            return self._answer(True, REACHABLE, q_free, X_WS, solves, start)
+        for q0 in [q_free, *guesses]:  # Near the collision-blind solution first.
             ok, q = self._full.solve(X_WS, q0)
             solves += 1
             if ok and self._verify(q, X_WS):
@@ -227,6 +228,18 @@ class ReachabilityChecker:
         link7 = plant.GetBodyByName("panda_link7").body_frame()
         bound += np.linalg.norm(self._sensor_frame.CalcPose(context, link7).translation())
         return p_W_shoulder, bound + self._config.position_tolerance_m
+
+
+def reachability_checker(scenario, cache_dir=None) -> ReachabilityChecker:
+    """A checker on its own station without renderer or camera.
+
+    A renderer makes every pose update of the scene graph dearer (the render engine's poses are
+    updated with the proximity ones), so IK on a render-free station is about 3x faster.
+    """
+    from bestview_drake.station.builder import make_station
+
+    diagram = make_station(scenario, cache_dir=cache_dir, render=False)
+    return ReachabilityChecker(diagram, scenario.reachability, scenario.robot.q_home, scenario.seed)
 
 
 def _pose_error(X_a: RigidTransform, X_b: RigidTransform) -> tuple[float, float]:
