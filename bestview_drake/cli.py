@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bestview_drake.calibrate_command import add_calibrate_parser
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import write_text_atomic
 
@@ -74,6 +75,7 @@ def _parser() -> argparse.ArgumentParser:
         "on a uniformly sampled scene",
     )
     sense.set_defaults(run=_run_sense)
+    add_calibrate_parser(commands)
     return parser
 
 
@@ -83,7 +85,7 @@ def _run_sense(args: argparse.Namespace) -> int:
     from bestview_drake.config import load_scenario
     from bestview_drake.geometry.viewpoints import pose_to_xyz_quat, wrap_angle
     from bestview_drake.io.pointclouds import save_ply
-    from bestview_drake.planning.reachability import ReachabilityChecker
+    from bestview_drake.planning.reachability import reachability_checker
     from bestview_drake.sensing.scan import take_scan
     from bestview_drake.station.builder import make_station
     from bestview_drake.views import view_sphere
@@ -98,7 +100,7 @@ def _run_sense(args: argparse.Namespace) -> int:
     phi, theta = math.radians(args.phi), wrap_angle(math.radians(args.theta))
     X_WS = sphere.sensor_pose(phi, theta)
     diagram = make_station(scenario)
-    checker = ReachabilityChecker(diagram, scenario.reachability, scenario.robot.q_home, scenario.seed)
+    checker = reachability_checker(scenario)
     reach = checker.check(X_WS)
     xyzq = pose_to_xyz_quat(X_WS)
     print(
@@ -160,7 +162,7 @@ def _run_view(args: argparse.Namespace) -> int:
 
     from bestview_drake.config import load_scenario
     from bestview_drake.geometry.viewpoints import sphere_grid
-    from bestview_drake.planning.reachability import ReachabilityChecker
+    from bestview_drake.planning.reachability import reachability_checker
     from bestview_drake.station.builder import make_station
     from bestview_drake.views import view_sphere
 
@@ -173,7 +175,7 @@ def _run_view(args: argparse.Namespace) -> int:
     context = diagram.CreateDefaultContext()
     diagram.ForcedPublish(context)
     sphere = view_sphere(scenario)
-    checker = ReachabilityChecker(diagram, scenario.reachability, scenario.robot.q_home, scenario.seed)
+    checker = reachability_checker(scenario)
     grid = sphere_grid(sphere.limits, args.n_phi, args.n_theta)
     reachable, unreachable = [], []
     for index, (phi, theta) in enumerate(grid):

@@ -119,6 +119,8 @@ class SensorConfig:
             the preset; unset (null) keeps the preset's value.
         X_ES: pose of the sensor (depth optical) frame S in the end-effector frame E
             (panda_link8). Default: the analytic flange transform of equation 4.5.
+        calibration_file: optional calibration file written by `bestview calibrate`, relative
+            to the YAML file. When set, X_ES is read from it (and replaces any X_ES given here).
         noise: the D400 effects.
     """
 
@@ -131,6 +133,7 @@ class SensorConfig:
     depth_min_m: typing.Optional[float] = None
     depth_max_m: typing.Optional[float] = None
     X_ES: Transform = field(default_factory=lambda: _transform((-0.02, 0.0, 0.05285)))
+    calibration_file: str = ""
     noise: NoiseConfig = field(default_factory=NoiseConfig)
 
     def resolved(self, name: str) -> float:
@@ -249,9 +252,27 @@ def resolve_paths(scenario: Scenario, path: Path) -> Scenario:
         dataclasses.replace(extra, file=_resolve(base, extra.file, f"extra_models[{i}].file", path, required=True))
         for i, extra in enumerate(scenario.extra_models)
     ]
-    result = dataclasses.replace(scenario, scene=scene, part=part, extra_models=extras, source=str(path))
+    sensor = _resolve_calibration(scenario.sensor, base, path)
+    result = dataclasses.replace(
+        scenario, scene=scene, part=part, sensor=sensor, extra_models=extras, source=str(path)
+    )
     validate(result, path)
     return result
+
+
+def _resolve_calibration(sensor: SensorConfig, base: Path, path: Path) -> SensorConfig:
+    """The sensor with calibration_file made absolute and X_ES read from it (if it is set)."""
+    if not sensor.calibration_file:
+        return sensor
+    from bestview_drake.calibration.io import load_calibrated_X_ES  # only scenarios that use one pay for it
+    from bestview_drake.errors import BestviewError
+
+    file = _resolve(base, sensor.calibration_file, "sensor.calibration_file", path)
+    try:
+        X_ES = load_calibrated_X_ES(file)
+    except BestviewError as e:
+        raise ScenarioError(f"{path}: sensor.calibration_file: {e}") from None
+    return dataclasses.replace(sensor, calibration_file=file, X_ES=Transform(X_ES))
 
 
 def dump_scenario(scenario: Scenario) -> str:

@@ -1,0 +1,138 @@
+"""The `bestview calibrate` subcommand: hand-eye calibration with an AprilTag.
+
+    bestview calibrate SCENARIO --simulate [--poses 15] --out out/calib
+        plans poses around the tag board in the scenario's cell, renders them on the digital twin
+        (true mounting: equation 5.4), calibrates, and writes out/calib/calibration.yaml with the
+        errors against the truth, plus the data in out/calib/recorded/ (the recorded-files layout);
+    bestview calibrate --images DIR --robot-poses poses.csv --intrinsics cam.yaml --tag-size 0.06 --out out/calib
+        calibrates from recorded files (see calibration/io.py for their layout).
+
+Either way calibration.yaml holds X_ES (translation, quaternion x y z w) and the residuals of
+every method; a scenario uses it with `sensor: {calibration_file: out/calib/calibration.yaml}`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from bestview_drake.calibration.errors import CalibrationError
+
+_log = logging.getLogger(__name__)
+
+CALIBRATION_FILE = "calibration.yaml"
+RECORDED_DIR = "recorded"
+
+
+def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds `calibrate` to the CLI's subparsers; returns its parser."""
+    parser = subparsers.add_parser(
+        "calibrate", help="hand-eye calibration of the sensor mounting with an AprilTag (AX = XB)",
+        description=__doc__.split("\n\n")[0].splitlines()[0],
+    )
+    parser.add_argument("scenario", type=Path, nargs="?", help="scenario YAML file (with --simulate)")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--simulate", action="store_true", help="calibrate the scenario's digital twin")
+    source.add_argument("--images", type=Path, help="folder of recorded colour images")
+    parser.add_argument("--robot-poses", type=Path, help="CSV: image,x,y,z,qx,qy,qz,qw (X_BE per image)")
+    parser.add_argument("--intrinsics", type=Path, help="YAML: width, height, fx, fy, cx, cy, distortion, X_SC")
+    parser.add_argument("--config", type=Path, help="calibration settings YAML (calibration/config.py)")
+    parser.add_argument("--poses", type=int, help="number of robot poses to plan (default 15)")
+    parser.add_argument("--tag-id", type=int, help="tag36h11 id (default 0)")
+    parser.add_argument("--tag-size", type=float, help="side of the tag's black square, metres (default 0.08 in simulation)")
+    parser.add_argument(
+        "--pixel-noise", type=float,
+        help="Gaussian noise added to each corner coordinate, pixels (default 0.3 with --simulate, 0 for recorded images)",
+    )
+    parser.add_argument("--min-rotation-deg", type=float, help="rotation needed about two axes between poses (default 5)")
+    parser.add_argument("--tilt-deg", type=float, nargs=2, metavar=("MIN", "MAX"), help="view tilt from the tag normal (default 15 45)")
+    parser.add_argument("--render-size", type=int, nargs=2, metavar=("WIDTH", "HEIGHT"), help="twin camera image size, pixels")
+    parser.add_argument("--seed", type=int, help="seed of the poses and the pixel noise (default 0)")
+    parser.add_argument("--out", type=Path, default=Path("out/calib"), help="output folder (default out/calib)")
+    parser.set_defaults(run=run_calibrate)
+    return parser
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    """Runs `bestview calibrate`; returns the exit status. Raises CalibrationError (a BestviewError)
+    or ScenarioError for bad input."""
+    from bestview_drake.calibration.config import (
+        CalibrationConfig, load_calibration_config, validate_calibration_config, with_overrides)
+    from bestview_drake.calibration.io import calibration_file, load_recorded, save_calibration, save_recorded
+    from bestview_drake.calibration.workflow import calibrate_observations, simulate_observations
+    from bestview_drake.config import load_scenario, pose
+
+    config = load_calibration_config(args.config) if args.config else CalibrationConfig()
+    # Recorded images carry their own noise: none is added unless asked for.
+    pixel_noise = 0.0 if args.pixel_noise is None and not args.simulate else args.pixel_noise
+    config = with_overrides(
+        config,
+        **{
+            "poses.num_poses": args.poses, "target.tag_id": args.tag_id, "target.size_m": args.tag_size,
+            "detection.pixel_noise_px": pixel_noise, "solve.min_rotation_deg": args.min_rotation_deg,
+            "poses.tilt_deg": None if args.tilt_deg is None else list(args.tilt_deg), "seed": args.seed,
+        },
+    )
+    if args.render_size is not None:
+        config = with_overrides(config, render_width=args.render_size[0], render_height=args.render_size[1])
+    if args.poses is not None and config.poses.max_candidates < config.poses.num_poses:
+        config = with_overrides(config, **{"poses.max_candidates": 6 * config.poses.num_poses})
+    validate_calibration_config(config, "command line" if not args.config else str(args.config))
+
+    X_ES_true = None
+    if args.simulate:
+        if args.scenario is None:
+            raise CalibrationError("calibrate --simulate: give the scenario YAML file (bestview calibrate SCENARIO --simulate)")
+        for name in ("robot_poses", "intrinsics"):
+            if getattr(args, name) is not None:
+                raise CalibrationError(f"calibrate --simulate: --{name.replace('_', '-')} is for recorded data (--images); leave it out")
+        scenario = load_scenario(args.scenario)
+        simulated = simulate_observations(scenario, config)
+        observations, intrinsics, X_SC = simulated.observations, simulated.intrinsics, pose(config.X_SC)
+        X_ES_true = simulated.X_ES_true
+        recorded = save_recorded(args.out / RECORDED_DIR, observations, intrinsics, X_SC)
+    else:
+        missing = [f"--{n.replace('_', '-')}" for n in ("robot_poses", "intrinsics") if getattr(args, n) is None]
+        if missing:
+            raise CalibrationError(f"calibrate --images: also give {' and '.join(missing)}")
+        if args.tag_size is None and not args.config:
+            raise CalibrationError("calibrate --images: give --tag-size, the side of the tag's black square in metres")
+        if args.scenario is not None:
+            _log.info("calibrate --images: the scenario %s is not used", args.scenario)
+        observations, intrinsics, X_SC = load_recorded(args.images, args.robot_poses, args.intrinsics)
+
+    result = calibrate_observations(observations, intrinsics, config, X_SC)
+    record = calibration_file(
+        result, tag_id=config.target.tag_id, tag_size_m=config.target.size_m,
+        pixel_noise_px=config.detection.pixel_noise_px, seed=config.seed, X_ES_true=X_ES_true,
+    )
+    path = save_calibration(args.out / CALIBRATION_FILE, record)
+    print(_summary(record, len(observations)))
+    print(f"calibration written to {path}")
+    if args.simulate:
+        print(
+            f"data written to {recorded}; the same calibration from the files:\n"
+            f"  bestview calibrate --images {recorded / 'images'} --robot-poses {recorded / 'robot_poses.csv'} "
+            f"--intrinsics {recorded / 'intrinsics.yaml'} --tag-id {config.target.tag_id} --tag-size {config.target.size_m:g} "
+            f"--pixel-noise {config.detection.pixel_noise_px:g} --seed {config.seed} --out OUT"
+        )
+    return 0
+
+
+def _summary(record, num_images: int) -> str:
+    """The methods' results as a text table."""
+    simulated = record.X_ES_true is not None
+    lines = [
+        f"{len(record.used)} of {num_images} images used"
+        + (f" (tag not seen in: {', '.join(record.skipped)})" if record.skipped else ""),
+        f"{'method':<11} {'x':>9} {'y':>9} {'z':>9} {'qx':>9} {'qy':>9} {'qz':>9} {'qw':>9} {'reproj px':>9}"
+        + (f" {'err mm':>8} {'err deg':>8}" if simulated else ""),
+    ]
+    for name, estimate in record.methods.items():
+        values = [*estimate.X_ES.translation, *estimate.X_ES.quaternion_xyzw]
+        line = f"{name:<11} " + " ".join(f"{v:9.6f}" for v in values) + f" {estimate.rms_reprojection_px:9.3f}"
+        if simulated:
+            line += f" {1000 * estimate.error_translation_m:8.3f} {estimate.error_rotation_deg:8.4f}"
+        lines.append(line)
+    return "\n".join(lines)

@@ -1,0 +1,211 @@
+"""Settings of a hand-eye calibration, as typed dataclasses loaded from YAML.
+
+`CalibrationConfig` groups the target (which tag, how big, where on the table), the robot poses
+(how many, how far and how tilted), the detection (pixel noise), the solve (which rotation is
+too little) and, for the digital twin, the "true" mounting the calibration should recover.
+Every key is optional; `load_calibration_config` rejects unknown keys and names the file.
+
+Two mountings of the sensor on the flange (thesis section 4.3 and 5.2), as poses of the sensor
+(depth optical) frame S in the end-effector frame E (panda_link8):
+
+    X_ES_ANALYTIC: equation 4.5, t = (-0.02, 0, 0.05285) m, q = identity (the CAD of the bracket),
+    X_ES_TRUE:     equation 5.4, the thesis's calibrated value, t = (-0.0210606, 0.0004631,
+                   0.0498742) m, q = (x, y, z, w) = (0.0066612, -0.0114342, 0.0115436, 0.999845).
+
+The planner (IK) uses the scenario's sensor.X_ES (the analytic value by default); the twin renders
+from X_ES_TRUE, so the error of the recovered transform is measurable.
+
+The factory transform of equation 5.3, X_SC (pose of the colour camera C, whose image shows the
+tag, in the depth frame S), is identity by default: in our station the colour camera shares the
+depth camera's pose and intrinsics. The code path applies it anyway (X_ES = X_EC X_SC^-1), and
+the twin renders its colour image from X_ES_TRUE X_SC, so a non-identity value is simulated too.
+
+Lengths in metres, angles in degrees.
+"""
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.schema import Rotation, Transform
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform, RotationMatrix
+
+from bestview_drake.calibration.errors import CalibrationError
+from bestview_drake.calibration.target import TagSpec
+
+X_ES_ANALYTIC = RigidTransform([-0.02, 0.0, 0.05285])
+_q = np.array([0.999845, 0.0066612, -0.0114342, 0.0115436])  # (w, x, y, z)
+X_ES_TRUE = RigidTransform(
+    RotationMatrix(Quaternion(_q / np.linalg.norm(_q))), [-0.0210606, 0.0004631, 0.0498742]
+)
+
+
+def schema_transform(X: RigidTransform) -> Transform:
+    """A schema Transform (for YAML) of a RigidTransform, its rotation written as roll-pitch-yaw."""
+    result = Transform()
+    result.translation = X.translation()
+    result.rotation = Rotation(X.rotation())
+    return result
+
+
+@dataclass
+class TargetConfig:
+    """The AprilTag board.
+
+    Fields:
+        tag_id: tag36h11 id.
+        size_m: side of the tag's black square, metres.
+        X_WT: pose of the tag frame T (centre of the black square on the printed face, z out of
+            it; see calibration/target.py) in the world. Default: flat on the table beside the
+            robot, 0.42 m to its left, clear of the demo assembly.
+    """
+
+    tag_id: int = 0
+    size_m: float = 0.08
+    X_WT: Transform = field(default_factory=lambda: schema_transform(RigidTransform([0.30, 0.42, 0.0])))
+
+    def spec(self) -> TagSpec:
+        """The printed tag (margins and texture resolution at their defaults)."""
+        return TagSpec(tag_id=self.tag_id, size_m=self.size_m)
+
+
+@dataclass
+class PosesConfig:
+    """The robot poses around the tag (see calibration/poses.py).
+
+    Fields:
+        num_poses: how many reachable, visible poses to collect (N).
+        distance_m: [min, max] distance of the colour camera from the tag centre, metres.
+        tilt_deg: [min, max] angle between the optical axis and the tag normal, degrees.
+        roll_deg: the camera turns about its optical axis by a random angle in [-roll, roll], degrees.
+        aim_fraction: the tag centre is seen at a random pixel in the middle aim_fraction of the
+            image's width and height (0: always at the centre).
+        max_candidates: candidate poses tried (reachability, visibility) before giving up.
+        margin_px: the tag's corners must lie this far inside the image, pixels.
+    """
+
+    num_poses: int = 15
+    distance_m: list[float] = field(default_factory=lambda: [0.25, 0.50])
+    tilt_deg: list[float] = field(default_factory=lambda: [15.0, 45.0])
+    roll_deg: float = 60.0
+    aim_fraction: float = 0.6
+    max_candidates: int = 80
+    margin_px: float = 20.0
+
+
+@dataclass
+class DetectionConfig:
+    """Tag detection.
+
+    Fields:
+        pixel_noise_px: standard deviation of the Gaussian noise added to each detected corner
+            coordinate (x and y), pixels; 0 for none.
+    """
+
+    pixel_noise_px: float = 0.3
+
+
+@dataclass
+class SolveConfig:
+    """The AX = XB solve.
+
+    Fields:
+        min_rotation_deg: the end-effector rotations between poses must reach this much about two
+            different axes (see solve.check_pose_diversity), degrees.
+        min_poses: fewest usable poses (tag detected) for a solve; at least 3.
+    """
+
+    min_rotation_deg: float = 5.0
+    min_poses: int = 3
+
+
+@dataclass
+class CalibrationConfig:
+    """A hand-eye calibration. Every field is optional.
+
+    Fields:
+        target, poses, detection, solve: see their classes.
+        X_ES_true: the twin's true mounting (default: equation 5.4).
+        X_SC: the factory transform of equation 5.3, colour camera C in the depth frame S
+            (default identity: the station's colour camera is the depth camera).
+        render_width, render_height: optional image size for the twin's camera (unset: the
+            scenario's sensor size).
+        seed: seeds the poses' rolls and the pixel noise.
+    """
+
+    target: TargetConfig = field(default_factory=TargetConfig)
+    poses: PosesConfig = field(default_factory=PosesConfig)
+    detection: DetectionConfig = field(default_factory=DetectionConfig)
+    solve: SolveConfig = field(default_factory=SolveConfig)
+    X_ES_true: Transform = field(default_factory=lambda: schema_transform(X_ES_TRUE))
+    X_SC: Transform = field(default_factory=lambda: schema_transform(RigidTransform()))
+    render_width: typing.Optional[int] = None
+    render_height: typing.Optional[int] = None
+    seed: int = 0
+
+
+def load_calibration_config(path: str | Path) -> CalibrationConfig:
+    """Reads and checks a calibration settings file; raises CalibrationError naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise CalibrationError(f"{path}: calibration settings file not found")
+    try:
+        config = yaml_load_typed(schema=CalibrationConfig, filename=str(path), retain_map_defaults=True)
+    except (RuntimeError, ValueError, TypeError) as e:
+        lines = str(e).strip().splitlines()
+        raise CalibrationError(f"{path}: {lines[0] if lines else type(e).__name__}") from None
+    validate_calibration_config(config, str(path))
+    return config
+
+
+def validate_calibration_config(config: CalibrationConfig, where: str = "calibration settings") -> None:
+    """Checks values that types cannot express; raises CalibrationError naming the field."""
+
+    def fail(name: str, message: str) -> None:
+        raise CalibrationError(f"{where}: {name}: {message}")
+
+    if not 0 <= config.target.tag_id <= 586:
+        fail("target.tag_id", f"expected a tag36h11 id in [0, 586], got {config.target.tag_id}")
+    if not config.target.size_m > 0:
+        fail("target.size_m", f"expected a tag size > 0 m, got {config.target.size_m}")
+    poses = config.poses
+    if poses.num_poses < 1:
+        fail("poses.num_poses", f"expected >= 1, got {poses.num_poses}")
+    if len(poses.distance_m) != 2 or not 0 < poses.distance_m[0] <= poses.distance_m[1]:
+        fail("poses.distance_m", f"expected [min, max] with 0 < min <= max metres, got {poses.distance_m}")
+    if not 0 <= poses.aim_fraction <= 1:
+        fail("poses.aim_fraction", f"expected a fraction in [0, 1], got {poses.aim_fraction}")
+    if len(poses.tilt_deg) != 2 or not 0 <= poses.tilt_deg[0] <= poses.tilt_deg[1] < 80:
+        fail("poses.tilt_deg", f"expected [min, max] with 0 <= min <= max < 80 degrees, got {poses.tilt_deg}")
+    if poses.max_candidates < poses.num_poses:
+        fail("poses.max_candidates", f"expected >= poses.num_poses ({poses.num_poses}), got {poses.max_candidates}")
+    if config.detection.pixel_noise_px < 0:
+        fail("detection.pixel_noise_px", f"expected >= 0 px, got {config.detection.pixel_noise_px}")
+    if config.solve.min_poses < 3:
+        fail("solve.min_poses", f"expected >= 3 (AX = XB needs two motions), got {config.solve.min_poses}")
+    if config.solve.min_rotation_deg < 0:
+        fail("solve.min_rotation_deg", f"expected >= 0 degrees, got {config.solve.min_rotation_deg}")
+    for name in ("render_width", "render_height"):
+        value = getattr(config, name)
+        if value is not None and value <= 0:
+            fail(name, f"expected a size > 0 px, got {value}")
+
+
+def with_overrides(config: CalibrationConfig, **values) -> CalibrationConfig:
+    """A copy of config with dotted fields replaced, e.g. with_overrides(c, **{"poses.num_poses": 5}).
+
+    None values are ignored (an unset command-line option)."""
+    for dotted, value in values.items():
+        if value is None:
+            continue
+        section, _, name = dotted.partition(".")
+        if name:
+            part = dataclasses.replace(getattr(config, section), **{name: value})
+            config = dataclasses.replace(config, **{section: part})
+        else:
+            config = dataclasses.replace(config, **{section: value})
+    return config
