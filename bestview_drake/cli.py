@@ -1,7 +1,11 @@
 """The `bestview` command line.
 
-    bestview view  SCENARIO               Meshcat: robot, scene, part, candidate views by reachability
-    bestview sense SCENARIO --phi --theta one simulated scan from a view: PLY + JSON, reachability
+    bestview view      SCENARIO               Meshcat: robot, scene, part, candidate views by reachability
+    bestview sense     SCENARIO --phi --theta one simulated scan from a view: PLY + JSON, reachability
+    bestview plan      SCENARIO --method --out the offline planner: ranked views, report
+    bestview compare   RUN [RUN ...]          table 6.3 of offline runs
+    bestview calibrate ...                    hand-eye calibration with an AprilTag
+    bestview match --model MESH --scene PLY   the part's pose in a scan, its score and the time
 
 Errors caused by the input (bad scenario, broken mesh) print one line and exit with status 2.
 """
@@ -19,6 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from bestview_drake.calibrate_command import add_calibrate_parser
+from bestview_drake.inspect_command import add_inspect_parser
+from bestview_drake.match_command import add_match_parser
+from bestview_drake.plan_command import add_plan_parsers
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import write_text_atomic
 
@@ -76,6 +83,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     sense.set_defaults(run=_run_sense)
     add_calibrate_parser(commands)
+    add_match_parser(commands)
+    add_plan_parsers(commands)
+    add_inspect_parser(commands)
     return parser
 
 

@@ -25,6 +25,9 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.errors import ScenarioError
+from bestview_drake.perception.config import MatcherConfig, MatchingError, check_matcher_config
+from bestview_drake.offline.config import METHODS, PlannerConfig
+from bestview_drake.online.config import InspectionConfig
 from bestview_drake.sensing.realsense import PRESETS
 
 
@@ -210,6 +213,9 @@ class Scenario:
     robot: RobotConfig = field(default_factory=RobotConfig)
     reachability: ReachabilityConfig = field(default_factory=ReachabilityConfig)
     extra_models: list[FixedModelConfig] = field(default_factory=list)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    matching: MatcherConfig = field(default_factory=MatcherConfig)
+    inspection: InspectionConfig = field(default_factory=InspectionConfig)
     seed: int = 0
     # The file this scenario was read from, set by load_scenario (not a YAML key).
     source: str = ""
@@ -332,11 +338,28 @@ def validate(scenario: Scenario, path: Path) -> None:
             fail(f"extra_models[{index}].units", f"expected 'm' or 'mm', got {extra.units!r}")
         if len(extra.color) != 4:
             fail(f"extra_models[{index}].color", f"expected [r, g, b, a] in [0, 1], got {extra.color}")
+    planner = scenario.planner
+    if planner.method not in METHODS:
+        fail("planner.method", f"expected one of {', '.join(METHODS)}, got {planner.method!r}")
+    if planner.cost.function not in ("J1", "J2"):
+        fail("planner.cost.function", f"expected 'J1' or 'J2', got {planner.cost.function!r}")
+    if planner.bo.acquisition not in ("ucb", "ei"):
+        fail("planner.bo.acquisition", f"expected 'ucb' or 'ei', got {planner.bo.acquisition!r}")
+    if planner.bo.initial_views < 1 or planner.bo.iterations < 0:
+        fail("planner.bo", "expected initial_views >= 1 and iterations >= 0")
+    if planner.grid_n_phi < 2 or planner.grid_n_theta < 2 or planner.random_views < 1:
+        fail("planner", "expected grid_n_phi, grid_n_theta >= 2 and random_views >= 1")
+    if not 0 < planner.correct_add_rel <= 1:
+        fail("planner.correct_add_rel", f"expected a fraction of the diameter in (0, 1], got {planner.correct_add_rel}")
     reach = scenario.reachability
     if reach.position_tolerance_m <= 0 or reach.orientation_tolerance_deg <= 0:
         fail("reachability", "expected position_tolerance_m > 0 and orientation_tolerance_deg > 0")
     if reach.restarts < 0:
         fail("reachability.restarts", f"expected >= 0, got {reach.restarts}")
+    try:
+        check_matcher_config(scenario.matching)
+    except MatchingError as e:
+        fail("matching", str(e))
 
 
 def pose(transform: Transform) -> RigidTransform:

@@ -25,7 +25,6 @@ The state of a run (`BoState`) is an immutable value, so the controller LeafSyst
 its Context.
 """
 
-from __future__ import annotations
 
 import logging
 import warnings

@@ -1,0 +1,86 @@
+"""The `bestview inspect` subcommand: the online inspection against the digital twin.
+
+    bestview inspect SCENARIO --plan out/demo --truth scenes/demo_truth.yaml --out out/inspect
+
+reads the plan's views (OUT/views.csv of `bestview plan`), builds the twin of the real cell (the
+scenario plus the truth file: the part's actual pose, unknown obstacles), maps the cell with the
+OctoMap along the scan trajectory, plans and executes collision-free motions to the views best
+first, scans, matches the part and prints the verdict. Outputs in --out: verdict.json, scan.ply,
+octomap.bt and, with Meshcat (the default), replay.html, a page that replays the motion and the
+scans offline.
+
+Exit status: 0 pass, 1 fail, 3 undetermined; 2 for bad input (as every subcommand).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import time
+from pathlib import Path
+
+_log = logging.getLogger(__name__)
+
+#: Exit status of each verdict.
+EXIT_STATUS = {"pass": 0, "fail": 1, "undetermined": 3}
+
+
+def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds `inspect` to the CLI's subparsers; returns its parser."""
+    parser = subparsers.add_parser(
+        "inspect", help="inspect the part online: OctoMap, motion planning, scan, pass/fail verdict",
+        description=__doc__.split("\n\n")[0].splitlines()[0],
+    )
+    parser.add_argument("scenario", type=Path, help="scenario YAML file (the cell as designed)")
+    parser.add_argument("--plan", type=Path, required=True, help="the offline plan's folder (with views.csv)")
+    parser.add_argument("--truth", type=Path, default=None,
+                        help="truth YAML of the real cell (part pose, obstacles); default: the cell as designed")
+    parser.add_argument("--out", type=Path, default=Path("out/inspect"), help="output folder (default out/inspect)")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the planner (default: the scenario's)")
+    parser.add_argument("--no-meshcat", dest="meshcat", action="store_false",
+                        help="no Meshcat (and no replay.html)")
+    parser.add_argument("--port", type=int, default=None, help="Meshcat port (default: first free of 7000-7099)")
+    parser.add_argument("--duration", type=float, default=0.0,
+                        help="seconds to keep Meshcat served after the run (default 0; replay.html stays)")
+    parser.set_defaults(run=run_inspect)
+    return parser
+
+
+def run_inspect(args: argparse.Namespace) -> int:
+    from bestview_drake.config import load_scenario
+    from bestview_drake.online.run import run_inspection
+    from bestview_drake.online.truth import load_truth
+
+    scenario = load_scenario(args.scenario)
+    if args.seed is not None:
+        scenario = dataclasses.replace(scenario, seed=args.seed)
+    truth = load_truth(args.truth) if args.truth is not None else None
+    meshcat = _meshcat(args.port) if args.meshcat else None
+    run = run_inspection(scenario, args.plan, truth, args.out, meshcat)
+    verdict = run.inspection.verdict
+    for attempt in verdict.attempts:
+        print(f"view #{attempt.rank} (phi {attempt.phi_deg:.1f}, theta {attempt.theta_deg:.1f} deg): "
+              f"{attempt.outcome}{': ' + attempt.detail if attempt.detail else ''}")
+    octo = verdict.octomap
+    print(f"octomap: {octo.clouds} clouds, {octo.unexpected_voxels} unexpected voxels; "
+          f"{verdict.executed_configurations} configurations executed, {verdict.contacts} in contact")
+    print(verdict.summary())
+    for name, path in run.files.items():
+        print(f"{name}: {path}")
+    if meshcat is not None:
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        deadline = time.monotonic() + args.duration
+        while time.monotonic() < deadline:
+            time.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
+    return EXIT_STATUS[verdict.status]
+
+
+def _meshcat(port: int | None):
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    params = MeshcatParams()
+    if port is not None:
+        params.port = port
+    return Meshcat(params)
+

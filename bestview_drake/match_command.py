@@ -1,0 +1,147 @@
+"""The `bestview match` subcommand: the pose of a part in a scan, for users who need only the matcher.
+
+    bestview match --model PART_MESH --scene SCAN.ply [--model-units mm] [--scene-units m] [--json]
+    bestview match --model PART_MESH --depth depth.png --intrinsics K.json [--depth-scale 0.001]
+
+Prints the pose X_CP of the part frame P (the mesh's frame) in the scan's frame C as a 4 x 4
+matrix (translation in the scene's units; metres for a depth image), the score in [0, 1], the
+visible-fraction score, the raw votes and the time. The whole scan is matched (no region of
+interest). The scan's normals are used when the PLY has them; else they are estimated and turned
+towards --viewpoint (default: the origin, the camera of a camera-frame scan). A depth image is read
+with its intrinsics in the BOP layout: a 16-bit PNG whose values times --depth-scale are metres
+along the optical axis, and a JSON with fx, fy, cx, cy (BOP's camera.json), cam_K (a row of
+scene_camera.json: a list of 9) or K (3 x 3). Exit status: 0 when a pose was found, 1 when not,
+2 for an input error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bestview_drake.errors import PointCloudError
+from bestview_drake.perception.config import BACKENDS, MatcherConfig, MatchingError
+
+_UNITS = {"m": 1.0, "mm": 0.001}
+
+
+def add_match_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds `match` to the CLI's subparsers; returns its parser."""
+    parser = subparsers.add_parser("match", help="find a part in a scan: its pose, score and the time",
+                                   description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", type=Path, required=True, help="the part's mesh (OBJ, STL, PLY, glTF)")
+    parser.add_argument("--model-units", choices=tuple(_UNITS), default="m", help="units of the mesh (default m)")
+    scan = parser.add_mutually_exclusive_group(required=True)
+    scan.add_argument("--scene", type=Path, help="the scan as a PLY point cloud")
+    scan.add_argument("--depth", type=Path, help="the scan as a depth image (16-bit PNG, BOP layout)")
+    parser.add_argument("--scene-units", choices=tuple(_UNITS), default="m", help="units of the PLY (default m)")
+    parser.add_argument("--intrinsics", type=Path, help="JSON intrinsics of --depth: fx fy cx cy, cam_K or K")
+    parser.add_argument("--depth-scale", type=float, default=0.001,
+                        help="metres per unit of --depth (default 0.001: the PNG holds millimetres)")
+    parser.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
+                        help="the sensor's position in the scan frame, scene units (default: the origin)")
+    parser.add_argument("--backend", choices=BACKENDS, default="ppf",
+                        help="ppf (ours), opencv (cv2.ppf_match_3d) or fpfh (Open3D, no PPF patents)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    parser.set_defaults(run=run_match)
+    return parser
+
+
+def run_match(args: argparse.Namespace) -> int:
+    """Runs `bestview match`; returns the exit status."""
+    from bestview_drake.io.meshes import load_mesh
+    from bestview_drake.perception.backends import make_backend
+    from bestview_drake.perception.matcher import match_surface
+    from bestview_drake.perception.model import load_model
+
+    config = dataclasses.replace(MatcherConfig(), backend=args.backend)
+    mesh = load_mesh(args.model, units=args.model_units, field="--model", source=None)
+    if args.scene is not None:
+        p_CQ, n_CQ = _read_ply(args.scene)
+        scale = _UNITS[args.scene_units]
+        units = args.scene_units
+    else:
+        p_CQ, n_CQ = depth_to_points(_read_depth(args.depth, args.depth_scale), load_intrinsics(args.intrinsics)), None
+        scale, units = 1.0, "m"
+    p_CV = np.zeros(3) if args.viewpoint is None else np.asarray(args.viewpoint, dtype=float)
+    start = time.perf_counter()
+    model = load_model(mesh, config)
+    backend = make_backend(model, config)
+    setup_s = time.perf_counter() - start
+    match = match_surface(model, p_CQ * scale, n_CQ, p_CV * scale, config, None, backend)
+    X_CP = match.X_CP.copy()
+    X_CP[:3, 3] /= scale
+    record = {"X_CP": X_CP.tolist(), "units": units, "found": match.found, "score": match.score,
+              "score_visible": match.score_visible, "votes": match.votes, "hypotheses": match.hypotheses,
+              "time_s": match.time_s, "setup_time_s": setup_s, "backend": match.backend}
+    if args.json:
+        print(json.dumps(record))
+    else:
+        print(f"pose of the part in the scan frame (X_CP, translation in {units}):")
+        print(np.array2string(X_CP, precision=6, suppress_small=True))
+        print(f"score {match.score:.3f} (visible fraction {match.score_visible:.3f}), votes {match.votes:g}, "
+              f"{match.hypotheses} hypotheses, match {match.time_s:.2f} s "
+              f"(backend {match.backend}; model loaded or trained in {setup_s:.2f} s)")
+        if not match.found:
+            print("no pose found: the scan is empty or holds nothing like the part")
+    return 0 if match.found else 1
+
+
+def load_intrinsics(path: Path | None) -> np.ndarray:
+    """The 3 x 3 K of a JSON file: fx, fy, cx, cy; cam_K (9 numbers, row-major); or K (3 x 3).
+
+    A BOP scene_camera.json (image ids mapping to entries) is accepted when it holds one image.
+    Raises MatchingError naming the file and what was expected.
+    """
+    if path is None:
+        raise MatchingError("--depth needs --intrinsics K.json (fx, fy, cx, cy or cam_K)")
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as e:
+        raise MatchingError(f"{path}: cannot read the intrinsics as JSON: {e}") from None
+    if isinstance(data, dict) and data and all(str(k).isdigit() for k in data):
+        if len(data) != 1:
+            raise MatchingError(f"{path}: holds the cameras of {len(data)} images; expected one")
+        data = next(iter(data.values()))
+    try:
+        if "cam_K" in data or "K" in data:
+            K = np.asarray(data.get("cam_K", data.get("K")), dtype=float).reshape(3, 3)
+        else:
+            K = np.array([[data["fx"], 0.0, data["cx"]], [0.0, data["fy"], data["cy"]], [0.0, 0.0, 1.0]], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        raise MatchingError(f"{path}: expected fx, fy, cx, cy, or cam_K (9 numbers), or K (3 x 3)") from None
+    if not (np.all(np.isfinite(K)) and K[0, 0] > 0 and K[1, 1] > 0):
+        raise MatchingError(f"{path}: expected positive focal lengths, got K = {K.tolist()}")
+    return K
+
+
+def depth_to_points(depth_m: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """The (N, 3) camera-frame points of the pixels with depth > 0 (z forward, pixel centres at integers)."""
+    v, u = np.nonzero(np.isfinite(depth_m) & (depth_m > 0))
+    z = depth_m[v, u]
+    return np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], axis=1)
+
+
+def _read_depth(path: Path, scale: float) -> np.ndarray:
+    import cv2
+
+    if not (math.isfinite(scale) and scale > 0):
+        raise MatchingError(f"--depth-scale: expected metres per unit > 0, got {scale}")
+    if not Path(path).is_file():
+        raise PointCloudError(f"{path}: depth image not found")
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None or image.ndim != 2:
+        raise PointCloudError(f"{path}: expected a single-channel depth image (16-bit PNG)")
+    return image.astype(float) * scale
+
+
+def _read_ply(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    from bestview_drake.io.pointclouds import load_ply
+
+    return load_ply(path)

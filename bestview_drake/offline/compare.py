@@ -1,0 +1,64 @@
+"""Comparison of offline runs (thesis table 6.3): best view, score, evaluations, wall time.
+
+The first run is the reference (usually the grid). For every other run the table also gives its
+best score as a fraction of the reference's, its wall time as a fraction, and how many evaluated
+views it needed to reach 95% and 99% of the reference's best score.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from bestview_drake.errors import BestviewError
+from bestview_drake.offline.records import ViewRecord, load_views_csv
+
+
+def best_correct(records: list[ViewRecord]) -> ViewRecord | None:
+    correct = [r for r in records if r.reach == 1 and r.correct]
+    return max(correct, key=lambda r: r.score) if correct else None
+
+
+def evaluations_to_reach(records: list[ViewRecord], target: float, thesis_mode: bool = False) -> int | None:
+    """How many evaluations a run needed before a correct score >= target.
+
+    The evaluations are the rendered (reachable) views; in thesis mode the unreachable views fed
+    to the GP count too (there are no skipped views then).
+    """
+    evaluated = sorted((r for r in records if thesis_mode or r.reach == 1), key=lambda r: r.iteration)
+    for count, r in enumerate(evaluated, start=1):
+        if r.correct and r.score >= target:
+            return count
+    return None
+
+
+def compare_runs(runs: list[Path]) -> str:
+    """A Markdown table comparing runs; the first is the reference."""
+    rows = []
+    for run in runs:
+        summary_path = run / "summary.json"
+        if not summary_path.is_file():
+            raise BestviewError(f"{run}: not a `bestview plan` output folder (no summary.json)")
+        rows.append((run, json.loads(summary_path.read_text()), load_views_csv(run / "views.csv")))
+    reference = best_correct(rows[0][2])
+    ref_score = reference.score if reference else 0.0
+    ref_time = rows[0][1]["wall_time_s"]
+    lines = [
+        "| run | method | optimal phi | optimal theta | score | evaluations | wall time s | score / ref | time / ref | evals to 95% | evals to 99% |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for run, summary, records in rows:
+        best = best_correct(records)
+        cells = [str(run), summary["method"] + (" (thesis)" if summary.get("thesis_mode") else "")]
+        if best is None:
+            cells += ["-", "-", "0"]
+        else:
+            cells += [f"{best.phi_deg:.1f}", f"{best.theta_deg:.1f}", f"{best.score:.3f}"]
+        cells += [str(summary["evaluations"]), f"{summary['wall_time_s']:.1f}"]
+        score = best.score if best else 0.0
+        cells += [f"{score / ref_score:.3f}" if ref_score else "-", f"{summary['wall_time_s'] / ref_time:.3f}" if ref_time else "-"]
+        for fraction in (0.95, 0.99):
+            needed = evaluations_to_reach(records, fraction * ref_score, summary.get("thesis_mode", False)) if ref_score else None
+            cells.append("-" if needed is None else str(needed))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

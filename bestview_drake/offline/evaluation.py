@@ -1,0 +1,81 @@
+"""The evaluation of one view (thesis figure 4.1): its match judged against the truth, its cost.
+
+In simulation the part's true pose is known, so every match is judged: a match is correct when
+its ADD (Hinterstoisser et al. 2012: the mean distance between the model points under the
+estimated and the true pose) is below `correct_add_rel` x the model diameter. The objective
+counts only correct matches: a wrong match scores 0, however high the matcher's own score (the
+thesis's objective could reward such false positives, its "red zones" of figures 6.15 and 6.16).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bestview_drake.geometry.viewpoints import pose_to_xyz_quat
+from bestview_drake.offline.policies import View
+from bestview_drake.offline.records import ViewRecord
+from bestview_drake.optimization.costs import CostConfig, cost, reach_code
+from bestview_drake.perception.metrics import add, rotation_error_deg, translation_error
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """A judged match. Lengths in mm, angles in degrees.
+
+    Fields:
+        score: the matcher's score in [0, 1].
+        correct: ADD below the threshold.
+        translation_error_mm, rotation_error_deg, add_mm: errors against the true pose.
+        match_time_s: the matcher's time.
+    """
+
+    score: float
+    correct: bool
+    translation_error_mm: float
+    rotation_error_deg: float
+    add_mm: float
+    match_time_s: float
+
+    @property
+    def objective_score(self) -> float:
+        """The score that counts: the matcher's score if the match is correct, else 0."""
+        return self.score if self.correct else 0.0
+
+
+def judge(X_WP_est: np.ndarray, score: float, match_time_s: float, X_WP_true: np.ndarray, p_PM: np.ndarray,
+          diameter_m: float, correct_add_rel: float) -> Outcome:
+    """Judges an estimated part pose (4x4) against the true one (4x4), with model points p_PM (N, 3)."""
+    add_m = add(X_WP_est, X_WP_true, p_PM)
+    return Outcome(
+        score=float(score),
+        correct=bool(add_m < correct_add_rel * diameter_m),
+        translation_error_mm=1000.0 * translation_error(X_WP_est[:3, 3], X_WP_true[:3, 3]),
+        rotation_error_deg=rotation_error_deg(X_WP_est[:3, :3], X_WP_true[:3, :3]),
+        add_mm=1000.0 * add_m,
+        match_time_s=float(match_time_s),
+    )
+
+
+def view_record(view: View, outcome: Outcome | None, iteration: int, method: str, costs: CostConfig) -> tuple[ViewRecord, float]:
+    """The output row of a view and its cost. `outcome` None: not rendered (unreachable)."""
+    reach = reach_code(view.reach.reachable)
+    score = outcome.objective_score if outcome is not None else 0.0
+    value = cost(reach, score, costs)
+    x, y, z, qx, qy, qz, qw = pose_to_xyz_quat(view.X_WS)
+    nan = math.nan
+    record = ViewRecord(
+        x=x, y=y, z=z, qx=qx, qy=qy, qz=qz, qw=qw,
+        reach=1 if view.reach.reachable else -1,
+        score=outcome.score if outcome is not None else 0.0,
+        phi_deg=math.degrees(view.phi), theta_deg=math.degrees(view.theta),
+        cost=value, iteration=iteration, method=method, reason=view.reach.reason,
+        translation_error_mm=outcome.translation_error_mm if outcome else nan,
+        rotation_error_deg=outcome.rotation_error_deg if outcome else nan,
+        add_mm=outcome.add_mm if outcome else nan,
+        correct=int(bool(outcome and outcome.correct)),
+        match_time_s=outcome.match_time_s if outcome else nan,
+    )
+    return record, value

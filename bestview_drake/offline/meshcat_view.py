@@ -1,0 +1,69 @@
+"""The plan in Meshcat: the cell, the evaluated views coloured by score, the best camera's frustum.
+
+The robot stands at the best view's IK solution. Reachable views are coloured by their
+objective score (viridis: dark = 0, yellow = the best), unreachable ones are small and red. The
+scene can be saved as a self-contained HTML page (`Meshcat.StaticHtml`) that opens offline.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib import colormaps
+from pydrake.geometry import Meshcat, Rgba
+from pydrake.math import RigidTransform
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.perception import PointCloud
+
+from bestview_drake.config import Scenario
+from bestview_drake.offline.records import ViewRecord, ranked
+from bestview_drake.station.builder import camera_model, make_station
+from bestview_drake.views import view_sphere
+
+
+def show_plan(meshcat: Meshcat, scenario: Scenario, records: list[ViewRecord], q_best: np.ndarray | None) -> None:
+    """Draws the plan into `meshcat` (see the module docstring)."""
+    diagram = make_station(scenario, meshcat, render=False)
+    context = diagram.CreateDefaultContext()
+    if q_best is not None:
+        plant = diagram.GetSubsystemByName("plant")
+        plant.SetPositions(plant.GetMyMutableContextFromRoot(context), plant.GetModelInstanceByName("panda"), q_best)
+    diagram.ForcedPublish(context)
+    reachable = [r for r in records if r.reach == 1]
+    unreachable = [r for r in records if r.reach != 1]
+    if reachable:
+        scores = np.array([r.score if r.correct else 0.0 for r in reachable])
+        top = max(scores.max(), 1e-9)
+        colors = colormaps["viridis"](scores / top)[:, :3]
+        cloud = PointCloud(len(reachable), fields=_xyz_rgb_fields())
+        cloud.mutable_xyzs()[:] = np.array([[r.x, r.y, r.z] for r in reachable]).T
+        cloud.mutable_rgbs()[:] = (255 * colors.T).astype(np.uint8)
+        meshcat.SetObject("/plan/views", cloud, point_size=0.02)
+    if unreachable:
+        cloud = PointCloud(len(unreachable))
+        cloud.mutable_xyzs()[:] = np.array([[r.x, r.y, r.z] for r in unreachable]).T
+        meshcat.SetObject("/plan/unreachable", cloud, point_size=0.008, rgba=Rgba(0.9, 0.1, 0.1, 1.0))
+    best = next((r for r in ranked(records) if r.reach == 1 and r.correct), None)
+    if best is not None:
+        X_WS = RigidTransform(Quaternion(best.qw, best.qx, best.qy, best.qz), [best.x, best.y, best.z])
+        start, end = frustum_segments(X_WS, camera_model(scenario).K, camera_model(scenario).width,
+                                      camera_model(scenario).height, depth=0.25)
+        meshcat.SetLineSegments("/plan/best_frustum", start, end, 2.0, Rgba(1.0, 0.8, 0.0, 1.0))
+    p_WC = view_sphere(scenario).p_WC
+    meshcat.SetCameraPose(p_WC + np.array([-0.6, -1.1, 0.8]), p_WC)
+
+
+def frustum_segments(X_WS: RigidTransform, K: np.ndarray, width: int, height: int, depth: float):
+    """The 8 edges of a camera frustum to `depth` metres as (3, 8) start and end points in W."""
+    corners_px = np.array([[0, 0], [width, 0], [width, height], [0, height]], dtype=float)
+    rays = np.column_stack([(corners_px[:, 0] - K[0, 2]) / K[0, 0], (corners_px[:, 1] - K[1, 2]) / K[1, 1], np.ones(4)])
+    far = X_WS.multiply((depth * rays).T)  # (3, 4)
+    origin = np.repeat(X_WS.translation()[:, None], 4, axis=1)
+    start = np.hstack([origin, far])
+    end = np.hstack([far, np.roll(far, -1, axis=1)])
+    return start, end
+
+
+def _xyz_rgb_fields():
+    from pydrake.perception import BaseField, Fields
+
+    return Fields(BaseField.kXYZs | BaseField.kRGBs)

@@ -1,0 +1,204 @@
+"""An offline run: the diagram of the planner loop (thesis figure 4.1), simulated until done.
+
+    ViewController ──q──► station (panda.position) ──camera.point_cloud──► SurfaceMatcher
+          ▲                                                                    │
+          └──────────────────────────── match ◄────────────────────────────────┘
+
+The controller's policy (BO, grid or random) picks each view; reachability is checked on a
+separate render-free station before anything is rendered; a reachable view is rendered with the
+D400 effects, matched and judged against the part's true pose; the cost goes back to the policy.
+Outputs (written atomically into the output folder): views.csv (one row per evaluated view,
+ranked), summary.json, report.html with its figures, scene.html (the Meshcat scene: views coloured
+by score, the best camera's frustum; opens offline).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from bestview_drake.config import Scenario, pose
+from bestview_drake.errors import BestviewError
+from bestview_drake.io.atomic import write_text_atomic
+from bestview_drake.io.meshes import load_mesh
+from bestview_drake.offline.config import METHODS
+from bestview_drake.offline.evaluation import judge, view_record
+from bestview_drake.offline.policies import BoPolicy, grid_policy, random_policy
+from bestview_drake.offline.records import ViewRecord, load_views_csv, ranked, save_views_csv
+from bestview_drake.offline.report import FIGURES, write_report
+from bestview_drake.perception.model import load_model
+from bestview_drake.planning.reachability import reachability_checker
+from bestview_drake.station.builder import make_station
+from bestview_drake.systems.surface_matcher import SurfaceMatcher
+from bestview_drake.systems.view_controller import ViewController
+from bestview_drake.views import view_sphere
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """What a run produced: its records (ranked) and the paths of its files."""
+
+    records: list[ViewRecord]
+    summary: dict
+    csv: Path
+    summary_json: Path
+    report: Path
+
+
+def make_policy(scenario: Scenario, method: str, check, seed: int):
+    """The policy of a method ("bo", "grid", "random") for the scenario's sphere."""
+    sphere = view_sphere(scenario)
+    planner = scenario.planner
+    if method == "bo":
+        return BoPolicy(sphere, check, planner.bo, seed)
+    if method == "grid":
+        return grid_policy(sphere, check, planner.grid_n_phi, planner.grid_n_theta)
+    if method == "random":
+        return random_policy(sphere, check, planner.random_views, seed)
+    raise BestviewError(f"unknown method {method!r}: expected one of {', '.join(METHODS)}")
+
+
+def budget_of(scenario: Scenario, method: str) -> int:
+    """The most views a method renders."""
+    planner = scenario.planner
+    if method == "bo":
+        return planner.bo.initial_views + planner.bo.iterations
+    if method == "grid":
+        return planner.grid_n_phi * planner.grid_n_theta
+    return planner.random_views
+
+
+def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path | None = None,
+         progress: bool = True, meshcat=None) -> PlanResult:
+    """Runs the offline planner and writes views.csv, summary.json and report.html into out_dir.
+
+    Args:
+        scenario: the loaded scenario (its `planner` section; `seed` seeds everything).
+        method: "bo", "grid" or "random".
+        out_dir: output folder (created).
+        surface_from: a grid run's folder whose views.csv draws the report's score surface.
+        progress: draw a progress bar on stderr.
+        meshcat: a Meshcat to draw the plan in (default: a private one, saved as scene.html).
+    """
+    start = time.perf_counter()
+    planner = scenario.planner
+    checker = reachability_checker(scenario)
+    policy = make_policy(scenario, method, checker.check, scenario.seed)
+    budget = budget_of(scenario, method)
+
+    source = Path(scenario.source) if scenario.source else None
+    mesh = load_mesh(Path(scenario.part.file), units=scenario.part.units, field="part.file", source=source)
+    model = load_model(mesh, scenario.matching)
+    X_WP_true = pose(scenario.part.X_WP).GetAsMatrix4()
+
+    def record(view, match, iteration, elapsed):
+        outcome = None
+        if match is not None:
+            outcome = judge(match.X_CP, match.score, match.time_s, X_WP_true, model.p_PD,
+                            model.diameter_m, planner.correct_add_rel)
+        return view_record(view, outcome, iteration, method, planner.cost)
+
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", make_station(scenario, position_input=True))
+    nominal = X_WP_true if planner.use_roi else None
+    matcher = builder.AddNamedSystem("matcher", SurfaceMatcher(model, scenario.matching, X_CP_nominal=nominal))
+    bar = _ProgressBar(budget, method) if progress else None
+    controller = builder.AddNamedSystem(
+        "view_controller", ViewController(policy, scenario.robot.q_home, record, budget, bar)
+    )
+    builder.Connect(controller.GetOutputPort("q"), station.GetInputPort("panda.position"))
+    builder.Connect(station.GetOutputPort("camera.point_cloud"), matcher.GetInputPort("point_cloud"))
+    builder.Connect(station.GetOutputPort("camera.body_pose_in_world"), matcher.GetInputPort("X_WS"))
+    builder.Connect(matcher.GetOutputPort("match"), controller.GetInputPort("outcome"))
+    diagram = builder.Build()
+
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    simulator.AdvanceTo(float(budget + len(policy.space) + 2))
+    run = controller.run_state(controller.GetMyContextFromRoot(simulator.get_context()))
+    if bar is not None:
+        bar.close()
+    records = ranked(list(run.records))
+    summary = _summary(scenario, method, records, run.evaluations, policy.space.checks, time.perf_counter() - start)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = save_views_csv(out_dir / "views.csv", records)
+    summary_path = write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+    surface = load_views_csv(surface_from / "views.csv") if surface_from else None
+    report = write_report(out_dir, records, summary, view_sphere(scenario).p_WC, surface)
+    _write_scene_html(out_dir / "scene.html", scenario, records, checker, meshcat)
+    return PlanResult(records, summary, csv_path, summary_path, report)
+
+
+def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord], checker, meshcat=None) -> None:
+    """The Meshcat scene of the plan (views by score, best frustum) as a page that opens offline."""
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.geometry import Meshcat
+    from pydrake.math import RigidTransform
+
+    from bestview_drake.offline.meshcat_view import show_plan
+
+    best = next((r for r in records if r.reach == 1 and r.correct), None)
+    q_best = None
+    if best is not None:
+        X_WS = RigidTransform(Quaternion(best.qw, best.qx, best.qy, best.qz), [best.x, best.y, best.z])
+        q_best = checker.check(X_WS).q
+    meshcat = meshcat or Meshcat()
+    show_plan(meshcat, scenario, records, q_best)
+    write_text_atomic(path, meshcat.StaticHtml())
+
+
+def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluations: int, checks: int, wall_s: float) -> dict:
+    best = next((r for r in records if r.reach == 1 and r.correct), None)
+    from pydrake.common.yaml import yaml_dump_typed
+
+    return {
+        "scenario": scenario.source,
+        "method": method,
+        "thesis_mode": bool(scenario.planner.bo.thesis_mode) if method == "bo" else False,
+        "seed": scenario.seed,
+        "evaluations": evaluations,
+        "reachability_checks": checks,
+        "views_recorded": len(records),
+        "reachable_views": sum(r.reach == 1 for r in records),
+        "correct_matches": sum(r.correct for r in records),
+        "best_view": None if best is None else {
+            "phi_deg": best.phi_deg, "theta_deg": best.theta_deg, "score": best.score,
+            "pose": {k: getattr(best, k) for k in ("x", "y", "z", "qx", "qy", "qz", "qw")},
+            "translation_error_mm": best.translation_error_mm, "rotation_error_deg": best.rotation_error_deg,
+            "iteration": best.iteration,
+        },
+        "wall_time_s": round(wall_s, 2),
+        "config": yaml_dump_typed(scenario.planner),
+    }
+
+
+class _ProgressBar:
+    """A one-line progress bar on stderr: views evaluated, budget, best correct score."""
+
+    def __init__(self, total: int, label: str):
+        self.total, self.label, self.start = total, label, time.perf_counter()
+        self.interactive = sys.stderr.isatty()
+
+    def __call__(self, done: int, total: int, best: float) -> None:
+        width = 30
+        filled = int(width * done / max(total, 1))
+        line = (f"{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total} views, "
+                f"best score {best:.3f}, {time.perf_counter() - self.start:.0f} s")
+        if self.interactive:
+            sys.stderr.write("\r" + line)
+            sys.stderr.flush()
+        elif done == total or done % 10 == 0:
+            _log.info(line)
+
+    def close(self) -> None:
+        if self.interactive:
+            sys.stderr.write("\n")

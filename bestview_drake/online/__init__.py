@@ -1,0 +1,17 @@
+"""The online inspection (thesis chapter 5): from the offline plan's views to a pass/fail verdict.
+
+Modules, in the order of the pipeline:
+    config          the `inspection` settings of a scenario (tolerances, OctoMap, OMPL, scan trajectory)
+    truth           the truth file: the real cell the digital twin stands in for
+    reader          the plan's views, best first, unreachable ones skipped
+    twin            the Robot and Camera interfaces and their simulation back end, SimCell
+    occupancy       the OctoMap (octomap-python) and the merging of voxels into boxes
+    mapping         the OctoMap along the scan trajectory, filtered to what the CAD does not explain
+    planning_scene  Drake collision queries on the known cell plus the OctoMap's obstacles
+    motion          OMPL joint-space planning (RRT-Connect) with shortcutting
+    verdict         the deviation, pass / fail / undetermined, the JSON file
+    sequence        the inspection loop over the views
+    run             everything wired to the twin, with the output files
+    manual_plan     a hand-made plan folder (tests, benchmarks)
+    display         Meshcat drawings
+"""

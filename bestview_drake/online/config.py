@@ -1,0 +1,179 @@
+"""Settings of the online inspection (scenario key `inspection`), typed for `yaml_load_typed`.
+
+The OctoMap parameters are the four the thesis lists in section 5.4 (sampling number, refresh
+rate, occupied volume size, maximum sample depth) plus the two filters that keep the map to what
+the CAD does not contain. Lengths are metres, angles degrees unless the name says rad, speeds in
+rad/s are Euclidean norms of the joint velocity (7 joints).
+
+This module must not use `from __future__ import annotations`: `yaml_load_typed` reads the
+annotations as types.
+"""
+
+from dataclasses import dataclass, field
+
+from bestview_drake.errors import BestviewError
+
+#: The OMPL planners `MotionConfig.planner` may name. RRTConnect returns its first path; the
+#: asymptotically optimal ones (AORRTC, RRTstar) improve their path until the time limit.
+PLANNERS = ("RRTConnect", "AORRTC", "RRTstar")
+
+#: The default scan trajectory of the mapping (section 5.4: "robot is moved through joints
+#: trajectory previously decided and surely collision-free"): from wherever the arm is, up and
+#: back so that the camera looks down over the cell from 0.84 m, a pan to the robot's right and
+#: left (joint 1 at -0.6 and +0.6 rad), and back to the home configuration. Radians. From home the
+#: camera stays 0.54 to 0.84 m high and within 0.3 m of the robot's base axis, behind the cell.
+DEFAULT_SCAN_WAYPOINTS = [
+    [0.0, -0.9, 0.0, -1.6, 0.0, 1.2, 0.785398],
+    [-0.6, -0.9, 0.0, -1.6, 0.0, 1.2, 0.785398],
+    [0.6, -0.9, 0.0, -1.6, 0.0, 1.2, 0.785398],
+    [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398],
+]
+
+
+class InspectionConfigError(BestviewError):
+    """An inspection setting is out of range."""
+
+
+@dataclass
+class ToleranceConfig:
+    """How far the measured part pose may be from the nominal one and still pass.
+
+    Fields:
+        translation_mm: the largest distance between the estimated and the nominal origin of
+            the part frame P.
+        rotation_deg: the largest angle of the rotation between the two part frames.
+    """
+
+    translation_mm: float = 2.0
+    rotation_deg: float = 1.0
+
+
+@dataclass
+class OctomapConfig:
+    """The OctoMap of unexpected obstacles (thesis section 5.4).
+
+    Fields:
+        subsample: the sampling number: every k-th point of a cloud is inserted (5 = a fifth).
+        resolution_m: the occupied volume size, the side of an OctoMap voxel.
+        max_depth_m: the maximum sample depth: points farther along the optical axis are dropped.
+        update_rate_hz: the refresh rate: clouds inserted per second of the scan trajectory.
+        known_filter_m: occupied voxels whose centre is this close to the known cell (scene,
+            part, extra models of the scenario) are explained by the CAD and left out of the
+            obstacles (the part may sit a few mm off its nominal pose).
+        self_filter_m: voxels this close to the robot (camera included) at the configuration a
+            cloud was taken from are the robot seeing itself, and are left out too.
+        shadow_depth_m: each obstacle voxel is extended this far behind itself, along the ray it
+            was seen on, through space no ray has cleared (the obstacle's inside and back, which
+            the camera cannot see; `occupancy.fill_shadows`); 0 takes unknown space for free,
+            as MoveIt does.
+    """
+
+    subsample: int = 5
+    resolution_m: float = 0.01
+    max_depth_m: float = 1.5
+    update_rate_hz: float = 2.0
+    known_filter_m: float = 0.02
+    self_filter_m: float = 0.02
+    shadow_depth_m: float = 0.05
+
+
+@dataclass
+class MotionConfig:
+    """Joint-space motion planning (OMPL) and execution.
+
+    Fields:
+        planner: one of PLANNERS.
+        time_limit_s: planning time per view; no path by then -> the next view.
+        margin_m: the clearance a configuration keeps from the known cell and from the OctoMap's
+            occupied voxels (and between non-adjacent links); match the scenario's
+            reachability.min_distance_m so that its IK solutions are valid goals.
+        resolution_rad: joint-space distance between the configurations checked along an edge,
+            and between those executed.
+        range_rad: the planner's longest tree extension (OMPL's range); shorter steps keep the
+            path near the straight segment, in space the OctoMap has seen.
+        shortcut_steps: attempts of OMPL's random shortcutting (PathSimplifier.reduceVertices).
+        speed_rad_s: the joint speed of every commanded motion.
+    """
+
+    planner: str = "RRTConnect"
+    time_limit_s: float = 5.0
+    margin_m: float = 0.01
+    resolution_rad: float = 0.02
+    range_rad: float = 0.5
+    shortcut_steps: int = 100
+    speed_rad_s: float = 0.5
+
+
+@dataclass
+class ScanConfig:
+    """The scan trajectory that builds the OctoMap before the first view.
+
+    Fields:
+        waypoints: joint configurations (7 angles each, radians) visited in order from the
+            arm's current configuration; linear in joint space between them. [] = no mapping.
+    """
+
+    waypoints: list[list[float]] = field(default_factory=lambda: [list(q) for q in DEFAULT_SCAN_WAYPOINTS])
+
+
+@dataclass
+class InspectionConfig:
+    """The online inspection (thesis chapter 5).
+
+    Fields:
+        tolerance: pass/fail tolerances of the part pose.
+        min_score: a match scoring less than this asks for the next view (section 5.1: the
+            algorithm "decides if a further scan is necessary").
+        max_views: the most views tried before the verdict is "undetermined".
+        use_roi: crop the scan around the nominal part pose before matching.
+        octomap: the map of unexpected obstacles.
+        motion: the motion planner and the execution speed.
+        scan: the mapping trajectory.
+    """
+
+    tolerance: ToleranceConfig = field(default_factory=ToleranceConfig)
+    min_score: float = 0.2
+    max_views: int = 5
+    use_roi: bool = True
+    octomap: OctomapConfig = field(default_factory=OctomapConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    scan: ScanConfig = field(default_factory=ScanConfig)
+
+
+def check_inspection_config(config: InspectionConfig, source: str = "") -> None:
+    """Checks the values types cannot express. Raises InspectionConfigError naming the field."""
+    prefix = f"{source}: " if source else ""
+
+    def fail(name: str, expected: str, value) -> None:
+        raise InspectionConfigError(f"{prefix}inspection.{name}: expected {expected}, got {value!r}")
+
+    tol = config.tolerance
+    for name in ("translation_mm", "rotation_deg"):
+        if not getattr(tol, name) > 0:
+            fail(f"tolerance.{name}", "a tolerance > 0", getattr(tol, name))
+    if not 0 <= config.min_score <= 1:
+        fail("min_score", "a score in [0, 1]", config.min_score)
+    if config.max_views < 1:
+        fail("max_views", "an integer >= 1", config.max_views)
+    octo = config.octomap
+    if octo.subsample < 1:
+        fail("octomap.subsample", "an integer >= 1", octo.subsample)
+    for name in ("resolution_m", "max_depth_m", "update_rate_hz"):
+        if not getattr(octo, name) > 0:
+            fail(f"octomap.{name}", "a value > 0", getattr(octo, name))
+    for name in ("known_filter_m", "self_filter_m", "shadow_depth_m"):
+        if getattr(octo, name) < 0:
+            fail(f"octomap.{name}", "a distance >= 0", getattr(octo, name))
+    motion = config.motion
+    if motion.planner not in PLANNERS:
+        fail("motion.planner", f"one of {', '.join(PLANNERS)}", motion.planner)
+    for name in ("time_limit_s", "resolution_rad", "range_rad", "speed_rad_s"):
+        if not getattr(motion, name) > 0:
+            fail(f"motion.{name}", "a value > 0", getattr(motion, name))
+    if motion.margin_m < 0:
+        fail("motion.margin_m", "a distance >= 0", motion.margin_m)
+    if motion.shortcut_steps < 0:
+        fail("motion.shortcut_steps", "an integer >= 0", motion.shortcut_steps)
+    for index, q in enumerate(config.scan.waypoints):
+        if len(q) != 7:
+            fail(f"scan.waypoints[{index}]", "7 joint angles in radians", q)

@@ -1,0 +1,130 @@
+"""Surface matching: the pose of a part in a scene cloud, with a normalized score.
+
+`match_surface(model, p_CQ, ...)` prepares the scene (`scene.prepare_scene`), asks a backend for
+refined pose hypotheses, scores each (`score.score_pose`, HALCON-like) and keeps the best score.
+The backends (`backends.make_backend`): ours, "ppf" (point pair features after Drost et al. 2010
+with the improvements of Vidal et al. 2018, and point-to-plane ICP); "opencv" (OpenCV's
+`cv2.ppf_match_3d`, Drost's method, and its ICP); "fpfh" (Open3D's FPFH features, RANSAC and our
+ICP). All are scored alike, so their scores compare.
+
+Frames: P is the part's (mesh) frame, C the frame the scene cloud is given in (the camera frame
+of a scan, or the world).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from bestview_drake.perception.config import MatcherConfig
+from bestview_drake.perception.model import SurfaceModel
+from bestview_drake.perception.scene import Roi, SceneCloud, prepare_scene
+from bestview_drake.perception.score import score_pose
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """A refined pose X_CP (4, 4) and the backend's raw confidence (PPF votes, RANSAC inliers)."""
+
+    X_CP: np.ndarray
+    votes: float
+
+
+class Backend(Protocol):
+    """What a matcher backend does: refined pose hypotheses of the part in a prepared scene."""
+
+    name: str
+
+    def hypotheses(self, scene: SceneCloud) -> list[Hypothesis]:
+        """Refined poses, best first by the backend's own measure; [] when nothing is found."""
+
+
+@dataclass(frozen=True)
+class Match:
+    """The result of matching a part in a scene.
+
+    Fields:
+        X_CP: (4, 4) estimated pose of the part frame P in the cloud frame C (identity if none).
+        score: fraction of the model's points on the scene surface, in [0, 1] (HALCON-like).
+        score_visible: fraction of the model points the viewpoint sees that are on the surface.
+        votes: the backend's raw confidence of the chosen pose (PPF votes, RANSAC inliers).
+        hypotheses: how many refined hypotheses were scored.
+        time_s: wall time of the match (scene preparation included, model training not).
+        backend: the backend's name.
+    """
+
+    X_CP: np.ndarray
+    score: float
+    score_visible: float
+    votes: float
+    hypotheses: int
+    time_s: float
+    backend: str
+
+    @property
+    def found(self) -> bool:
+        """Whether any hypothesis was scored."""
+        return self.hypotheses > 0
+
+
+def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config: MatcherConfig) -> Match:
+    """Matches in a prepared scene: the backend's hypothesis with the best score."""
+    start = time.perf_counter()
+    if scene.empty:
+        return Match(np.eye(4), 0.0, 0.0, 0.0, 0, time.perf_counter() - start, backend.name)
+    hypotheses = backend.hypotheses(scene)
+    if not hypotheses:
+        return Match(np.eye(4), 0.0, 0.0, 0.0, 0, time.perf_counter() - start, backend.name)
+    tree = cKDTree(scene.p_CQ)
+    scores = [score_pose(h.X_CP, model, scene, config, tree) for h in hypotheses]
+    best = max(range(len(hypotheses)), key=lambda i: (scores[i].score, hypotheses[i].votes))
+    _log.debug("%s: %d hypotheses, scores %s", backend.name, len(hypotheses),
+               ", ".join(f"{s.score:.3f}" for s in scores))
+    return Match(hypotheses[best].X_CP, scores[best].score, scores[best].score_visible,
+                 float(hypotheses[best].votes), len(hypotheses), time.perf_counter() - start, backend.name)
+
+
+def match_surface(model: SurfaceModel, p_CQ: np.ndarray, n_CQ: np.ndarray | None = None,
+                  p_CV: np.ndarray | None = None, config: MatcherConfig | None = None,
+                  roi: Roi | None = None, backend: Backend | None = None) -> Match:
+    """Finds the part in a scene cloud.
+
+    Args:
+        model: the part (`model.load_model`).
+        p_CQ: (N, 3) scene points in the cloud frame C, metres; rows with NaN are dropped.
+        n_CQ: (N, 3) normals or None (estimated, turned towards p_CV).
+        p_CV: (3,) the viewpoint (the sensor's position) in C; None = the origin, right for a
+            camera-frame scan.
+        config: the matcher settings (default MatcherConfig()).
+        roi: optional crop around the nominal part centre (`nominal_roi`).
+        backend: a backend made for this model (`backends.make_backend`), reused between calls;
+            default: one made for config.backend.
+
+    Returns:
+        The match; score 0 and `found` false when the scene is empty or nothing is found.
+
+    Raises:
+        PointCloudError: the cloud or normals have the wrong shape.
+    """
+    from bestview_drake.perception.backends import make_backend
+
+    config = config or MatcherConfig()
+    start = time.perf_counter()
+    scene = prepare_scene(p_CQ, n_CQ, np.zeros(3) if p_CV is None else p_CV, model.diameter_m, config, roi)
+    backend = backend or make_backend(model, config)
+    result = match_scene(backend, model, scene, config)
+    return Match(result.X_CP, result.score, result.score_visible, result.votes, result.hypotheses,
+                 time.perf_counter() - start, result.backend)
+
+
+def nominal_roi(model: SurfaceModel, X_CP_nominal: np.ndarray, config: MatcherConfig) -> Roi:
+    """The region of interest around a nominal part pose: the part's centre, roi_radius_rel x d."""
+    centre = X_CP_nominal[:3, :3] @ model.p_PO + X_CP_nominal[:3, 3]
+    return Roi(centre, config.roi_radius_rel * model.diameter_m)

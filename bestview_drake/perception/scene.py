@@ -1,0 +1,126 @@
+"""The scene cloud prepared for matching: cropped, voxelized, with normals, sampled for the pairs.
+
+Normals are estimated with Open3D (PCA of the neighbours within `normal_radius_rel` x d) and turned
+towards the viewpoint, the sensor's position: a depth sensor sees only surfaces that face it. Given
+normals are kept (normalized). Points with a non-finite coordinate or normal are dropped, as depth
+images and Drake's `DepthImageToPointCloud` give NaN for pixels without data.
+
+The optional region of interest (`Roi`) is for the offline planner: in simulation the nominal pose
+of the part is known, so the scene can be cut to a sphere around the nominal part centre of radius
+`roi_radius_rel` x d before matching. It makes matching faster and keeps the rest of the cell from
+voting; a general scan (`bestview match`) is matched without it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+
+from bestview_drake.errors import PointCloudError
+from bestview_drake.perception.config import MatcherConfig
+from bestview_drake.perception.sampling import thin_by_normals
+
+#: Fewer scene points than this cannot hold a match: the result is an empty match, score 0.
+MIN_SCENE_POINTS = 10
+
+
+@dataclass(frozen=True)
+class Roi:
+    """A sphere that crops the scene: centre p_CO (3,) in the cloud frame C and radius, metres."""
+
+    p_CO: np.ndarray
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class SceneCloud:
+    """A scene ready for matching, in the cloud frame C.
+
+    Fields:
+        p_CQ, n_CQ: (N, 3) points (voxelized at `scene_voxel_rel` x d) and unit normals facing
+            the viewpoint: ICP and the score use them.
+        p_CS, n_CS: (S, 3) the same sampled at `sampling_rel` x d (normal-aware): the pairs.
+        p_CV: (3,) the viewpoint.
+    """
+
+    p_CQ: np.ndarray
+    n_CQ: np.ndarray
+    p_CS: np.ndarray
+    n_CS: np.ndarray
+    p_CV: np.ndarray
+
+    @property
+    def empty(self) -> bool:
+        """Whether too few points are left to match."""
+        return len(self.p_CS) < MIN_SCENE_POINTS
+
+
+def check_cloud(p_CQ: np.ndarray, n_CQ: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Checks the shapes of a cloud and drops the rows with a non-finite point or normal.
+
+    Args:
+        p_CQ: (N, 3) points; N may be 0.
+        n_CQ: (N, 3) normals or None.
+
+    Returns:
+        The finite rows as float64 arrays, normals normalized (rows of zero length dropped).
+
+    Raises:
+        PointCloudError: a wrong shape.
+    """
+    p = np.asarray(p_CQ, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise PointCloudError(f"scene cloud: expected points of shape (N, 3), got {p.shape}")
+    keep = np.all(np.isfinite(p), axis=1)
+    if n_CQ is None:
+        return p[keep], None
+    n = np.asarray(n_CQ, dtype=float)
+    if n.shape != p.shape:
+        raise PointCloudError(f"scene cloud: expected normals of shape {p.shape}, got {n.shape}")
+    length = np.linalg.norm(n, axis=1)
+    keep &= np.isfinite(length) & (length > 1e-9)
+    return p[keep], n[keep] / length[keep, None]
+
+
+def prepare_scene(p_CQ: np.ndarray, n_CQ: np.ndarray | None, p_CV: np.ndarray, diameter_m: float,
+                  config: MatcherConfig, roi: Roi | None = None) -> SceneCloud:
+    """Crops, voxelizes and samples a scene cloud and estimates its normals.
+
+    Args:
+        p_CQ: (N, 3) scene points in the cloud frame C, metres; NaN rows are dropped.
+        n_CQ: (N, 3) normals, or None to estimate them.
+        p_CV: (3,) the viewpoint (sensor position) in C; normals are turned towards it.
+        diameter_m: the model diameter d.
+        config: the matcher settings.
+        roi: optional crop (see the module docstring).
+
+    Returns:
+        The prepared scene; `empty` when fewer than MIN_SCENE_POINTS points remain.
+    """
+    p, n = check_cloud(p_CQ, n_CQ)
+    p_CV = np.asarray(p_CV, dtype=float).reshape(3)
+    if roi is not None:
+        inside = np.linalg.norm(p - np.asarray(roi.p_CO, dtype=float), axis=1) <= roi.radius_m
+        p, n = p[inside], None if n is None else n[inside]
+    if len(p) < MIN_SCENE_POINTS:
+        return _empty(p_CV)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
+    if n is not None:
+        cloud.normals = o3d.utility.Vector3dVector(n)
+    cloud = cloud.voxel_down_sample(config.scene_voxel_rel * diameter_m)
+    if n is None:
+        if len(cloud.points) >= 3:
+            cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(config.normal_radius_rel * diameter_m, 30))
+            cloud.orient_normals_towards_camera_location(p_CV)
+        else:
+            return _empty(p_CV)
+    p_fine, n_fine = check_cloud(np.asarray(cloud.points), np.asarray(cloud.normals))
+    p_sampled, n_sampled = thin_by_normals(p_fine, n_fine, config.sampling_rel * diameter_m)
+    return SceneCloud(p_fine, n_fine, p_sampled, n_sampled, p_CV)
+
+
+def _empty(p_CV: np.ndarray) -> SceneCloud:
+    none = np.zeros((0, 3))
+    return SceneCloud(none, none, none, none, p_CV)

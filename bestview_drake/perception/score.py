@@ -1,0 +1,114 @@
+"""The match score in [0, 1], like HALCON's surface matching score.
+
+HALCON's `find_surface_model` scores a pose by the fraction of the model's sampled points that lie
+on the scene surface (thesis section 4.6). `score_pose` counts the dense model points (the whole
+part, seen or not) that, at the pose, have a scene point within `score_distance_rel` x d whose
+normal differs from theirs by less than `score_normal_deg`. The score is normalized: 1 is a part
+seen from everywhere at once, and a single view of a closed part reaches about 0.5 at best.
+The visible-fraction variant divides by the model points the viewpoint sees instead
+(`visibility.visible_from`, the scene cloud as occluder): it tells how well the seen part fits,
+whatever the view.
+
+One addition to HALCON's definition: a pose whose matched points leave a motion free (the part's
+largest face lying in a table, an L-shaped part in the corner of a wall) is not a match: both
+scores are 0 when `pose_constraint` is below `min_constraint`. Without it a scene without the
+part but with a plane scores the share of the part's largest face (0.25 for the demo part).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from bestview_drake.perception.config import MatcherConfig
+from bestview_drake.perception.model import SurfaceModel
+from bestview_drake.perception.poses import apply
+from bestview_drake.perception.scene import SceneCloud
+from bestview_drake.perception.visibility import visible_from
+
+
+@dataclass(frozen=True)
+class Score:
+    """How well a pose fits the scene.
+
+    Fields:
+        score: matched / total, in [0, 1].
+        score_visible: matched visible points / visible points, in [0, 1] (0 when none is visible).
+        matched: model points on the scene surface.
+        visible: model points the viewpoint sees.
+        total: dense model points.
+        constraint: how well the matched points pin the pose down (`pose_constraint`).
+    """
+
+    score: float
+    score_visible: float
+    matched: int
+    visible: int
+    total: int
+    constraint: float
+
+
+def surface_matches(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, scene_tree: cKDTree,
+                    distance_m: float, max_angle_deg: float) -> np.ndarray:
+    """Mask (D,) of the dense model points that lie on the scene surface at the pose X_CP."""
+    p_CM = apply(X_CP, model.p_PD)
+    n_CM = model.n_PD @ X_CP[:3, :3].T
+    gap, nearest = scene_tree.query(p_CM, distance_upper_bound=distance_m)
+    found = np.isfinite(gap)
+    matched = np.zeros(len(p_CM), dtype=bool)
+    matched[found] = np.einsum("ij,ij->i", n_CM[found], scene.n_CQ[nearest[found]]) > math.cos(math.radians(max_angle_deg))
+    return matched
+
+
+def pose_constraint(p_CM: np.ndarray, n_CM: np.ndarray, radius_m: float) -> float:
+    """How well points on a surface pin down a pose: the smallest eigenvalue of their information.
+
+    The point-to-plane residual of a point p with normal n moves by J dx for a small motion
+    dx = (rotation, translation), J = [(p - c) x n / radius, n] with c the points' centroid
+    (Gelfand, Ikemoto, Rusinkiewicz and Levoy, "Geometrically stable sampling for the ICP
+    algorithm", 3DIM 2003). The smallest eigenvalue of mean(J^T J) is 0 when some motion leaves
+    every residual unchanged: points on one plane (3 free motions), on two planes (sliding along
+    their edge), on a cylinder (turning about and sliding along its axis).
+
+    Args:
+        p_CM, n_CM: (M, 3) points and unit normals.
+        radius_m: the length that makes rotations comparable with translations (d / 2).
+
+    Returns:
+        The smallest eigenvalue, in [0, 1]-ish; 0 for fewer than 6 points.
+    """
+    if len(p_CM) < 6:
+        return 0.0
+    J = np.hstack([np.cross(p_CM - p_CM.mean(axis=0), n_CM) / radius_m, n_CM])
+    return float(np.linalg.eigvalsh(J.T @ J / len(J))[0])
+
+
+def score_pose(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, config: MatcherConfig,
+               scene_tree: cKDTree | None = None) -> Score:
+    """The score of a pose of the part in the scene, and its visible-fraction variant.
+
+    Args:
+        X_CP: (4, 4) pose of the part frame P in the cloud frame C.
+        model: the part.
+        scene: the prepared scene.
+        config: score_distance_rel, score_normal_deg.
+        scene_tree: KD-tree of scene.p_CQ, to reuse.
+    """
+    total = len(model.p_PD)
+    if len(scene.p_CQ) == 0:
+        return Score(0.0, 0.0, 0, 0, total, 0.0)
+    scene_tree = scene_tree or cKDTree(scene.p_CQ)
+    tolerance = config.score_distance_rel * model.diameter_m
+    matched = surface_matches(X_CP, model, scene, scene_tree, tolerance, config.score_normal_deg)
+    visible = visible_from(apply(X_CP, model.p_PD), model.n_PD @ X_CP[:3, :3].T, scene.p_CQ, scene.p_CV,
+                           2 * config.scene_voxel_rel * model.diameter_m, tolerance)
+    seen = int(visible.sum())
+    constraint = pose_constraint(apply(X_CP, model.p_PD[matched]), model.n_PD[matched] @ X_CP[:3, :3].T,
+                                 model.diameter_m / 2)
+    if constraint < config.min_constraint:
+        return Score(0.0, 0.0, int(matched.sum()), seen, total, constraint)
+    return Score(float(matched.sum()) / total, float((matched & visible).sum()) / seen if seen else 0.0,
+                 int(matched.sum()), seen, total, constraint)

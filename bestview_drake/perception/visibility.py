@@ -1,0 +1,87 @@
+"""Which model points a viewpoint sees: from a depth image, or from a scene cloud as a z-buffer.
+
+`visible_in_depth` is exact for a rendered or sensed depth image with known intrinsics (Drake's
+camera convention: z forward, x right, y down, pixel centres at integer (u, v)). `visible_from`
+needs only a cloud: the scene points and the model's front-facing points are splatted into a
+z-buffer of square pixels of `pixel_m` at the model's distance, seen from the viewpoint, and a
+model point is visible when nothing lies more than `tolerance_m` in front of it in its pixel.
+Points facing away from the viewpoint are never visible.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def visible_in_depth(p_CM: np.ndarray, n_CM: np.ndarray, depth_m: np.ndarray, K: np.ndarray,
+                     tolerance_m: float) -> np.ndarray:
+    """Mask of the model points a depth image sees.
+
+    Args:
+        p_CM, n_CM: (M, 3) model points and unit normals in the camera frame C, metres.
+        depth_m: (H, W) depth along z, metres; 0 or non-finite = no data.
+        K: (3, 3) intrinsics.
+        tolerance_m: how far a point may be from the measured depth.
+
+    Returns:
+        (M,) bool: facing the camera, inside the image, and within tolerance_m of the depth there.
+    """
+    height, width = depth_m.shape
+    z = p_CM[:, 2]
+    front = np.einsum("ij,ij->i", n_CM, -p_CM) > 0
+    ahead = z > 1e-6
+    z_safe = np.where(ahead, z, 1.0)
+    u = np.rint(K[0, 0] * p_CM[:, 0] / z_safe + K[0, 2]).astype(np.int64)
+    v = np.rint(K[1, 1] * p_CM[:, 1] / z_safe + K[1, 2]).astype(np.int64)
+    inside = ahead & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    measured = np.zeros(len(z))
+    measured[inside] = depth_m[v[inside], u[inside]]
+    return front & inside & np.isfinite(measured) & (measured > 0) & (np.abs(measured - z) <= tolerance_m)
+
+
+def visible_from(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.ndarray, pixel_m: float,
+                 tolerance_m: float) -> np.ndarray:
+    """Mask of the model points the viewpoint sees, with the scene cloud as occluder.
+
+    Args:
+        p_CM, n_CM: (M, 3) model points and unit normals, in the cloud frame C.
+        p_CQ: (N, 3) scene points in C.
+        p_CV: (3,) the viewpoint in C.
+        pixel_m: z-buffer pixel size at the model's distance; about twice the point spacing, so
+            that surfaces have no holes.
+        tolerance_m: depth tolerance.
+
+    Returns:
+        (M,) bool.
+    """
+    front = np.einsum("ij,ij->i", n_CM, p_CV - p_CM) > 0
+    if not front.any():
+        return front
+    axis = p_CM.mean(axis=0) - p_CV
+    distance = np.linalg.norm(axis)
+    z_axis = axis / distance
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z_axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x_axis = np.cross(helper, z_axis)
+    x_axis /= np.linalg.norm(x_axis)
+    R_VC = np.stack([x_axis, np.cross(z_axis, x_axis), z_axis])
+    focal = distance / pixel_m
+
+    def project(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        q = (p - p_CV) @ R_VC.T
+        ahead = q[:, 2] > 1e-6
+        z = np.where(ahead, q[:, 2], np.inf)
+        return np.floor(focal * q[:, 0] / z).astype(np.int64), np.floor(focal * q[:, 1] / z).astype(np.int64), z
+
+    u_m, v_m, z_m = project(p_CM)
+    front &= np.isfinite(z_m)
+    if not front.any():
+        return front
+    half = int(max(np.abs(u_m[front]).max(), np.abs(v_m[front]).max())) + 2
+    u_q, v_q, z_q = project(p_CQ)
+    occluders = np.isfinite(z_q) & (np.abs(u_q) < half) & (np.abs(v_q) < half)
+    size = 2 * half
+    zbuffer = np.full(size * size, np.inf)
+    pixel_M = np.where(front, (v_m + half) * size + u_m + half, 0)
+    np.minimum.at(zbuffer, (v_q[occluders] + half) * size + u_q[occluders] + half, z_q[occluders])
+    np.minimum.at(zbuffer, pixel_M[front], z_m[front])
+    return front & (z_m <= zbuffer[pixel_M] + tolerance_m)

@@ -1,0 +1,69 @@
+"""`bestview plan` (the offline planner) and `bestview compare` (table 6.3 of two runs)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+from bestview_drake.errors import BestviewError
+
+
+def add_plan_parsers(commands) -> None:
+    plan = commands.add_parser("plan", help="search the best views offline (BO, grid or random)")
+    plan.add_argument("scenario", type=Path, help="scenario YAML file")
+    plan.add_argument("--method", choices=("bo", "grid", "random"), default=None,
+                      help="search method (default: the scenario's planner.method)")
+    plan.add_argument("--out", type=Path, required=True, help="output folder")
+    plan.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
+    plan.add_argument("--thesis", action="store_true",
+                      help="BO with the thesis's penalty for unreachable views instead of the known constraint")
+    plan.add_argument("--cost", choices=("J1", "J2"), default=None, help="cost function (default: the scenario's)")
+    plan.add_argument("--alpha", type=float, default=None, help="the thesis's UCB alpha (default: the scenario's)")
+    plan.add_argument("--surface-from", type=Path, default=None,
+                      help="a grid run's folder to draw the report's score surface from")
+    plan.set_defaults(run=run_plan)
+
+    compare = commands.add_parser("compare", help="compare offline runs (table 6.3)")
+    compare.add_argument("runs", type=Path, nargs="+", help="output folders of `bestview plan`")
+    compare.set_defaults(run=run_compare)
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    from bestview_drake.config import load_scenario
+    from bestview_drake.offline.run import plan
+
+    scenario = load_scenario(args.scenario)
+    planner = scenario.planner
+    bo = dataclasses.replace(planner.bo, thesis_mode=planner.bo.thesis_mode or args.thesis,
+                             alpha=planner.bo.alpha if args.alpha is None else args.alpha)
+    cost = dataclasses.replace(planner.cost, function=args.cost or planner.cost.function)
+    planner = dataclasses.replace(planner, bo=bo, cost=cost, method=args.method or planner.method)
+    scenario = dataclasses.replace(scenario, planner=planner, seed=scenario.seed if args.seed is None else args.seed)
+    result = plan(scenario, planner.method, args.out, surface_from=args.surface_from)
+    best = result.summary["best_view"]
+    if best is None:
+        print(f"no view found a correct match ({result.summary['evaluations']} evaluated, "
+              f"{result.summary['reachable_views']} reachable): {result.csv} lists them")
+    else:
+        print(f"best view: phi {best['phi_deg']:.1f} deg, theta {best['theta_deg']:.1f} deg, score {best['score']:.3f} "
+              f"(pose error {best['translation_error_mm']:.2f} mm, {best['rotation_error_deg']:.2f} deg); "
+              f"{result.summary['evaluations']} views evaluated in {result.summary['wall_time_s']:.1f} s")
+    print(f"ranked views: {result.csv}")
+    print(f"report: {result.report.resolve().as_uri()}")
+    return 0
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    from bestview_drake.offline.compare import compare_runs
+
+    print(compare_runs(args.runs))
+    return 0
+
+
+def load_summary(run: Path) -> dict:
+    path = run / "summary.json"
+    if not path.is_file():
+        raise BestviewError(f"{run}: not a `bestview plan` output folder (no summary.json)")
+    return json.loads(path.read_text())
