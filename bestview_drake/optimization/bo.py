@@ -36,6 +36,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 from scipy.stats import norm
+from threadpoolctl import threadpool_limits
 
 from bestview_drake.geometry.viewpoints import SphereLimits
 
@@ -257,6 +258,8 @@ def _acquisition_order(state: BoState, candidates: Candidates, config: BoConfig,
         return [int(i) for i in rng.permutation(remaining)]
     X = candidates.d[list(state.observed)]
     y = np.array(state.costs)
-    gp = fit_gp(X, y, seed, config.gp_restarts)
-    values = acquisition(gp, candidates.d[remaining], y, config)
+    # Tens of points: multithreaded BLAS only costs here (5x slower on a busy 2-core machine).
+    with threadpool_limits(limits=1, user_api="blas"):
+        gp = fit_gp(X, y, seed, config.gp_restarts)
+        values = acquisition(gp, candidates.d[remaining], y, config)
     return [int(i) for i in remaining[np.argsort(-values, kind="stable")]]
