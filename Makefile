@@ -12,13 +12,16 @@ DEMO    := scenes/demo.yaml
 .PHONY: demo test bench system-deps venv clean
 
 demo: venv
-	$(BIN)/bestview sense $(DEMO) --phi 55 --theta 244 --out out/demo
+	$(BIN)/bestview sense $(DEMO) --phi 55 --theta 244 --out out/demo/sense
+	$(BIN)/bestview plan $(DEMO) --method bo --out out/demo/plan
 
 test: venv
 	$(BIN)/python -m pytest -q
 
 bench: venv
 	$(BIN)/python bench/foundation.py --out bench/foundation.md
+	$(BIN)/python bench/calibration/bench_calibration.py --trials 100 --out bench/calibration/results.md
+	$(BIN)/python bench/thesis_experiments/run.py --out bench/thesis_experiments/results.md
 
 venv: $(VENV)/.installed
 

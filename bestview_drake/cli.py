@@ -6,6 +6,7 @@
     bestview compare   RUN [RUN ...]          table 6.3 of offline runs
     bestview calibrate ...                    hand-eye calibration with an AprilTag
     bestview match --model MESH --scene PLY   the part's pose in a scan, its score and the time
+    bestview reconstruct SCENARIO --auto ...  the scene as a point cloud from scans (twin or recorded)
 
 Errors caused by the input (bad scenario, broken mesh) print one line and exit with status 2.
 """
@@ -26,6 +27,7 @@ from bestview_drake.calibrate_command import add_calibrate_parser
 from bestview_drake.inspect_command import add_inspect_parser
 from bestview_drake.match_command import add_match_parser
 from bestview_drake.plan_command import add_plan_parsers
+from bestview_drake.reconstruct_command import add_reconstruct_parser
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import write_text_atomic
 
@@ -86,6 +88,7 @@ def _parser() -> argparse.ArgumentParser:
     add_match_parser(commands)
     add_plan_parsers(commands)
     add_inspect_parser(commands)
+    add_reconstruct_parser(commands)
     return parser
 
 

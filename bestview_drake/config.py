@@ -28,6 +28,7 @@ from bestview_drake.errors import ScenarioError
 from bestview_drake.perception.config import MatcherConfig, MatchingError, check_matcher_config
 from bestview_drake.offline.config import METHODS, PlannerConfig
 from bestview_drake.online.config import InspectionConfig
+from bestview_drake.reconstruction.config import ReconstructionConfig
 from bestview_drake.sensing.realsense import PRESETS
 
 
@@ -216,6 +217,7 @@ class Scenario:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     matching: MatcherConfig = field(default_factory=MatcherConfig)
     inspection: InspectionConfig = field(default_factory=InspectionConfig)
+    reconstruction: ReconstructionConfig = field(default_factory=ReconstructionConfig)
     seed: int = 0
     # The file this scenario was read from, set by load_scenario (not a YAML key).
     source: str = ""

@@ -45,6 +45,11 @@ def test_depth_of_a_known_box_from_a_known_pose(box_scenario):
     dz = scan.X_WS.translation()[2] - 0.63
     assert np.median(depth[v0 - 5:v0 + 5, u0 - 5:u0 + 5]) == pytest.approx(0.47 + dz, abs=1e-3)
     assert np.median(depth[v0 - 5:v0 + 5, u0 + 150:u0 + 160]) == pytest.approx(0.53 + dz, abs=1e-3)
+    # The cloud of the cube's top face is centred on it: no half-pixel shift between the
+    # renderer's and the back-projection's pixel conventions (it would be 0.25 mm here).
+    top = scan.p_WQ[np.abs(scan.p_WQ[:, 2] - 0.16) < 1e-3]
+    assert len(top) > 5000
+    np.testing.assert_allclose(top[:, :2].mean(axis=0), [0.6, 0.0], atol=5e-5)
     # Noise off: the D400 output equals the rendered depth inside the range.
     np.testing.assert_array_equal(scan.depth[v0 - 5:v0 + 5, u0 - 5:u0 + 5], depth[v0 - 5:v0 + 5, u0 - 5:u0 + 5])
 

@@ -147,21 +147,34 @@ def test_view_page_shows_the_station_and_the_candidate_views(view_server, tmp_pa
     n_green, n_total, n_red = map(int, counts.groups())
     assert n_total == 6 * 8 and n_green > 0 and n_red > 0
 
-    image = _screenshot(url, tmp_path / "view.png")
+    # Meshcat sends the scene over a websocket, which Chromium's virtual time does not wait for:
+    # on a busy machine the first screenshot can come too early, so take up to three.
+    for attempt in range(3):
+        png = tmp_path / f"view_{attempt}.png"
+        failures, found = _check_screenshot(_screenshot(url, png), n_green, n_red, png)
+        if not failures:
+            break
+    assert not failures, f"{failures}: {found}"
+
+
+def _check_screenshot(image: np.ndarray, n_green: int, n_red: int, png: Path) -> tuple[list[str], str]:
+    """The assertions on one screenshot: the names of those that fail, and what was measured."""
     assert image.shape == (800, 1280, 3)
     masks = colour_masks(image)
     pixels = {name: int(mask.sum()) for name, mask in masks.items()}
     green, red = compact_blobs(masks["green"]), compact_blobs(masks["red"])
     part = [area for area in compact_blobs(masks["part"]) if area >= 20]
-    found = f"{pixels}, {len(green)} green and {len(red)} red points, part blobs {part} ({tmp_path / 'view.png'})"
-
-    # The Meshcat page, not a blank or error page (measured: 95 % of the pixels).
-    assert pixels["background"] > 0.5 * image.shape[0] * image.shape[1], found
-    # The scene, the robot (white links, black joints) and the part (measured: 9282, 20401,
-    # 2380 px and one blob of 51 px; without the station under 400 px each and no blob).
-    assert pixels["scene"] >= 3000, found
-    assert pixels["robot_white"] >= 5000 and pixels["robot_dark"] >= 500, found
-    assert part, found
-    # The candidate views, half of each colour at least (measured: 22 of 29 green and 18 of 19
-    # red; the others are hidden by the robot or merge near the pole).
-    assert len(green) >= n_green // 2 and len(red) >= n_red // 2, found
+    found = f"{pixels}, {len(green)} green and {len(red)} red points, part blobs {part} ({png})"
+    checks = {
+        # The Meshcat page, not a blank or error page (measured: 95 % of the pixels).
+        "background": pixels["background"] > 0.5 * image.shape[0] * image.shape[1],
+        # The scene, the robot (white links, black joints) and the part (measured: 9282, 20401,
+        # 2380 px and one blob of 51 px; without the station under 400 px each and no blob).
+        "scene": pixels["scene"] >= 3000,
+        "robot": pixels["robot_white"] >= 5000 and pixels["robot_dark"] >= 500,
+        "part": bool(part),
+        # The candidate views, half of each colour at least (measured: 22 of 29 green and 18 of
+        # 19 red; the others are hidden by the robot or merge near the pole).
+        "candidate views": len(green) >= n_green // 2 and len(red) >= n_red // 2,
+    }
+    return [name for name, ok in checks.items() if not ok], found

@@ -75,9 +75,9 @@ def main() -> int:
     obstacles = load_truth(args.truth).obstacles
     config = scenario.inspection
     checker = reachability_checker(scenario)
-    plan_dir = Path(tempfile.mkdtemp(prefix="bench_inspection_plan_"))
-    write_manual_plan(scenario, PLAN_VIEWS, plan_dir, checker)
-    views = load_plan(plan_dir)
+    with tempfile.TemporaryDirectory(prefix="bench_inspection_plan_") as plan_dir:
+        write_manual_plan(scenario, PLAN_VIEWS, plan_dir, checker)
+        views = load_plan(plan_dir)
     scene = PlanningScene(scenario, config.motion.margin_m)
     model = part_model(scenario)
     X_WPn = pose(scenario.part.X_WP)
@@ -157,20 +157,22 @@ def report(rows: list[dict], args, total_s: float) -> str:
         f"{np.median(planning):.2f} s ({planning.max():.2f} s) | median <= 2 s |",
         f"| executed configurations in collision with the true cell | {sum(r['contacts'] for r in rows)} of "
         f"{sum(r['configurations'] for r in rows)} | 0 |",
-        f"| smallest true clearance during the motions | {min(r['min_clearance_mm'] for r in rows):.1f} mm | > 0 |",
+        f"| smallest true clearance between the robot and the cell, median over trials (worst) | "
+        f"{np.median([r['min_clearance_mm'] for r in rows]):.1f} mm ({min(r['min_clearance_mm'] for r in rows):.1f} mm) | > 0 |",
         f"| error of the estimated part pose, median (worst), translation | "
         f"{np.median([r['err_mm'] for r in judged]):.2f} mm ({max(r['err_mm'] for r in judged):.2f} mm) | |",
         f"| error of the estimated part pose, median (worst), rotation | "
         f"{np.median([r['err_deg'] for r in judged]):.3f} deg ({max(r['err_deg'] for r in judged):.3f} deg) | |",
         "",
         "Detection counts a wrong mounting as found only with the verdict fail; an undetermined verdict is neither "
-        "a detection nor a pass. The smallest clearance is over every configuration the twin executed (scan "
-        "trajectory included) and every pair of the true geometry within 10 cm.",
+        "a detection nor a pass. The clearance of a trial is the smallest signed distance between the robot (camera "
+        "included) and the true cell (the unknown box included) over every configuration the twin executed, scan "
+        "trajectory included, exact Drake query; pairs farther than 10 cm are not computed (inf).",
         "",
         "### Trials",
         "",
-        "| trial | mounting | true deviation | verdict | estimated deviation | pose error | view | score | planning (s) | contacts |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| trial | mounting | true deviation | verdict | estimated deviation | pose error | view | score | planning (s) | clearance | contacts |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         est = f"{r['est_mm']:.2f} mm, {r['est_deg']:.2f} deg" if np.isfinite(r["est_mm"]) else "-"
@@ -178,7 +180,7 @@ def report(rows: list[dict], args, total_s: float) -> str:
         lines.append(
             f"| {r['trial']} | {'correct' if r['correct'] else 'wrong'} | {r['true_mm']:.2f} mm, {r['true_deg']:.2f} deg | "
             f"{r['status']} | {est} | {err} | {r['view'] or '-'} | {r['score']:.3f} | "
-            f"{', '.join(f'{t:.2f}' for t in r['planning']) or '-'} | {r['contacts']} |")
+            f"{', '.join(f'{t:.2f}' for t in r['planning']) or '-'} | {r['min_clearance_mm']:.1f} mm | {r['contacts']} |")
     return "\n".join(lines) + "\n"
 
 

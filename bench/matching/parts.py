@@ -80,7 +80,7 @@ def write_scenarios(out_dir: Path) -> dict[str, Path]:
     demo = (SCENES_DIR / "demo.yaml").read_text()
     scenarios = {}
     for name, (build, yaw) in PARTS.items():
-        mesh_path = out_dir / f"{name}.obj"
+        mesh_path = (out_dir / f"{name}.obj").resolve()
         save_obj(build(), mesh_path, comment=f"bench/matching part {name}, frame P, metres")
         text = demo.replace("meshes/demo_part.obj", str(mesh_path))
         text = re.sub(r"rotation: !Rpy \{deg: \[0\.0, 0\.0, 30\.0\]\}", f"rotation: !Rpy {{deg: [0.0, 0.0, {yaw}]}}", text)

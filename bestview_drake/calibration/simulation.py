@@ -60,23 +60,14 @@ def twin_scenario(scenario: Scenario, config: CalibrationConfig, cache_dir: Path
     return dataclasses.replace(planning, sensor=sensor)
 
 
-#: Drake's CameraInfo puts the centre of pixel (0, 0) at (0.5, 0.5), OpenCV at (0, 0): the same
-#: principal point is half a pixel smaller in OpenCV's coordinates. (Measured, too: corners detected
-#: in the rendered images sit 0.50 px up and left of their projection through the Drake K.)
-DRAKE_TO_OPENCV_PX = -0.5
-
-
 def intrinsics_of(scenario: Scenario) -> CameraIntrinsics:
     """The station's colour camera intrinsics in OpenCV's convention (no distortion).
 
-    The colour camera has the depth camera's K (`camera_model`), given to Drake's CameraInfo; its
-    principal point is shifted by DRAKE_TO_OPENCV_PX for OpenCV.
+    The colour camera has the depth camera's K (`camera_model`), which is in OpenCV's convention:
+    the station shifts the render camera's principal point for Drake's renderer.
     """
     camera = camera_model(scenario)
-    K = np.array(camera.K, dtype=float)
-    K[0, 2] += DRAKE_TO_OPENCV_PX
-    K[1, 2] += DRAKE_TO_OPENCV_PX
-    return CameraIntrinsics.pinhole(camera.width, camera.height, K)
+    return CameraIntrinsics.pinhole(camera.width, camera.height, np.array(camera.K, dtype=float))
 
 
 def observe(twin: Diagram, X_WB: RigidTransform, poses: list[PlannedPose]) -> list[Observation]:

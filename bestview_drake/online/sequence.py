@@ -9,8 +9,10 @@
         deviation from the nominal pose ─► pass / fail
     no view left (or max_views tried) ─► undetermined
 
-The sequence knows the cell only as the scenario describes it (the CAD) and through the
-`Robot` and `Camera` interfaces: it never sees the truth.
+The sequence is a loop over Drake systems: the cell behind the `Robot` and `Camera` interfaces
+(for the twin, a diagram of JointPathPlayer, station and CollisionMonitor) and the SurfaceMatcher,
+whose inputs each scan is fixed on. It knows the cell only as the scenario describes it (the CAD)
+and through those interfaces: it never sees the truth.
 """
 
 from __future__ import annotations
@@ -59,6 +61,17 @@ def part_model(scenario: Scenario):
     return load_model(mesh, scenario.matching)
 
 
+def _match(matcher, context, capture: Capture):
+    """The SurfaceMatcher's match of a capture (the world-frame cloud and the sensor pose fixed on its inputs)."""
+    from pydrake.perception import PointCloud
+
+    cloud = PointCloud(len(capture.p_WQ))
+    cloud.mutable_xyzs()[:] = capture.p_WQ.T
+    matcher.GetInputPort("point_cloud").FixValue(context, cloud)
+    matcher.GetInputPort("X_WS").FixValue(context, capture.X_WS)
+    return matcher.GetOutputPort("match").Eval(context)
+
+
 def _guesses(scenario: Scenario, q: np.ndarray, scene: PlanningScene, rank: int) -> list[np.ndarray]:
     """Initial guesses of the IK that clears the OctoMap: q, then seeded random configurations."""
     rng = np.random.default_rng([scenario.seed, rank])
@@ -81,12 +94,12 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
         model: the part's surface model (`part_model`).
         on_map, on_scan: called with the map once it is built, and with each scan and its match.
     """
-    from bestview_drake.perception.matcher import match_surface, nominal_roi
+    from bestview_drake.systems.surface_matcher import SurfaceMatcher
 
     start = time.perf_counter()
     X_WP_nominal = pose(scenario.part.X_WP).GetAsMatrix4()
-    matching = scenario.matching
-    roi = nominal_roi(model, X_WP_nominal, matching) if config.use_roi else None
+    matcher = SurfaceMatcher(model, scenario.matching, X_WP_nominal if config.use_roi else None)
+    matcher_context = matcher.CreateDefaultContext()
     tol = config.tolerance
 
     obstacle_map = build_obstacle_map(robot, camera, scene, config)
@@ -150,7 +163,7 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
             attempt.outcome, attempt.detail = STOPPED, execution.reason
             return verdict(UNDETERMINED, f"the robot stopped on its way to view #{view.rank}: {execution.reason}")
         capture = camera.capture()
-        match = match_surface(model, capture.p_WQ, None, capture.X_WS.translation(), matching, roi)
+        match = _match(matcher, matcher_context, capture)
         if on_scan is not None:
             on_scan(view, capture, match)
         attempt.score, attempt.match_time_s = float(match.score), float(match.time_s)

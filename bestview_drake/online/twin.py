@@ -56,8 +56,9 @@ class Execution:
         completed: the robot reached the end of the path.
         configurations: configurations executed (each checked against the cell by the back end).
         contacts: how many of them touched the cell (0 unless the robot stopped).
-        min_distance_m: the smallest clearance seen during the motion (inf if nothing came
-            within the back end's report distance; NaN if the back end cannot tell).
+        min_distance_m: the smallest clearance between the robot and the cell seen during the
+            motion (inf if nothing came within the back end's report distance; NaN if the back
+            end cannot tell).
         q: the configuration the robot is at now, (7,) radians.
         reason: "" when completed, else why the robot stopped.
     """
@@ -114,7 +115,7 @@ class SimCell:
         step_s = self._resolution / float(speed_rad_s)
         q_home = np.asarray(twin_scenario.robot.q_home, dtype=float)
         self._player = builder.AddNamedSystem("player", JointPathPlayer(q_home, step_s))
-        self._monitor = builder.AddNamedSystem("monitor", CollisionMonitor(step_s, report_distance_m))
+        self._monitor = builder.AddNamedSystem("monitor", CollisionMonitor(step_s, report_distance_m, _robot_ids(station)))
         builder.Connect(self._player.GetOutputPort("q"), station.GetInputPort("panda.position"))
         builder.Connect(station.GetOutputPort("scene_graph.query"), self._monitor.GetInputPort("query"))
         self._diagram = builder.Build()
@@ -180,6 +181,20 @@ class SimCell:
         valid = np.all(np.isfinite(xyzs), axis=0)
         X_WS = self._station.GetOutputPort("camera.body_pose_in_world").Eval(context)
         return Capture(np.ascontiguousarray(xyzs[:, valid].T), X_WS)
+
+
+def _robot_ids(station) -> list:
+    """The proximity GeometryIds of the arm, the flange and the camera in a station."""
+    from pydrake.geometry import Role
+
+    from bestview_drake.station.panda import END_EFFECTOR_LINK
+
+    plant = station.GetSubsystemByName("plant")
+    panda = plant.GetModelInstanceByName("panda")
+    bodies = [plant.get_body(i) for i in plant.GetBodyIndices(panda)]
+    bodies += list(plant.GetBodiesWeldedTo(plant.GetBodyByName(END_EFFECTOR_LINK)))
+    inspector = station.GetSubsystemByName("scene_graph").model_inspector()
+    return list(inspector.GetGeometryIds(plant.CollectRegisteredGeometries(bodies), Role.kProximity))
 
 
 class SimRobot:

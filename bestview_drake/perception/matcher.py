@@ -113,7 +113,7 @@ def match_surface(model: SurfaceModel, p_CQ: np.ndarray, n_CQ: np.ndarray | None
     Raises:
         PointCloudError: the cloud or normals have the wrong shape.
     """
-    from bestview_drake.perception.backends import make_backend
+    from bestview_drake.perception.backends import make_backend  # the backends import this module
 
     config = config or MatcherConfig()
     start = time.perf_counter()

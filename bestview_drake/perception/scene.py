@@ -110,12 +110,11 @@ def prepare_scene(p_CQ: np.ndarray, n_CQ: np.ndarray | None, p_CV: np.ndarray, d
     if n is not None:
         cloud.normals = o3d.utility.Vector3dVector(n)
     cloud = cloud.voxel_down_sample(config.scene_voxel_rel * diameter_m)
+    if len(cloud.points) < MIN_SCENE_POINTS:
+        return _empty(p_CV)
     if n is None:
-        if len(cloud.points) >= 3:
-            cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(config.normal_radius_rel * diameter_m, 30))
-            cloud.orient_normals_towards_camera_location(p_CV)
-        else:
-            return _empty(p_CV)
+        cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(config.normal_radius_rel * diameter_m, 30))
+        cloud.orient_normals_towards_camera_location(p_CV)
     p_fine, n_fine = check_cloud(np.asarray(cloud.points), np.asarray(cloud.normals))
     p_sampled, n_sampled = thin_by_normals(p_fine, n_fine, config.sampling_rel * diameter_m)
     return SceneCloud(p_fine, n_fine, p_sampled, n_sampled, p_CV)

@@ -81,7 +81,14 @@ PART_COLOR = np.array([0.90, 0.45, 0.10, 1.0])
 
 @dataclass(frozen=True)
 class CameraModel:
-    """The resolved sensor: image size, 3x3 intrinsics K (pixels), baseline and range (metres)."""
+    """The resolved sensor: image size, 3x3 intrinsics K (pixels), baseline and range (metres).
+
+    K follows OpenCV's convention, the one of the depth image's pixel indices: pixel (u, v) has
+    its centre at (u, v), and (u - cx) z / fx back-projects it (Drake's DepthImageToPointCloud does
+    that too). Drake's renderer instead puts the centre of pixel (u, v) at (u + 0.5, v + 0.5), so
+    the render camera gets the principal point shifted by half a pixel (`render_camera_info`);
+    without the shift every cloud is off by half a pixel (0.3 mm at 0.6 m for a D415).
+    """
 
     width: int
     height: int
@@ -91,8 +98,14 @@ class CameraModel:
     depth_max_m: float
 
     def camera_info(self) -> CameraInfo:
+        """K as a Drake CameraInfo, for back-projection (DepthImageToPointCloud) and OpenCV."""
         K = self.K
         return CameraInfo(self.width, self.height, K[0, 0], K[1, 1], K[0, 2], K[1, 2])
+
+    def render_camera_info(self) -> CameraInfo:
+        """The CameraInfo for Drake's renderer: K with the principal point shifted by +0.5 px."""
+        K = self.K
+        return CameraInfo(self.width, self.height, K[0, 0], K[1, 1], K[0, 2] + 0.5, K[1, 2] + 0.5)
 
 
 def camera_model(scenario: Scenario) -> CameraModel:
@@ -289,7 +302,7 @@ def _add_camera(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph, cam
         scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams(backend="EGL")))
     camera = camera_model(scenario)
     info = camera.camera_info()
-    core = RenderCameraCore(RENDERER, info, ClippingRange(0.01, camera.depth_max_m + 1.0), RigidTransform())
+    core = RenderCameraCore(RENDERER, camera.render_camera_info(), ClippingRange(0.01, camera.depth_max_m + 1.0), RigidTransform())
     depth_camera = DepthRenderCamera(core, DepthRange(max(camera.depth_min_m, 0.011), camera.depth_max_m))
     sensor = builder.AddNamedSystem(
         "camera",

@@ -3,7 +3,9 @@
 Drake reads OBJ (and glTF, VTK) but not STL or PLY, and its renderer needs OBJ normals. `drake_obj` checks a user mesh with
 `load_mesh` (existence, faces, plausible units, naming the scenario field on failure) and returns
 an OBJ file in metres: the file itself when it already is one, else a converted copy in the cache,
-written atomically and keyed by the file's content.
+written atomically and keyed by the file's content. A point-cloud PLY (points, no faces: a
+reconstructed scene) becomes a Poisson mesh to render, or collision boxes when it is named by a
+`collision_file` field (`reconstruction.meshing.cloud_obj`).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import trimesh
 
 from bestview_drake.io.atomic import atomic_path
 from bestview_drake.io.meshes import load_mesh
+from bestview_drake.reconstruction.meshing import cloud_obj, is_point_cloud_file
 
 
 def drake_obj(
@@ -23,13 +26,15 @@ def drake_obj(
     """Returns (an OBJ file in metres, the mesh in metres) for a scene or part mesh.
 
     Args:
-        mesh_file: the user's mesh (OBJ, STL, PLY, glTF).
+        mesh_file: the user's mesh (OBJ, STL, PLY, glTF), or a point-cloud PLY.
         units: "m" or "mm", the units of mesh_file.
         field: the scenario field naming the file, for error messages (e.g. "part.file").
         source: the scenario file, for error messages.
         cache_dir: where converted copies are kept.
     """
     mesh_file = Path(mesh_file)
+    if is_point_cloud_file(mesh_file):
+        return cloud_obj(mesh_file, units=units, field=field, source=source, cache_dir=cache_dir)
     mesh = load_mesh(mesh_file, units=units, field=field, source=source)
     if mesh_file.suffix.lower() == ".obj" and units == "m" and _has_normals(mesh_file):
         return mesh_file, mesh

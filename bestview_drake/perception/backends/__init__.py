@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from bestview_drake.perception.config import BACKENDS, MatcherConfig, MatchingError
+from bestview_drake.perception.matcher import Backend
 from bestview_drake.perception.model import SurfaceModel
 
 
-def make_backend(model: SurfaceModel, config: MatcherConfig):
+def make_backend(model: SurfaceModel, config: MatcherConfig) -> Backend:
     """The backend config.backend for this model: "ppf", "opencv" or "fpfh".
 
     Making one may train (OpenCV's detector trains its own table); reuse it between matches.

@@ -1,0 +1,105 @@
+"""The `bestview reconstruct` subcommand: a scene cloud from scans (thesis section 5.3).
+
+    bestview reconstruct SCENARIO --truth TRUTH --auto --scans 5 --out out/recon
+    bestview reconstruct [SCENARIO] --scans-dir DIR --poses poses.csv --calibration calibration.yaml --out out/recon
+
+The first form scans the digital twin of the real cell (the scenario plus the truth file) along a
+spherical path around the part (--auto) or from the scenario's reconstruction.sensor_poses; the
+second reads recorded scans (PLY files in the sensor frame) and the poses the robot reported.
+Both merge the scans with X_BE X_ES into scene.ply (robot base frame). With a scenario, the part's
+nominal region is cut out and OUT/scenario.yaml is the scenario on the reconstructed scene, for
+`bestview plan`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from bestview_drake.errors import BestviewError
+
+
+def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds `reconstruct` to the CLI's subparsers; returns its parser."""
+    parser = subparsers.add_parser(
+        "reconstruct", help="reconstruct the scene as a point cloud from scans (twin or recorded)",
+        description=__doc__.split("\n\n")[0],
+    )
+    parser.add_argument("scenario", type=Path, nargs="?", default=None,
+                        help="scenario YAML file (required for the twin; optional with --scans-dir)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    twin = parser.add_argument_group("scanning the twin")
+    twin.add_argument("--truth", type=Path, default=None,
+                      help="truth YAML of the real cell (part pose, obstacles); default: the cell as designed")
+    twin.add_argument("--auto", action="store_true",
+                      help="spherical path around the part (else the scenario's reconstruction.sensor_poses)")
+    twin.add_argument("--scans", type=int, default=None, help="scans of the spherical path (default: reconstruction.path.scans)")
+    twin.add_argument("--center", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
+                      help="rough object position in the world, metres (default: the part's centre)")
+    recorded = parser.add_argument_group("recorded scans")
+    recorded.add_argument("--scans-dir", type=Path, default=None, help="folder of the scans (PLY, sensor frame)")
+    recorded.add_argument("--poses", type=Path, default=None, help="CSV image,x,y,z,qx,qy,qz,qw of X_BE per scan")
+    recorded.add_argument("--scan-units", choices=("m", "mm"), default="m", help="units of the scans (default m)")
+    parser.add_argument("--calibration", type=Path, default=None,
+                        help="calibration.yaml of `bestview calibrate`: its X_ES merges the scans "
+                        "(default: the scenario's sensor.X_ES)")
+    parser.add_argument("--voxel", type=float, default=None, help="voxel size, metres (default: reconstruction.voxel_size_m)")
+    parser.add_argument("--icp", action="store_true", help="refine the alignment between scans with ICP")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the twin's execution error (default: reconstruction.seed)")
+    parser.add_argument("--no-mesh", dest="mesh", action="store_false", help="do not write scene_mesh.obj")
+    parser.set_defaults(run=run_reconstruct)
+    return parser
+
+
+def run_reconstruct(args: argparse.Namespace) -> int:
+    from bestview_drake.calibration.io import load_calibrated_X_ES
+    from bestview_drake.config import load_scenario
+    from bestview_drake.reconstruction.config import ReconstructionConfig
+    from bestview_drake.reconstruction.workflow import reconstruct_recorded, reconstruct_twin
+
+    scenario = load_scenario(args.scenario) if args.scenario is not None else None
+    config = scenario.reconstruction if scenario is not None else ReconstructionConfig()
+    path = config.path
+    if args.scans is not None:
+        path = dataclasses.replace(path, scans=args.scans)
+    if args.center is not None:
+        path = dataclasses.replace(path, center=list(args.center))
+    icp = dataclasses.replace(config.icp, enabled=config.icp.enabled or args.icp)
+    config = dataclasses.replace(
+        config, path=path, icp=icp,
+        voxel_size_m=config.voxel_size_m if args.voxel is None else args.voxel,
+        seed=config.seed if args.seed is None else args.seed,
+    )
+    X_ES = load_calibrated_X_ES(args.calibration) if args.calibration is not None else None
+    if args.scans_dir is not None:
+        if args.poses is None:
+            raise BestviewError("--scans-dir needs --poses: the robot's pose for every scan")
+        if args.truth is not None or args.auto:
+            raise BestviewError("--scans-dir reads recorded scans: --truth and --auto are for scanning the twin")
+        if X_ES is None:
+            if scenario is None:
+                raise BestviewError("recorded scans need --calibration (or a scenario whose sensor.X_ES to use)")
+            from bestview_drake.config import pose
+
+            X_ES = pose(scenario.sensor.X_ES)
+        result = reconstruct_recorded(args.scans_dir, args.poses, X_ES, config, args.out, scenario=scenario,
+                                      units=args.scan_units, mesh=args.mesh)
+    else:
+        if scenario is None:
+            raise BestviewError("scanning the twin needs a SCENARIO (or pass --scans-dir and --poses for recorded scans)")
+        from bestview_drake.online.truth import load_truth
+
+        truth = load_truth(args.truth) if args.truth is not None else None
+        result = reconstruct_twin(scenario, truth, config, args.out, auto=args.auto, X_ES=X_ES, mesh=args.mesh)
+    summary = result.summary
+    print(f"{len(result.scans)} scans, {summary['points_merged']} points merged into {summary['points']} "
+          f"(voxel {1000 * config.voxel_size_m:g} mm, {summary['part_points_cut']} cut near the part, "
+          f"{summary['outliers_removed']} outliers): {result.files['scene']}")
+    error = summary.get("error_vs_true_surface")
+    if error:
+        print(f"distance to the true surface: median {error['median_mm']:.2f} mm, 90% {error['p90_mm']:.2f} mm; "
+              f"{100 * error['coverage']:.0f}% of the designed scene covered within {error['coverage_distance_mm']:g} mm")
+    if "scenario" in result.files:
+        print(f"scenario on the reconstructed scene: {result.files['scenario']}")
+    return 0
