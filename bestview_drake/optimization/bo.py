@@ -69,7 +69,7 @@ class BoConfig:
     xi: float = 0.01
     candidates: int = 6000
     thesis_mode: bool = False
-    gp_restarts: int = 2
+    gp_restarts: int = 1
 
 
 def fibonacci_sphere(n: int) -> np.ndarray:
