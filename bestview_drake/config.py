@@ -19,12 +19,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from pydrake.common.schema import Rotation, Transform
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.errors import ScenarioError
+from bestview_drake.io.typed_yaml import load_typed_yaml
 from bestview_drake.perception.config import MatcherConfig, MatchingError, check_matcher_config
 from bestview_drake.offline.config import METHODS, PlannerConfig
 from bestview_drake.online.config import InspectionConfig
@@ -226,22 +226,7 @@ class Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Reads and checks a scenario file. Raises ScenarioError naming the file and the field."""
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"{path}: scenario file not found")
-    text = path.read_text()
-    try:
-        data = yaml.load(text, Loader=_DrakeTagLoader)
-    except yaml.YAMLError as e:
-        raise ScenarioError(f"{path}: not valid YAML: {e}") from None
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path}: expected a mapping of scenario fields at the top level")
-    if "source" in data:
-        raise ScenarioError(f"{path}: unknown key 'source' (it is set by the loader, not read from the file)")
-    _check_keys(data, Scenario, path, prefix="")
-    try:
-        scenario = yaml_load_typed(schema=Scenario, data=text, retain_map_defaults=True)
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise ScenarioError(f"{path}: {_short(e)}") from None
+    scenario = load_typed_yaml(path, Scenario, error=ScenarioError, what="scenario file")
     return resolve_paths(scenario, path)
 
 
@@ -378,76 +363,3 @@ def _resolve(base: Path, value: str, field_name: str, path: Path, required: bool
     if not resolved.is_file():
         raise ScenarioError(f"{path}: {field_name}: file '{value}' not found (looked at {resolved})")
     return str(resolved)
-
-
-def _short(error: Exception) -> str:
-    text = str(error).strip().splitlines()
-    return text[0] if text else type(error).__name__
-
-
-class _DrakeTagLoader(yaml.SafeLoader):
-    """A YAML loader that reads Drake's `!Rpy`-style tags as plain mappings (for key checks)."""
-
-
-_DrakeTagLoader.add_multi_constructor(
-    "!", lambda loader, suffix, node: loader.construct_mapping(node)
-    if isinstance(node, yaml.MappingNode)
-    else loader.construct_scalar(node)
-)
-
-_SCALARS = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
-
-
-def _check_keys(node: object, schema: type, path: Path, prefix: str) -> None:
-    """Rejects unknown keys and wrong scalar types, naming the dotted field (e.g. sensor.noise.x)."""
-    hints = typing.get_type_hints(schema)
-    names = {f.name for f in dataclasses.fields(schema)}
-    for key, value in node.items():
-        dotted = f"{prefix}{key}"
-        if key not in names:
-            raise ScenarioError(
-                f"{path}: unknown key '{dotted}'; expected one of: {', '.join(sorted(names))}"
-            )
-        _check_value(value, hints[key], path, dotted)
-
-
-def _check_value(value: object, hint: object, path: Path, dotted: str) -> None:
-    origin = typing.get_origin(hint)
-    args = typing.get_args(hint)
-    if origin is typing.Union:  # Optional[X]
-        if value is None:
-            return
-        hint = next(a for a in args if a is not type(None))
-        origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if dataclasses.is_dataclass(hint):
-        if not isinstance(value, dict):
-            raise ScenarioError(f"{path}: {dotted}: expected a mapping, got {value!r}")
-        _check_keys(value, hint, path, prefix=f"{dotted}.")
-    elif hint is Transform:
-        if not isinstance(value, dict):
-            raise ScenarioError(
-                f"{path}: {dotted}: expected a pose mapping with translation and rotation, got {value!r}"
-            )
-        unknown = set(value) - {"base_frame", "translation", "rotation"}
-        if unknown:
-            raise ScenarioError(
-                f"{path}: unknown key '{dotted}.{sorted(unknown)[0]}'; expected translation, rotation"
-            )
-        translation = value.get("translation", [0, 0, 0])
-        if not (isinstance(translation, list) and len(translation) == 3):
-            raise ScenarioError(f"{path}: {dotted}.translation: expected [x, y, z] in metres, got {translation!r}")
-        _check_value(translation, list[float], path, f"{dotted}.translation")
-    elif origin is list:
-        if not isinstance(value, list):
-            raise ScenarioError(f"{path}: {dotted}: expected a list, got {value!r}")
-        for index, item in enumerate(value):
-            _check_value(item, args[0], path, f"{dotted}[{index}]")
-    elif hint in _SCALARS:
-        ok = (
-            isinstance(value, bool) if hint is bool
-            else isinstance(value, (int, float)) and not isinstance(value, bool) if hint is float
-            else isinstance(value, int) and not isinstance(value, bool) if hint is int
-            else isinstance(value, str)
-        )
-        if not ok:
-            raise ScenarioError(f"{path}: {dotted}: expected {_SCALARS[hint]}, got {value!r}")

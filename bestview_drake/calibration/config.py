@@ -29,13 +29,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.schema import Rotation, Transform
-from pydrake.common.yaml import yaml_load_typed
 from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.schema import Rotation, Transform
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.target import TagSpec
+from bestview_drake.io.typed_yaml import load_typed_yaml
 
 X_ES_ANALYTIC = RigidTransform([-0.02, 0.0, 0.05285])
 _q = np.array([0.999845, 0.0066612, -0.0114342, 0.0115436])  # (w, x, y, z)
@@ -151,13 +151,7 @@ class CalibrationConfig:
 def load_calibration_config(path: str | Path) -> CalibrationConfig:
     """Reads and checks a calibration settings file; raises CalibrationError naming the file."""
     path = Path(path)
-    if not path.is_file():
-        raise CalibrationError(f"{path}: calibration settings file not found")
-    try:
-        config = yaml_load_typed(schema=CalibrationConfig, filename=str(path), retain_map_defaults=True)
-    except (RuntimeError, ValueError, TypeError) as e:
-        lines = str(e).strip().splitlines()
-        raise CalibrationError(f"{path}: {lines[0] if lines else type(e).__name__}") from None
+    config = load_typed_yaml(path, CalibrationConfig, error=CalibrationError, what="calibration settings file", reserved=())
     validate_calibration_config(config, str(path))
     return config
 

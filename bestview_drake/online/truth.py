@@ -25,13 +25,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform
 
-from bestview_drake.config import FixedModelConfig, Scenario, _check_keys, _DrakeTagLoader, _short, _transform
-from bestview_drake.errors import BestviewError, ScenarioError
+from bestview_drake.config import FixedModelConfig, Scenario, _transform
+from bestview_drake.errors import BestviewError
+from bestview_drake.io.typed_yaml import load_typed_yaml
 from bestview_drake.io.atomic import write_text_atomic
 
 #: Where the twin puts a part that `part_present: false` leaves out: the station always holds the
@@ -92,27 +91,7 @@ def load_truth(path: str | Path) -> TruthConfig:
             names the file and the dotted field).
     """
     path = Path(path)
-    if not path.is_file():
-        raise TruthError(f"{path}: truth file not found")
-    text = path.read_text()
-    try:
-        data = yaml.load(text, Loader=_DrakeTagLoader)
-    except yaml.YAMLError as e:
-        raise TruthError(f"{path}: not valid YAML: {e}") from None
-    if data is None:
-        data, text = {}, "{}"
-    if not isinstance(data, dict):
-        raise TruthError(f"{path}: expected a mapping of truth fields at the top level")
-    if "source" in data:
-        raise TruthError(f"{path}: unknown key 'source' (it is set by the loader, not read from the file)")
-    try:
-        _check_keys(data, TruthConfig, path, prefix="")
-    except ScenarioError as e:
-        raise TruthError(str(e)) from None
-    try:
-        truth = yaml_load_typed(schema=TruthConfig, data=text, retain_map_defaults=True)
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise TruthError(f"{path}: {_short(e)}") from None
+    truth = load_typed_yaml(path, TruthConfig, error=TruthError, what="truth file")
     truth = dataclasses.replace(truth, source=str(path))
     check_truth(truth)
     base = path.resolve().parent
