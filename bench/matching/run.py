@@ -62,26 +62,34 @@ def main() -> int:
     parser.add_argument("--backends", default="ppf,opencv,fpfh,ppf@1.0",
                         help="comma-separated backends, NAME or NAME@ROI_RADIUS_REL (default ppf,opencv,fpfh,ppf@1.0)")
     parser.add_argument("--full-every", type=int, default=10, help="match the whole cloud of every k-th view (ours)")
+    parser.add_argument("--from-csv", type=Path, default=None,
+                        help="redo the report and the figure from a folder's views.csv and training.csv")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     backends = args.backends.split(",")
-    scenarios = {"demo_part": SCENES_DIR / "demo.yaml", **write_scenarios(args.work)}
-    rows, training, surfaces = [], [], {}
-    for part, path in scenarios.items():
-        grid_n = args.grid if part == "demo_part" else args.other_grid
-        part_rows, part_training = _run_part(part, path, grid_n, backends, args.full_every)
-        rows += part_rows
-        training += part_training
-        if part == "demo_part":
-            surfaces = _surfaces(part_rows, grid_n, backends)
+    if args.from_csv:
+        rows, training = _read_csv(args.from_csv / "views.csv"), _read_csv(args.from_csv / "training.csv")
+        backends = list(dict.fromkeys(t["backend"] for t in training))
+    else:
+        rows, training = [], []
+        scenarios = {"demo_part": SCENES_DIR / "demo.yaml", **write_scenarios(args.work)}
+        for part, path in scenarios.items():
+            grid_n = args.grid if part == "demo_part" else args.other_grid
+            part_rows, part_training = _run_part(part, path, grid_n, backends, args.full_every)
+            rows += part_rows
+            training += part_training
+        for t in training:
+            t.update(command=_command(), load=os.getloadavg()[0])
+    demo = [r for r in rows if r["part"] == "demo_part"]
+    surfaces = _surfaces(demo, int(round(math.sqrt(len({r["view"] for r in demo})))), backends)
     text = _report(rows, training, backends, args)
     print(text)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "results.md").write_text(text)
         _write_csv(args.out / "views.csv", rows)
-        if surfaces:
-            _plot(surfaces, args.out / "score_surface.png")
+        _write_csv(args.out / "training.csv", training)
+        _plot(surfaces, args.out / "score_surface.png")
     return 0
 
 
@@ -162,15 +170,20 @@ def _median(values) -> str:
     return f"{np.median(values):.2f}" if values else "-"
 
 
+def _command() -> str:
+    return "/tmp/venv/bin/python bench/matching/run.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
 def _report(rows, training, backends, args) -> str:
     matched = [r for r in rows if r.get("backend")]
-    command = "/tmp/venv/bin/python bench/matching/run.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    load = os.getloadavg()
+    command = training[0].get("command", _command()) if training else _command()
+    load = training[0].get("load", math.nan) if args.from_csv and training else os.getloadavg()[0]
     lines = [
         "# Surface matching benchmark", "",
-        f"Command: `{command}`",
+        f"Command: `{command}`" + (f" (this report redone from its CSV files by `{_command()}`)" if args.from_csv else ""),
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}; "
-        f"load average at the end {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min).", "",
+        f"load average at the end of the run {load:.2f} (1 min): other work shared the 2 cores, so the match times "
+        "here are inflated; see timing.md for times on a quieter machine.", "",
         "Simulated D415 scans (1280 x 720, D400 noise on) from the reachable views of an n x n grid on the view "
         "sphere of table 6.1; ground truth is the part's nominal pose. Each backend matches the world cloud "
         "cropped to the region of interest, a sphere of radius `roi_radius_rel` x d around the nominal part centre "
@@ -198,9 +211,11 @@ def _report(rows, training, backends, args) -> str:
               for t in training]
     full = [r for r in matched if r["backend"] == "ppf" and not math.isnan(r["full_time_s"])]
     if full:
-        lines += ["", f"Ours on the whole 1280 x 720 cloud (no region of interest), {len(full)} views: median "
-                  f"{_median([r['full_time_s'] for r in full])} s, recall {np.mean([r['full_ok'] for r in full]):.1%}; "
-                  f"median {int(np.median([r['points'] for r in full]))} valid points per scan."]
+        seen = [r for r in full if r["visible"] >= 0.3]
+        lines += ["", f"Ours on the whole 1280 x 720 cloud (no region of interest), every {args.full_every}-th reachable "
+                  f"view, {len(full)} views (median {int(np.median([r['points'] for r in full]))} valid points): median "
+                  f"{_median([r['full_time_s'] for r in full])} s; recall {sum(r['full_ok'] for r in seen)} of {len(seen)} "
+                  f"on the views that see >= 30 %, {sum(r['full_ok'] for r in full)} of {len(full)} on all."]
     lines += ["", f"False positives (score >= {FALSE_POSITIVE_SCORE} but ADD >= 0.1 d), all parts and views:"]
     for name in backends:
         sel = [r for r in matched if r["backend"] == name]
@@ -217,22 +232,36 @@ def _surfaces(rows, grid_n: int, backends: list[str]) -> dict:
     surfaces = {}
     for name in backends:
         score, votes, wrong = np.full(shape, np.nan), np.full(shape, np.nan), np.zeros(shape, bool)
+        visible = np.full(shape, np.nan)
         for r in rows:
             if r.get("backend") == name:
                 i, j = divmod(r["view"], grid_n)
-                score[i, j], votes[i, j], wrong[i, j] = r["score"], r["votes"], not r["ok"]
+                score[i, j], votes[i, j], visible[i, j] = r["score"], r["votes"], r["visible"]
+                wrong[i, j] = r["hypotheses"] > 0 and not r["ok"]
         surfaces[name] = (score, votes, wrong)
+        surfaces["visible"] = visible
     surfaces["phi"] = np.unique([r["phi_deg"] for r in rows])
     surfaces["theta"] = np.unique([r["theta_deg"] for r in rows])
     return surfaces
 
 
-def roughness(values: np.ndarray) -> float:
-    """Median |difference| between grid neighbours that both have a value, over the value range."""
-    steps = np.concatenate([np.abs(np.diff(values, axis=0)).ravel(), np.abs(np.diff(values, axis=1)).ravel()])
-    steps = steps[np.isfinite(steps)]
-    span = np.nanmax(values) - np.nanmin(values)
-    return float(np.median(steps) / span) if len(steps) and span > 0 else math.nan
+def roughness(values: np.ndarray, visible: np.ndarray) -> float:
+    """Mean |difference| between grid neighbours that both see >= 10 % of the part, over the largest value."""
+    pairs = [(np.s_[1:], np.s_[:-1]), (np.s_[:, 1:], np.s_[:, :-1])]
+    steps = np.concatenate([np.abs(values[i] - values[j])[(visible[i] >= 0.1) & (visible[j] >= 0.1)] for i, j in pairs])
+    top = np.nanmax(values)
+    return float(np.mean(steps) / top) if len(steps) and top > 0 else math.nan
+
+
+def peaks(values: np.ndarray) -> int:
+    """The number of strict local maxima (over the 8 neighbours with a value) above 10 % of the largest value."""
+    padded = np.pad(values, 1, constant_values=np.nan)
+    count = 0
+    for i, j in zip(*np.nonzero(np.isfinite(values) & (values > 0.1 * np.nanmax(values)))):
+        around = padded[i:i + 3, j:j + 3].ravel()
+        around = np.delete(around, 4)
+        count += bool(np.all(~np.isfinite(around) | (values[i, j] > around)))
+    return count
 
 
 def _plot(surfaces: dict, path: Path) -> None:
@@ -254,21 +283,41 @@ def _plot(surfaces: dict, path: Path) -> None:
         ax.plot_surface(T, P, np.nan_to_num(values), cmap="viridis", linewidth=0, antialiased=True)
         ax.set_xlabel("theta deg")
         ax.set_ylabel("phi deg")
-        ax.set_title(f"{title}\nroughness {roughness(values):.3f}", fontsize=10)
+        ax.set_title(f"{title}\n{peaks(values)} local peaks; roughness {roughness(values, surfaces['visible']):.3f}",
+                     fontsize=10)
         ax = fig.add_subplot(2, len(panels), len(panels) + column + 1)
-        image = ax.imshow(values, origin="lower", extent=(theta[0], theta[-1], phi[0], phi[-1]), aspect="auto",
-                          cmap="viridis", vmin=0)
-        ii, jj = np.nonzero(wrong & np.isfinite(values))
-        ax.scatter(theta[jj], phi[ii], marker="x", color="red", s=18, label="wrong pose (ADD >= 0.1 d)")
+        cmap = matplotlib.colormaps["viridis"].copy()
+        cmap.set_bad("lightgrey")
+        step_t, step_p = theta[1] - theta[0], phi[1] - phi[0]
+        image = ax.imshow(values, origin="lower", aspect="auto", cmap=cmap, vmin=0,
+                          extent=(theta[0] - step_t / 2, theta[-1] + step_t / 2, phi[0] - step_p / 2, phi[-1] + step_p / 2))
+        ii, jj = np.nonzero(wrong & (np.nan_to_num(values) > 0))
+        ax.scatter(theta[jj], phi[ii], marker="x", color="red", s=18, label="pose found but wrong (ADD >= 0.1 d)")
         ax.set_xlabel("theta deg")
         ax.set_ylabel("phi deg")
-        ax.set_title("grey: unreachable view", fontsize=9)
+        ax.set_title("grey: unreachable view; roughness: mean step between views that see >= 10 %", fontsize=9)
         ax.legend(loc="upper right", fontsize=8)
         fig.colorbar(image, ax=ax, shrink=0.8)
     fig.suptitle("Demo part: match score over the 20 x 20 view grid (cf. thesis figure 6.8)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _read_csv(path: Path) -> list[dict]:
+    """Rows written by `_write_csv`, with numbers and booleans parsed back."""
+
+    def value(text: str):
+        if text in ("True", "False"):
+            return text == "True"
+        try:
+            number = float(text)
+        except ValueError:
+            return text
+        return int(number) if number.is_integer() and "." not in text and "e" not in text else number
+
+    with path.open() as f:
+        return [{k: value(v) for k, v in row.items() if v != ""} for row in csv.DictReader(f)]
 
 
 def _write_csv(path: Path, rows) -> None:

@@ -83,12 +83,13 @@ def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config
     if not hypotheses:
         return Match(np.eye(4), 0.0, 0.0, 0.0, 0, time.perf_counter() - start, backend.name)
     tree = cKDTree(scene.p_CQ)
-    scores = [score_pose(h.X_CP, model, scene, config, tree) for h in hypotheses]
+    scores = [score_pose(h.X_CP, model, scene, config, tree, visibility=False) for h in hypotheses]
     best = max(range(len(hypotheses)), key=lambda i: (scores[i].score, hypotheses[i].votes))
     _log.debug("%s: %d hypotheses, scores %s", backend.name, len(hypotheses),
                ", ".join(f"{s.score:.3f}" for s in scores))
-    return Match(hypotheses[best].X_CP, scores[best].score, scores[best].score_visible,
-                 float(hypotheses[best].votes), len(hypotheses), time.perf_counter() - start, backend.name)
+    chosen = score_pose(hypotheses[best].X_CP, model, scene, config, tree)
+    return Match(hypotheses[best].X_CP, chosen.score, chosen.score_visible, float(hypotheses[best].votes),
+                 len(hypotheses), time.perf_counter() - start, backend.name)
 
 
 def match_surface(model: SurfaceModel, p_CQ: np.ndarray, n_CQ: np.ndarray | None = None,

@@ -87,15 +87,16 @@ def pose_constraint(p_CM: np.ndarray, n_CM: np.ndarray, radius_m: float) -> floa
 
 
 def score_pose(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, config: MatcherConfig,
-               scene_tree: cKDTree | None = None) -> Score:
+               scene_tree: cKDTree | None = None, *, visibility: bool = True) -> Score:
     """The score of a pose of the part in the scene, and its visible-fraction variant.
 
     Args:
         X_CP: (4, 4) pose of the part frame P in the cloud frame C.
         model: the part.
         scene: the prepared scene.
-        config: score_distance_rel, score_normal_deg.
+        config: score_distance_rel, score_normal_deg, min_constraint, scene_voxel_rel.
         scene_tree: KD-tree of scene.p_CQ, to reuse.
+        visibility: compute the visible-fraction variant (else score_visible and visible are 0).
     """
     total = len(model.p_PD)
     if len(scene.p_CQ) == 0:
@@ -103,8 +104,11 @@ def score_pose(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, config:
     scene_tree = scene_tree or cKDTree(scene.p_CQ)
     tolerance = config.score_distance_rel * model.diameter_m
     matched = surface_matches(X_CP, model, scene, scene_tree, tolerance, config.score_normal_deg)
-    visible = visible_from(apply(X_CP, model.p_PD), model.n_PD @ X_CP[:3, :3].T, scene.p_CQ, scene.p_CV,
-                           2 * config.scene_voxel_rel * model.diameter_m, tolerance)
+    if visibility:
+        visible = visible_from(apply(X_CP, model.p_PD), model.n_PD @ X_CP[:3, :3].T, scene.p_CQ, scene.p_CV,
+                               2 * config.scene_voxel_rel * model.diameter_m, tolerance)
+    else:
+        visible = np.zeros(total, dtype=bool)
     seen = int(visible.sum())
     constraint = pose_constraint(apply(X_CP, model.p_PD[matched]), model.n_PD[matched] @ X_CP[:3, :3].T,
                                  model.diameter_m / 2)
