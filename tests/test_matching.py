@@ -181,10 +181,13 @@ def test_thinning_keeps_both_sides_of_an_edge():
     assert len(q) == 2 and {tuple(x) for x in np.rint(m).astype(int)} == {(0, 0, -1), (-1, 0, 0)}
 
 
-def test_fpfh_backend_behind_the_same_interface(model, scan):
-    config = MatcherConfig(backend="fpfh")
-    match = match_surface(model, scan, config=config, backend=make_backend(model, config))
-    assert match.backend == "fpfh" and 0.0 <= match.score <= 1.0 and match.hypotheses == 1
+@pytest.mark.parametrize("backend", ["fpfh", "opencv"])
+def test_peer_backends_behind_the_same_interface(part, scan, backend):
+    # A coarse sampling keeps OpenCV's training short (it grows fast with the model's size).
+    config = MatcherConfig(backend=backend, sampling_rel=0.1)
+    coarse = build_model(part, config)
+    match = match_surface(coarse, scan, config=config, backend=make_backend(coarse, config))
+    assert match.backend == backend and 0.0 <= match.score <= 1.0 and match.found
 
 
 def test_bad_settings_are_clear_errors(box_scenario):

@@ -189,12 +189,14 @@ def _report(rows, training, backends, args) -> str:
         "cropped to the region of interest, a sphere of radius `roi_radius_rel` x d around the nominal part centre "
         "(0.75 d; `ppf@1.0`: ours with 1.0 d). FPFH's training time is its model features'. "
         "Recall: ADD < 0.1 d. Errors and times are medians over all views of the row. "
-        "Visible: share of the part's surface samples the ideal depth image sees.", "",
+        "Visible: share of the part's surface samples the ideal depth image sees. A view where nothing is found "
+        "counts as a miss at the identity pose (te about 500 mm in the hidden rows).", "",
         "| part | visible | views | backend | recall | te mm | re deg | MSSD mm | match s | score |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     parts = list(dict.fromkeys(r["part"] for r in matched))
     groups = [(part, low, high) for part in parts for low, high in BINS] + [("all parts", 0.3, 1.01)]
+    figures = {}
     for part, low, high in groups:
         for name in backends:
             sel = [r for r in matched if r["backend"] == name and low <= r["visible"] < high
@@ -202,10 +204,19 @@ def _report(rows, training, backends, args) -> str:
             if not sel:
                 continue
             label = f">= {low:.0%}" if high > 1 else f"{low:.0%}-{high:.0%}"
-            lines.append(f"| {part} | {label} | {len(sel)} | {name} | {np.mean([r['ok'] for r in sel]):.1%} | "
-                         f"{_median([r['te_mm'] for r in sel])} | {_median([r['re_deg'] for r in sel])} | "
-                         f"{_median([r['mssd_mm'] for r in sel])} | {_median([r['time_s'] for r in sel])} | "
+            row = {"recall": np.mean([r["ok"] for r in sel]), "te mm": np.median([r["te_mm"] for r in sel]),
+                   "re deg": np.median([r["re_deg"] for r in sel]), "MSSD mm": np.median([r["mssd_mm"] for r in sel]),
+                   "match s": np.median([r["time_s"] for r in sel])}
+            figures[(part, label, name)] = row
+            lines.append(f"| {part} | {label} | {len(sel)} | {name} | {row['recall']:.1%} | {row['te mm']:.2f} | "
+                         f"{row['re deg']:.2f} | {row['MSSD mm']:.2f} | {row['match s']:.2f} | "
                          f"{_median([r['score'] for r in sel])} |")
+    if "opencv" in backends and "ppf" in backends:
+        better = [f"{part} {label}: {key} {row[key]:.3g} vs ours {figures[(part, label, 'ppf')][key]:.3g}"
+                  for (part, label, name), row in figures.items() if name == "opencv"
+                  for key in row if (row[key] > figures[(part, label, "ppf")][key] if key == "recall"
+                                     else row[key] < figures[(part, label, "ppf")][key])]
+        lines += ["", "Where OpenCV's PPF beats ours (same rows): " + ("; ".join(better) if better else "nowhere") + "."]
     lines += ["", "| part | backend | d mm | model points | training s |", "|---|---|---|---|---|"]
     lines += [f"| {t['part']} | {t['backend']} | {t['diameter_mm']:.1f} | {t['model_points']} | {t['train_s']:.2f} |"
               for t in training]

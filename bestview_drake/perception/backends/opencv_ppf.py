@@ -9,7 +9,6 @@ mapped from ours: the same sampling distance relative to d, angle step and refer
 
 from __future__ import annotations
 
-import logging
 import time
 
 import numpy as np
@@ -19,7 +18,6 @@ from bestview_drake.perception.matcher import Hypothesis
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.scene import SceneCloud
 
-_log = logging.getLogger(__name__)
 
 #: OpenCV's ICP settings: iterations, tolerance, rejection scale, pyramid levels.
 _ICP = (100, 0.005, 2.5, 6)
