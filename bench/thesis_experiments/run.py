@@ -6,6 +6,7 @@
 - table 6.5: the same on scenes/demo_occluded.yaml;
 - 6.5.1: UCB alpha 1e3 / 1e4 / 1e5 (kappa = alpha / std(costs), see optimization/bo.py);
 - 6.5.2: J1 vs J2;
+(`--reuse` reads the runs already in --runs, so an interrupted benchmark resumes.)
 - and the thesis's penalty mode (unreachable views fed to the GP) beside our known constraint.
 
 Each BO figure is the median over the seeds. "score" is the best correct score (a match whose
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import logging
 import os
 import platform
@@ -30,31 +32,38 @@ import numpy as np
 
 from bestview_drake.config import load_scenario
 from bestview_drake.offline.compare import best_correct, evaluations_to_reach
+from bestview_drake.offline.records import load_views_csv
 from bestview_drake.offline.run import plan
+from bestview_drake.optimization.bo import BoConfig
 from bestview_drake.paths import SCENES_DIR
 
 _log = logging.getLogger("bench.thesis")
 
 
-def _variant(scenario, seed=None, **changes):
+def _variant(scenario, seed: int, alpha: float, cost: str, thesis: bool):
     planner = scenario.planner
-    bo = dataclasses.replace(planner.bo, **{k: v for k, v in changes.items() if k in ("alpha", "thesis_mode")})
-    cost = dataclasses.replace(planner.cost, **({"function": changes["cost"]} if "cost" in changes else {}))
-    planner = dataclasses.replace(planner, bo=bo, cost=cost)
-    return dataclasses.replace(scenario, planner=planner, seed=scenario.seed if seed is None else seed)
+    bo = dataclasses.replace(planner.bo, alpha=alpha, thesis_mode=thesis)
+    planner = dataclasses.replace(planner, bo=bo, cost=dataclasses.replace(planner.cost, function=cost))
+    return dataclasses.replace(scenario, planner=planner, seed=seed)
 
 
-def _run(scenario, method, folder: Path):
-    result = plan(scenario, method, folder, progress=False)
-    best = best_correct(result.records)
+def _run(scenario, method, folder: Path, reuse: bool):
+    """Runs the planner into `folder`, or reads the run already there when `reuse` is set."""
+    if reuse and (folder / "summary.json").is_file():
+        records = load_views_csv(folder / "views.csv")
+        summary = json.loads((folder / "summary.json").read_text())
+    else:
+        result = plan(scenario, method, folder, progress=False)
+        records, summary = result.records, result.summary
+    best = best_correct(records)
     return {
-        "records": result.records,
+        "records": records,
         "score": best.score if best else 0.0,
         "phi": best.phi_deg if best else float("nan"),
         "theta": best.theta_deg if best else float("nan"),
-        "evaluations": result.summary["evaluations"],
-        "wall": result.summary["wall_time_s"],
-        "thesis": scenario.planner.bo.thesis_mode,
+        "evaluations": summary["evaluations"],
+        "wall": summary["wall_time_s"],
+        "thesis": summary.get("thesis_mode", False),
     }
 
 
@@ -91,30 +100,37 @@ def main() -> int:
     parser.add_argument("--sensitivity-seeds", type=int, default=None, help="seeds of the alpha and J1 runs (default --seeds)")
     parser.add_argument("--runs", type=Path, default=Path("out/thesis_experiments"))
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--scenes", nargs="+", default=["demo", "demo_occluded"], help="scenario names in scenes/")
+    parser.add_argument("--reuse", action="store_true", help="read runs already in --runs instead of running them again")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     sensitivity = args.sensitivity_seeds or args.seeds
     start = time.perf_counter()
     sections = []
-    for name in ("demo", "demo_occluded"):
+    default_alpha = BoConfig().alpha
+    for name in args.scenes:
         scenario = load_scenario(SCENES_DIR / f"{name}.yaml")
         _log.info("%s: grid", name)
-        grid = _run(scenario, "grid", args.runs / name / "grid")
+        grid = _run(scenario, "grid", args.runs / name / "grid", args.reuse)
         rows = [_grid_row(grid)]
-        groups = [("BO, J2, alpha 1e4 (ours: known constraint)", {}, args.seeds)]
+        # (label, alpha, cost function, thesis penalty mode, seeds)
+        groups = [
+            (f"BO, J2, alpha {default_alpha:.0e} (default; ours: known constraint)", default_alpha, "J2", False, args.seeds),
+            ("BO, J2, alpha 1e4 (the thesis's value)", 1e4, "J2", False, args.seeds),
+        ]
         if name == "demo":
             groups += [
-                ("BO, J2, alpha 1e4, thesis penalty mode", {"thesis_mode": True}, sensitivity),
-                ("BO, J2, alpha 1e3", {"alpha": 1e3}, sensitivity),
-                ("BO, J2, alpha 1e5", {"alpha": 1e5}, sensitivity),
-                ("BO, J1, alpha 1e4", {"cost": "J1"}, sensitivity),
+                ("BO, J2, alpha 1e4, thesis penalty mode", 1e4, "J2", True, sensitivity),
+                ("BO, J2, alpha 1e3", 1e3, "J2", False, sensitivity),
+                ("BO, J1, alpha 1e4", 1e4, "J1", False, sensitivity),
+                ("BO, J1, alpha 1e5", 1e5, "J1", False, sensitivity),
             ]
-        for label, changes, seeds in groups:
+        for label, alpha, cost, thesis, seeds in groups:
             runs = []
             for seed in range(seeds):
                 _log.info("%s: %s, seed %d", name, label, seed)
-                tag = "_".join(f"{k}{v}" for k, v in changes.items()) or "default"
-                runs.append(_run(_variant(scenario, seed, **changes), "bo", args.runs / name / f"bo_{tag}_{seed}"))
+                folder = args.runs / name / f"bo_alpha{alpha:g}_{cost}{'_thesis' if thesis else ''}_{seed}"
+                runs.append(_run(_variant(scenario, seed, alpha, cost, thesis), "bo", folder, args.reuse))
             rows.append(_bo_row(label, runs, grid))
         sections.append((name, rows))
     lines = [
@@ -126,6 +142,7 @@ def main() -> int:
         "",
         "Budget: 10 initial views + 40 iterations (table 6.2); J2 with table 6.4's multipliers; UCB with",
         "kappa = alpha / std(observed costs). Scores count only correct matches (ADD < 0.1 d).",
+        "Wall times: the machine was shared with other jobs (load 3-4 on 2 cores), so compare ratios.",
         "The thesis (HALCON, its own cell): BO 0.552 at (55, 244) vs grid 0.541 at (72, 262), 50 vs 400 evaluations.",
         "",
     ]
