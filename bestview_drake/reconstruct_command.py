@@ -24,7 +24,7 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
     """Adds `reconstruct` to the CLI's subparsers; returns its parser."""
     parser = subparsers.add_parser(
         "reconstruct", help="reconstruct the scene as a point cloud from scans (twin or recorded)",
-        description=__doc__.split("\n\n")[0],
+        description="A scene cloud from scans (thesis section 5.3): scanned on the digital twin, or recorded.",
     )
     parser.add_argument("scenario", type=Path, nargs="?", default=None,
                         help="scenario YAML file (required for the twin; optional with --scans-dir)")

@@ -40,7 +40,7 @@ from bestview_drake.reconstruction.acquisition import commanded_X_BE
 from bestview_drake.reconstruction.config import IcpConfig
 from bestview_drake.reconstruction.evaluation import scene_mesh_in_world, surface_error, true_scene_mesh
 from bestview_drake.reconstruction.merging import SensorScan, merge_scans
-from bestview_drake.reconstruction.workflow import acquire_on_twin, part_samples_in_base, scan_poses
+from bestview_drake.reconstruction.workflow import acquire_on_twin, part_samples_in_base, scan_poses, twin_scanner
 from bestview_drake.sensing.hpr import sample_surface_uniform
 
 _log = logging.getLogger("bench.reconstruction")
@@ -56,8 +56,8 @@ def _error_row(n, voxel, label, icp, cloud, error, seconds) -> str:
             f"{error.p90_mm:.3f} | {error.mean_mm:.3f} | {100 * error.coverage:.1f}% | {seconds:.1f} |")
 
 
-def error_tables(scenario, truth, scan_counts, voxels) -> tuple[list[str], list[str]]:
-    """Part 1: (the voxel x scans table, the poses/calibration/ICP table)."""
+def error_tables(scenario, truth, scan_counts, voxels) -> tuple[list[str], list[str], list[str]]:
+    """Part 1: (the voxel x scans table, the paths' views, the poses/calibration/ICP table)."""
     true_surface = true_scene_mesh(scenario, truth)
     reference, _ = sample_surface_uniform(scene_mesh_in_world(scenario), 0.002, scenario.seed)
     part = part_samples_in_base(scenario)
@@ -73,12 +73,15 @@ def error_tables(scenario, truth, scan_counts, voxels) -> tuple[list[str], list[
                   config.icp.enabled, error.median_mm)
         return _error_row(n, config.voxel_size_m, label, config.icp.enabled, cloud, error, seconds)
 
-    grid_rows, variant_rows = [], []
+    grid_rows, variant_rows, paths = [], [], []
     for n in scan_counts:
         config = dataclasses.replace(base, path=dataclasses.replace(base.path, scans=n))
-        poses = scan_poses(scenario, config, auto=True)
-        scans, _ = acquire_on_twin(scenario, truth, config, poses)
-        _log.info("%d scans taken: %s", len(scans), [(round(p.phi_deg), round(p.theta_deg)) for p in poses])
+        scanner = twin_scanner(scenario, truth, config)
+        poses = scan_poses(scenario, config, auto=True, scanner=scanner)
+        scans, _, poses = acquire_on_twin(scanner, poses)
+        views = ", ".join(f"({p.phi_deg:.0f}, {p.theta_deg:.0f})" for p in poses)
+        _log.info("%d scans taken: %s", len(scans), views)
+        paths.append(f"- {n} scans: {views}")
         for voxel in voxels:
             grid_rows.append(run(scans, X_ES, dataclasses.replace(config, voxel_size_m=voxel), "true, reported", len(scans)))
         if n != 5:
@@ -96,7 +99,7 @@ def error_tables(scenario, truth, scan_counts, voxels) -> tuple[list[str], list[
             label = f"**{offset_mm:g} mm off**, reported"
             variant_rows.append(run(scans, X_wrong, config, label, len(scans)))
             variant_rows.append(run(scans, X_wrong, icp, label, len(scans)))
-    return grid_rows, variant_rows
+    return grid_rows, paths, variant_rows
 
 
 def _plan(scenario, method, seed, folder: Path):
@@ -157,14 +160,21 @@ class TrueScene:
 
 
 PLAN_HEADER = [
-    "| scene model | method | seed | best phi, theta (deg) | score on the model | evaluations | wall s | score on the true scene | ADD on the true scene (mm) |",
-    "|---|---|---|---|---|---|---|---|---|",
+    "| scene model | method | seed | best phi, theta (deg) | score on the model | evaluations | wall s | score on the true scene | ADD (mm) | score, part's actual pose, no tray | ADD (mm) |",
+    "|---|---|---|---|---|---|---|---|---|---|---|",
 ]
+
+
+def _cell(result: dict) -> list[str]:
+    if not result["reachable"]:
+        return [f"unreachable ({result['reason']})", "-"]
+    return [f"{result['score']:.3f}" + ("" if result["correct"] else " (wrong match)"), f"{result['add_mm']:.2f}"]
 
 
 def planning_rows(cad, reconstructed, truth, seeds: int, runs: Path) -> list[str]:
     """Part 2: table 6.6 with the true-scene scores."""
     true_scene = TrueScene(cad, truth)
+    without_obstacles = TrueScene(cad, dataclasses.replace(truth, obstacles=[]))
     rows = []
     for label, scenario, name in (("CAD (demo.yaml)", cad, "cad"), ("reconstructed (demo_reconstructed.yaml)", reconstructed, "recon")):
         plans = [_plan(scenario, "grid", scenario.seed, runs / name / "grid")]
@@ -172,15 +182,13 @@ def planning_rows(cad, reconstructed, truth, seeds: int, runs: Path) -> list[str
         for p in plans:
             best = p["best"]
             if best is None:
-                rows.append(f"| {label} | {p['method']} | {p['seed']} | - | no correct match | {p['evaluations']} | {p['wall']:.0f} | - | - |")
+                rows.append(f"| {label} | {p['method']} | {p['seed']} | - | no correct match | {p['evaluations']} | {p['wall']:.0f} | - | - | - | - |")
                 continue
-            true = true_scene.evaluate(best.phi_deg, best.theta_deg)
-            where = (f"{true['score']:.3f}" + ("" if true["correct"] else " (wrong match)")) if true["reachable"] \
-                else f"unreachable ({true['reason']})"
-            add = f"{true['add_mm']:.2f}" if true["reachable"] else "-"
+            cells = _cell(true_scene.evaluate(best.phi_deg, best.theta_deg))
+            cells += _cell(without_obstacles.evaluate(best.phi_deg, best.theta_deg))
             rows.append(f"| {label} | {p['method']} | {p['seed'] if p['method'] == 'bo' else '-'} | "
                         f"{best.phi_deg:.0f}, {best.theta_deg:.0f} | {best.score:.3f} | {p['evaluations']} | {p['wall']:.0f} | "
-                        f"{where} | {add} |")
+                        + " | ".join(cells) + " |")
             _log.info("%s", rows[-1])
     return rows
 
@@ -198,7 +206,7 @@ def main() -> int:
     start = time.perf_counter()
     cad = load_scenario(SCENES_DIR / "demo.yaml")
     truth = load_truth(SCENES_DIR / "demo_truth.yaml")
-    grid_rows, variant_rows = error_tables(cad, truth, args.scans, [v / 1000 for v in args.voxels_mm])
+    grid_rows, paths, variant_rows = error_tables(cad, truth, args.scans, [v / 1000 for v in args.voxels_mm])
     part1_s = time.perf_counter() - start
     plan_rows = []
     if not args.skip_planning:
@@ -218,8 +226,10 @@ def main() -> int:
         "The twin of `scenes/demo.yaml` with `scenes/demo_truth.yaml` (part 5 mm and 3 deg off its nominal pose, a",
         "cable tray): D415 at 1280 x 720 with its noise (disparity sigma 0.08 px, stereo band, grazing dropout), joints",
         "landing N(0, 1e-4 rad) off their commands, the robot reporting the executed joints. Scans on the spherical path",
-        "(phi 45 deg, radius 0.45 m around the part's centre, azimuths evenly from -150 to 150 deg; the unreachable",
-        "front view moves up to phi 20 deg). The part's nominal region (8 mm around its surface) is cut out.",
+        "(phi 45 deg, radius 0.45 m around the part's centre, azimuths evenly from -150 to 150 deg; a view out of",
+        "reach, or where the arm would touch the cable tray, moves to the nearest good one of its slot, higher up).",
+        "The part's nominal region (8 mm around its surface) is cut out. The views (phi, theta) of each path are",
+        "listed under the first table.",
         "",
         "Accuracy: distance of each reconstructed point to the real cell's surface without the part (median, 90th",
         "percentile, mean). Coverage: the fraction of 2 mm samples of the designed scene (all of it, the unseeable",
@@ -228,6 +238,10 @@ def main() -> int:
         "## Error vs voxel size and number of scans (true X_ES, reported poses)",
         "",
         *ERROR_HEADER, *grid_rows,
+        "",
+        "Views (phi, theta) in degrees:",
+        "",
+        *paths,
         "",
         "## Poses, calibration and ICP (5 scans, voxel 2 mm)",
         "",
@@ -245,7 +259,9 @@ def main() -> int:
             "BO: 10 initial views + 40 iterations (table 6.2), J2; grid 20 x 20. \"Score on the model\": the best",
             "correct score the planner found on its scene model. \"Score on the true scene\": that view scanned on the",
             "twin of the real cell (reachability there too: the cable tray) and matched; the score counts only when",
-            "the match is correct against the part's actual pose (ADD < 0.1 d).",
+            "the match is correct against the part's actual pose (ADD < 0.1 d). The last two columns: the same on",
+            "the twin without the cable tray (the part still at its actual pose), which neither model contains: the",
+            "automatic path looks at the part from 0.45 m and never sees the tray (0.42 to 0.52 m above the table).",
             "",
             *PLAN_HEADER, *plan_rows,
             "",

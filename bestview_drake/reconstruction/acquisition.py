@@ -11,8 +11,9 @@ vector IK found; it lands a little off (`twin_joint_error_rad` per joint, seeded
 "some tenths of millimeter"), the scan is rendered from where the sensor actually is, and the
 robot reports the executed joints. The reconstruction uses the reported pose, forward kinematics
 of those joints (as the thesis asks the robot server), never the commanded one. The twin places
-the arm at each scan configuration; the motions between them are the online inspection's
-business (`online.motion`, `online.twin.SimCell`), not simulated here.
+the arm at each scan configuration and refuses one where the arm touches the real cell (an
+obstacle the scenario does not know: a protective stop); the motions between the scans are the
+online inspection's business (`online.motion`, `online.twin.SimCell`), not simulated here.
 """
 
 from __future__ import annotations
@@ -126,7 +127,8 @@ def manual_poses(check, sensor_poses: list[RigidTransform]) -> list[ScanPose]:
         ReconstructionError: the list is empty or none is reachable.
     """
     if not sensor_poses:
-        raise ReconstructionError("reconstruction.sensor_poses: empty; expected the sensor poses X_WS to scan from")
+        raise ReconstructionError("reconstruction.sensor_poses: empty; expected the sensor poses X_WS to scan from "
+                                  "(or pass --auto for the spherical path)")
     poses = []
     for index, X_WS in enumerate(sensor_poses):
         reach = check(X_WS)
@@ -174,11 +176,29 @@ class TwinScanner:
             self._plant_context, self._plant.GetFrameByName("panda_link0"), self._plant.GetFrameByName(END_EFFECTOR_LINK)
         )
 
-    def scan(self, pose: ScanPose, index: int) -> tuple[SensorScan, np.ndarray]:
-        """Commands pose.q, scans; returns (the scan in the sensor frame with the reported X_BE, the executed q)."""
+    def contact(self, q: np.ndarray) -> str:
+        """The first pair of the real cell's geometries in contact at q (7,), "" when none."""
+        self._plant.SetPositions(self._plant_context, self._panda, q)
+        query = self._station.GetOutputPort("scene_graph.query").Eval(self._context)
+        inspector = query.inspector()
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(max_distance=0.0):
+            if pair.distance < 0.0:
+                return f"{inspector.GetName(pair.id_A)} / {inspector.GetName(pair.id_B)}"
+        return ""
+
+    def scan(self, pose: ScanPose, index: int) -> tuple[SensorScan | None, np.ndarray]:
+        """Commands pose.q, scans; returns (the scan in the sensor frame with the reported X_BE, the executed q).
+
+        The scan is None when the arm would touch the real cell there (an obstacle the scenario
+        does not know): the robot would stop, nothing is scanned.
+        """
         from bestview_drake.sensing.scan import take_scan
 
         q = self.executed(pose.q, index)
+        touching = self.contact(q)
+        if touching:
+            _log.warning("%s: the arm would touch the real cell (%s); not scanned", pose.name, touching)
+            return None, q
         scan = take_scan(self._station, self._context, q)
         X_SW = scan.X_WS.inverse().GetAsMatrix4()
         p_SQ = scan.p_WQ @ X_SW[:3, :3].T + X_SW[:3, 3]

@@ -65,7 +65,7 @@ class IcpConfig:
     enabled: bool = False
     max_distance_m: float = 0.003
     iterations: int = 30
-    min_fitness: float = 0.3
+    min_fitness: float = 0.5
 
 
 @dataclass

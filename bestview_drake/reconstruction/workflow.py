@@ -34,7 +34,7 @@ from bestview_drake.io.atomic import atomic_path, write_text_atomic
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.io.pointclouds import save_ply
 from bestview_drake.reconstruction.acquisition import ScanPose, TwinScanner, manual_poses, spherical_path
-from bestview_drake.reconstruction.config import ReconstructionConfig, check_reconstruction_config
+from bestview_drake.reconstruction.config import ReconstructionConfig, ReconstructionError, check_reconstruction_config
 from bestview_drake.reconstruction.merging import MergedCloud, SensorScan, check_scan, merge_scans
 from bestview_drake.reconstruction.scans_io import POSES_CSV, save_scans
 
@@ -84,32 +84,61 @@ def part_samples_in_base(scenario: Scenario) -> np.ndarray:
     return np.vstack([p, mesh.vertices])
 
 
-def scan_poses(scenario: Scenario, config: ReconstructionConfig, *, auto: bool, checker=None) -> list[ScanPose]:
-    """The scans to take: the spherical path (auto) or the manual list, checked on the scenario's cell."""
+def twin_scanner(scenario: Scenario, truth, config: ReconstructionConfig, cache_dir=None) -> TwinScanner:
+    """The scanner of the real cell's twin: the scenario with the truth's part pose and obstacles."""
+    from bestview_drake.online.truth import TruthConfig, twin_scenario
+
+    twin = twin_scenario(scenario, truth or TruthConfig(), cache_dir)
+    return TwinScanner(twin, config.twin_joint_error_rad, config.seed, cache_dir)
+
+
+def scan_poses(scenario: Scenario, config: ReconstructionConfig, *, auto: bool, checker=None,
+               scanner: TwinScanner | None = None) -> list[ScanPose]:
+    """The scans to take: the spherical path (auto) or the manual list.
+
+    Each pose is checked for reachability on the scenario's cell (what is known). With a twin
+    scanner, a pose where the arm would touch the real cell (an obstacle of the truth) counts as
+    unreachable too, so the path moves on to the next view of its slot, as a robot would after a
+    protective stop.
+    """
     from bestview_drake.planning.reachability import reachability_checker
     from bestview_drake.views import part_center
 
     checker = checker or reachability_checker(scenario)
+
+    def check(X_WS):
+        reach = checker.check(X_WS)
+        if reach.reachable and scanner is not None:
+            touching = scanner.contact(reach.q)
+            if touching:
+                _log.info("the arm would touch the real cell there (%s)", touching)
+                return dataclasses.replace(reach, reachable=False, reason=f"touches the real cell ({touching})")
+        return reach
+
     if auto:
         p_WC = np.array(config.path.center, dtype=float) if config.path.center else part_center(scenario)
-        return spherical_path(checker.check, p_WC, config.path)
-    return manual_poses(checker.check, [t.GetDeterministicValue() for t in config.sensor_poses])
+        return spherical_path(check, p_WC, config.path)
+    return manual_poses(check, [t.GetDeterministicValue() for t in config.sensor_poses])
 
 
-def acquire_on_twin(scenario: Scenario, truth, config: ReconstructionConfig, poses: list[ScanPose],
-                    cache_dir=None) -> tuple[list[SensorScan], list[np.ndarray]]:
-    """The scans of the real cell's twin at the planned poses: (scans, the executed joints)."""
-    from bestview_drake.online.truth import TruthConfig, twin_scenario
+def acquire_on_twin(scanner: TwinScanner, poses: list[ScanPose]
+                    ) -> tuple[list[SensorScan], list[np.ndarray], list[ScanPose]]:
+    """The scans of the twin at the planned poses: (scans, the executed joints, their poses).
 
-    twin = twin_scenario(scenario, truth or TruthConfig(), cache_dir)
-    scanner = TwinScanner(twin, config.twin_joint_error_rad, config.seed, cache_dir)
-    scans, executed = [], []
+    A pose where the executed arm would touch the real cell is left out (logged).
+    """
+    scans, executed, taken = [], [], []
     for index, planned in enumerate(poses):
         scan, q = scanner.scan(planned, index)
+        if scan is None:
+            continue
         check_scan(scan.p_SQ, f"{scan.name} (phi {planned.phi_deg:.1f}, theta {planned.theta_deg:.1f} deg)")
         scans.append(scan)
         executed.append(q)
-    return scans, executed
+        taken.append(planned)
+    if not scans:
+        raise ReconstructionError("no scan could be taken: the arm would touch the real cell at every scan pose")
+    return scans, executed, taken
 
 
 def reconstructed_scenario(scenario: Scenario, cloud: Path) -> Scenario:
@@ -192,8 +221,9 @@ def reconstruct_twin(scenario: Scenario, truth, config: ReconstructionConfig, ou
 
     check_reconstruction_config(config, f"{scenario.source}: reconstruction" if scenario.source else "reconstruction")
     X_ES = X_ES if X_ES is not None else pose(scenario.sensor.X_ES)
-    poses = scan_poses(scenario, config, auto=auto)
-    scans, _ = acquire_on_twin(scenario, truth, config, poses)
+    scanner = twin_scanner(scenario, truth, config)
+    poses = scan_poses(scenario, config, auto=auto, scanner=scanner)
+    scans, _, poses = acquire_on_twin(scanner, poses)
     part = part_samples_in_base(scenario) if config.crop_part else None
     cloud = merge_scans(scans, X_ES, config, part)
     summary = summary_of(cloud, scans, config, X_ES, "twin, automatic path" if auto else "twin, manual poses", poses)
@@ -225,7 +255,8 @@ def reconstruct_recorded(scans_dir: Path, poses_csv: Path, X_ES: RigidTransform,
     """
     from bestview_drake.reconstruction.scans_io import load_scans
 
-    check_reconstruction_config(config)
+    where = f"{scenario.source}: reconstruction" if scenario is not None and scenario.source else "reconstruction"
+    check_reconstruction_config(config, where)
     scans = load_scans(scans_dir, poses_csv, units)
     part = part_samples_in_base(scenario) if scenario is not None and config.crop_part else None
     cloud = merge_scans(scans, X_ES, config, part)
