@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.calibration.config import schema_transform
@@ -37,6 +37,7 @@ from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.observation import Observation
 from bestview_drake.calibration.solve import REFINED, CalibrationResult, pose_error
 from bestview_drake.io.atomic import atomic_path, write_text_atomic
+from bestview_drake.io.typed_yaml import load_typed_yaml
 
 POSE_COLUMNS = ("image", "x", "y", "z", "qx", "qy", "qz", "qw")
 IMAGES_DIR = "images"
@@ -198,10 +199,7 @@ def load_calibration(path: str | Path) -> CalibrationFile:
     path = Path(path)
     if not path.is_file():
         raise CalibrationError(f"{path}: calibration file not found (write one with `bestview calibrate`)")
-    try:
-        calibration = yaml_load_typed(schema=CalibrationFile, filename=str(path), retain_map_defaults=True)
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise CalibrationError(f"{path}: not a calibration file: {_first_line(e)}") from None
+    calibration = load_typed_yaml(path, CalibrationFile, error=CalibrationError, reserved=())
     record_pose(calibration.X_ES, f"{path}: X_ES")
     return calibration
 
@@ -223,13 +221,7 @@ def save_intrinsics(path: str | Path, intrinsics: CameraIntrinsics, X_SC: RigidT
 
 def load_intrinsics(path: str | Path) -> tuple[CameraIntrinsics, RigidTransform]:
     """(the camera, X_SC) from an intrinsics file; raises CalibrationError naming the file and field."""
-    path = Path(path)
-    if not path.is_file():
-        raise CalibrationError(f"{path}: intrinsics file not found")
-    try:
-        record = yaml_load_typed(schema=IntrinsicsFile, filename=str(path), retain_map_defaults=True)
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise CalibrationError(f"{path}: {_first_line(e)}") from None
+    record = load_typed_yaml(path, IntrinsicsFile, error=CalibrationError, what="intrinsics file", reserved=())
     for name in ("width", "height", "fx", "fy"):
         if not getattr(record, name) > 0:
             raise CalibrationError(f"{path}: {name}: expected a value > 0, got {getattr(record, name)}")
@@ -333,8 +325,3 @@ def load_recorded(images_dir: str | Path, robot_poses: str | Path, intrinsics_fi
     if not observations:
         raise CalibrationError(f"{robot_poses}: no poses listed; expected one line per image")
     return observations, intrinsics, X_SC
-
-
-def _first_line(error: Exception) -> str:
-    lines = str(error).strip().splitlines()
-    return lines[0] if lines else type(error).__name__
