@@ -148,20 +148,26 @@ def _run_sense(args: argparse.Namespace) -> int:
 
 
 def _hpr_scan(scenario, diagram, q, X_WS) -> np.ndarray:
-    """The thesis's view model: hidden point removal on the uniformly sampled scene and part."""
-    import trimesh
+    """The thesis's view model: hidden point removal on the uniformly sampled scene and part.
 
+    A point-cloud scene (a reconstruction) is used as its points; mesh scenes are sampled.
+    """
     from bestview_drake.config import pose
     from bestview_drake.io.meshes import load_mesh
+    from bestview_drake.reconstruction.meshing import is_point_cloud_file, load_cloud
     from bestview_drake.sensing.hpr import hpr_view, sample_surface_uniform
     from bestview_drake.station.builder import camera_model
 
     source = Path(scenario.source)
-    meshes = []
+    clouds = []
     for name, config, X in (("scene", scenario.scene, scenario.scene.X_WA), ("part", scenario.part, scenario.part.X_WP)):
-        mesh = load_mesh(Path(config.file), units=config.units, field=f"{name}.file", source=source)
-        meshes.append(mesh.copy().apply_transform(pose(X).GetAsMatrix4()))
-    p_WQ, _ = sample_surface_uniform(trimesh.util.concatenate(meshes), 0.002, scenario.seed)
+        if is_point_cloud_file(config.file):
+            p_AQ, _ = load_cloud(Path(config.file), units=config.units, field=f"{name}.file", source=source)
+        else:
+            mesh = load_mesh(Path(config.file), units=config.units, field=f"{name}.file", source=source)
+            p_AQ, _ = sample_surface_uniform(mesh, 0.002, scenario.seed)
+        clouds.append(pose(X).multiply(p_AQ.T).T)
+    p_WQ = np.vstack(clouds)
     camera = camera_model(scenario)
     visible = hpr_view(
         p_WQ, X_WS, camera.K, camera.width, camera.height, 200.0, camera.depth_min_m, camera.depth_max_m

@@ -54,3 +54,12 @@ def test_bad_scenario_is_one_line_not_a_traceback(tmp_path):
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert result.stderr.startswith("bestview: error:") and str(bad) in result.stderr
+
+
+def test_sense_thesis_view_model_on_a_reconstructed_cloud_scene(tmp_path):
+    from bestview_drake.paths import SCENES_DIR
+
+    scenario = SCENES_DIR / "demo_reconstructed.yaml"
+    assert main(["sense", str(scenario), "--phi", "55", "--theta", "244", "--view-model", "hpr", "--out", str(tmp_path)]) == 0
+    points, _ = load_ply(tmp_path / "scan_phi55_theta-116.ply")
+    assert len(points) > 1000
