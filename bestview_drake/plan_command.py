@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
-
-from bestview_drake.errors import BestviewError
 
 
 def add_plan_parsers(commands) -> None:
@@ -61,9 +58,3 @@ def run_compare(args: argparse.Namespace) -> int:
     print(compare_runs(args.runs))
     return 0
 
-
-def load_summary(run: Path) -> dict:
-    path = run / "summary.json"
-    if not path.is_file():
-        raise BestviewError(f"{run}: not a `bestview plan` output folder (no summary.json)")
-    return json.loads(path.read_text())

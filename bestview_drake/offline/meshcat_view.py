@@ -45,8 +45,8 @@ def show_plan(meshcat: Meshcat, scenario: Scenario, records: list[ViewRecord], q
     best = next((r for r in ranked(records) if r.reach == 1 and r.correct), None)
     if best is not None:
         X_WS = RigidTransform(Quaternion(best.qw, best.qx, best.qy, best.qz), [best.x, best.y, best.z])
-        start, end = frustum_segments(X_WS, camera_model(scenario).K, camera_model(scenario).width,
-                                      camera_model(scenario).height, depth=0.25)
+        camera = camera_model(scenario)
+        start, end = frustum_segments(X_WS, camera.K, camera.width, camera.height, depth=0.25)
         meshcat.SetLineSegments("/plan/best_frustum", start, end, 2.0, Rgba(1.0, 0.8, 0.0, 1.0))
     p_WC = view_sphere(scenario).p_WC
     meshcat.SetCameraPose(p_WC + np.array([-0.6, -1.1, 0.8]), p_WC)

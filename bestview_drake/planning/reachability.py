@@ -151,7 +151,7 @@ class ReachabilityChecker:
         start = time.perf_counter()
         distance = np.linalg.norm(X_WS.translation() - self._p_W_shoulder)
         if distance > self._reach_bound:
-            return self._answer(False, OUT_OF_WORKSPACE, None, X_WS, 0, start)
+            return self._unreachable(OUT_OF_WORKSPACE, 0, start)
         guesses = self._initial_guesses(X_WS)
         # The pose without clearance first: cheap, and most solutions clear the scene anyway.
         # If the pose cannot be met even through collisions, the full program is pointless, and
@@ -170,15 +170,17 @@ class ReachabilityChecker:
                 if self._position_only.solve(X_WS, q0)[0]:
                     reached = True
                     break
-            return self._answer(False, JOINT_LIMITS if reached else OUT_OF_WORKSPACE, None, X_WS, solves, start)
-        if self._verify(q_free, X_WS):
-            return self._answer(True, REACHABLE, q_free, X_WS, solves, start)
+            return self._unreachable(JOINT_LIMITS if reached else OUT_OF_WORKSPACE, solves, start)
+        figures = self._accept(q_free, X_WS)
+        if figures is not None:
+            return Reachability(True, REACHABLE, q_free, *figures, solves, time.perf_counter() - start)
         for q0 in [q_free, *guesses]:  # Near the collision-blind solution first.
             ok, q = self._full.solve(X_WS, q0)
             solves += 1
-            if ok and self._verify(q, X_WS):
-                return self._answer(True, REACHABLE, q, X_WS, solves, start)
-        return self._answer(False, COLLISION, None, X_WS, solves, start)
+            figures = self._accept(q, X_WS) if ok else None
+            if figures is not None:
+                return Reachability(True, REACHABLE, q, *figures, solves, time.perf_counter() - start)
+        return self._unreachable(COLLISION, solves, start)
 
     def sensor_pose_at(self, q: np.ndarray) -> RigidTransform:
         """X_WS by forward kinematics at the joint vector q."""
@@ -198,23 +200,22 @@ class ReachabilityChecker:
         randoms = [rng.uniform(self._lower, self._upper) for _ in range(self._config.restarts)]
         return [self._q_home, *randoms]
 
-    def _verify(self, q: np.ndarray, X_WS: RigidTransform) -> bool:
+    def _accept(self, q: np.ndarray, X_WS: RigidTransform) -> tuple[float, float, float] | None:
+        """(position error m, angle error deg, clearance m) of a solution that meets every
+        constraint by forward kinematics and an exact distance query, else None."""
         if np.any(q < self._lower - 1e-6) or np.any(q > self._upper + 1e-6):
-            return False
+            return None
         position_error, angle_error = _pose_error(self.sensor_pose_at(q), X_WS)
-        return (
-            position_error <= self._config.position_tolerance_m
-            and angle_error <= self._config.orientation_tolerance_deg
-            and self.min_distance_at(q) >= self._config.min_distance_m * 0.99
-        )
+        if position_error > self._config.position_tolerance_m or angle_error > self._config.orientation_tolerance_deg:
+            return None
+        min_distance = self.min_distance_at(q)
+        if min_distance < self._config.min_distance_m * 0.99:
+            return None
+        return position_error, angle_error, min_distance
 
-    def _answer(self, ok, reason, q, X_WS, solves, start) -> Reachability:
-        if q is None:
-            position_error = angle_error = min_distance = float("nan")
-        else:
-            position_error, angle_error = _pose_error(self.sensor_pose_at(q), X_WS)
-            min_distance = self.min_distance_at(q)
-        return Reachability(ok, reason, q, position_error, angle_error, min_distance, solves, time.perf_counter() - start)
+    def _unreachable(self, reason: str, solves: int, start: float) -> Reachability:
+        nan = float("nan")
+        return Reachability(False, reason, None, nan, nan, nan, solves, time.perf_counter() - start)
 
     def _reach_sphere(self) -> tuple[np.ndarray, float]:
         """The shoulder (origin of panda_joint2) in W and the sound reach bound (metres)."""
