@@ -246,3 +246,110 @@ def test_apply_is_deterministic_on_a_scene():
     b = apply_d400_effects(depth.copy(), K, effects(), rng_for_image(11, depth.copy()))
     np.testing.assert_array_equal(a, b)
     assert 0 < np.count_nonzero(a) < a.size
+
+
+def d400_effects_reference(depth: np.ndarray, K: np.ndarray, e: D400Effects,
+                           rng: np.random.Generator) -> np.ndarray:
+    """`apply_d400_effects` written plainly: whole-image numpy arrays, every column tested for the
+    band, the secant of `_secant2_of_incidence` in one expression, the draws in the documented
+    order (grazing uniforms, then the Box-Muller field), and the same float32 operations."""
+    f32 = np.float32
+    H, W = depth.shape
+    d = depth.astype(float)
+    z = depth.astype(f32)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        valid = (d >= e.depth_min_m) & (d <= e.depth_max_m)
+        if e.left_band:
+            valid &= np.arange(W, dtype=float) >= e.fx_px * e.baseline_m / d
+        if e.grazing_dropout:
+            a = ((np.arange(W) - K[0, 2]) / K[0, 0]).astype(f32)[1:-1]
+            b = ((np.arange(H) - K[1, 2]) / K[1, 1]).astype(f32)[1:-1, np.newaxis]
+            z_l, z_r, z_u, z_d = z[1:-1, :-2], z[1:-1, 2:], z[:-2, 1:-1], z[2:, 1:-1]
+            g = (z_r - z_l) / (z_r + z_l) * f32(K[0, 0])
+            h = (z_d - z_u) / (z_d + z_u) * f32(K[1, 1])
+            t = g * a + h * b + f32(1)
+            secant2 = np.full((H, W), np.nan, f32)
+            secant2[1:-1, 1:-1] = (t * t + g * g + h * h) * (a * a + (b * b + f32(1)))
+            positive = (z > 0) & (z < np.inf)
+            neighbours_ok = np.zeros((H, W), bool)
+            neighbours_ok[1:-1, 1:-1] = (positive[1:-1, :-2] & positive[1:-1, 2:]
+                                         & positive[:-2, 1:-1] & positive[2:, 1:-1])
+            start, full = e.grazing_start_deg, e.grazing_full_deg
+            candidate = valid & neighbours_ok & (
+                secant2 > f32(1 / np.cos(np.radians(start))**2))
+            angle_deg = np.degrees(np.arccos(np.minimum(1 / np.sqrt(secant2[candidate]), 1)))
+            p_drop = np.clip((angle_deg - start) / (full - start), 0, 1)
+            dropped = rng.random(p_drop.size, dtype=f32) < p_drop
+            valid.ravel()[np.flatnonzero(candidate)[dropped]] = False
+        z_valid = z[valid]
+        if e.noise:
+            m = (z_valid.size + 1) // 2
+            uniform = rng.random(2 * m, dtype=f32)
+            radius = np.sqrt(-2 * np.log(1 - uniform[:m]))
+            angle_rad = uniform[m:] * f32(2 * np.pi)
+            normal = np.concatenate([np.cos(angle_rad) * radius, np.sin(angle_rad) * radius])
+            scale = f32(e.sigma_disparity_px / (e.fx_px * e.baseline_m))
+            z_valid = np.maximum(z_valid + normal[:z_valid.size] * z_valid * z_valid * scale, 0)
+    out = np.zeros((H, W), f32)
+    out[valid] = z_valid
+    return out
+
+
+def small_scene() -> tuple[np.ndarray, np.ndarray]:
+    """A 40 x 56 image with a wide-angle K (fx = 40): a plane 0.3-6 m away seen at 25-90 deg
+    incidence (the D415's band is 7 pixels wide on its left), a box in front of it, holes, +inf,
+    NaN, out-of-range depths and depths on the range limits."""
+    h, w = 40, 56
+    K_small = np.array([[40.0, 0.0, 27.5], [0.0, 41.0, 19.5], [0.0, 0.0, 1.0]])
+    a = np.radians(60.0)
+    n_C = np.array([np.sin(a), 0.0, -np.cos(a)])
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    rays = np.stack([(u - K_small[0, 2]) / 40.0, (v - K_small[1, 2]) / 41.0, np.ones((h, w))],
+                    axis=-1)
+    with np.errstate(divide="ignore"):
+        z = (n_C @ [0.0, 0.0, 0.7]) / (rays @ n_C)
+    z[(z <= 0) | (z > 12.0)] = np.inf
+    z[25:32, 10:20] = 0.45  # A box: step edges.
+    z[np.random.default_rng(4).random((h, w)) < 0.03] = 0.0
+    z[5, 30], z[6, 31], z[7, 32] = np.nan, 0.2, 11.0
+    z[30, 40], z[31, 41] = 0.3, 10.0  # On the D415's limits: valid.
+    return z.astype(np.float32), K_small
+
+
+@pytest.mark.parametrize("kwargs", [
+    {}, {"noise": False}, {"grazing_dropout": False}, {"left_band": False},
+    {"grazing_start_deg": 60.0, "grazing_full_deg": 80.0, "sigma_disparity_px": 0.5}])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_apply_equals_reference_implementation(kwargs, dtype):
+    """The compiled passes give, bit for bit, the image of the plain numpy implementation."""
+    z, K_small = small_scene()
+    depth = z.astype(dtype)
+    e = D400Effects.d415(K_small[0, 0], **kwargs)
+    for seed in range(3):
+        expected = d400_effects_reference(depth, K_small, e, rng_for_image(seed, depth))
+        out = apply_d400_effects(depth, K_small, e, rng_for_image(seed, depth))
+        np.testing.assert_array_equal(out.view(np.uint32), expected.view(np.uint32))
+        into = np.full(depth.shape, -1.0, np.float32)
+        assert apply_d400_effects(depth, K_small, e, rng_for_image(seed, depth), out=into) is into
+        np.testing.assert_array_equal(into, expected)
+    # The scene exercises every effect: the band, grazing drops and kept candidates, noise.
+    ideal = apply_d400_effects(depth, K_small, D400Effects.d415(
+        K_small[0, 0], noise=False, grazing_dropout=False), any_rng())
+    if e.left_band:
+        assert np.any((ideal == 0) & np.isfinite(z) & (z > 0.3) & (z < 10))
+    if e.grazing_dropout:
+        only_band = D400Effects.d415(K_small[0, 0], noise=False, **{
+            k: v for k, v in kwargs.items() if k != "noise"})
+        dropped = (ideal > 0) & (apply_d400_effects(depth, K_small, only_band, any_rng()) == 0)
+        assert 10 < np.count_nonzero(dropped) < np.count_nonzero(ideal > 0) - 10
+    if e.noise:
+        assert np.count_nonzero((out != ideal) & (ideal > 0)) > 0.9 * np.count_nonzero(ideal)
+
+
+def test_apply_rejects_a_bad_output_buffer():
+    z, K_small = small_scene()
+    with pytest.raises(BestviewError, match="out must be"):
+        apply_d400_effects(z, K_small, effects(), any_rng(), out=np.empty(z.shape))
+    with pytest.raises(BestviewError, match="out must be"):
+        apply_d400_effects(z, K_small, effects(), any_rng(),
+                           out=np.empty((z.shape[1], z.shape[0]), np.float32).T)

@@ -18,6 +18,7 @@ librealsense does.
 import dataclasses
 import zlib
 
+import numba
 import numpy as np
 
 from bestview_drake.errors import BestviewError
@@ -213,39 +214,112 @@ def incidence_angle_rad(depth_m: np.ndarray, K: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(cos, 0.0, 1.0))  # NaN stays NaN.
 
 
-def _grazing_dropout(z_m: np.ndarray, K: np.ndarray, valid: np.ndarray, effects: D400Effects,
-                     rng: np.random.Generator) -> None:
-    """Clears the pixels of `valid` that a D400 loses at grazing incidence, in place.
+# The per-pixel passes of `apply_d400_effects`, compiled by numba (cached on disk, so a process
+# compiles them once per dtype, ~2 s, and later processes load them in ~0.1 s). error_model="numpy":
+# a float division by zero gives inf or NaN, as in numpy, instead of raising. No fastmath: the float32
+# operations are the IEEE ones, in the order of the numpy expressions they stand for, so the results
+# are bit-for-bit those of the straightforward numpy implementation (tests/test_d400.py checks it).
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
-    Draws one float32 uniform per candidate: a valid interior pixel whose four neighbours are finite
-    and positive and whose incidence angle exceeds effects.grazing_start_deg, in row-major order.
+
+@_jit
+def _range_band_and_candidates(depth, z, depth_min_m, depth_max_m, band_fb, band_columns,
+                               grazing, a, b, r2_a, r2_b, fx, fy, secant2_start,
+                               out):  # pragma: no cover (compiled)
+    """Writes z where the depth is valid, 0 elsewhere, into `out`; lists the grazing candidates.
+
+    One row-major pass over the image. A pixel is valid when depth_min_m <= depth <= depth_max_m
+    (float64 comparison) and, for u < band_columns, u >= band_fb / depth (the left band). A
+    candidate of the grazing dropout (only if `grazing`) is a valid interior pixel whose four
+    neighbours have a finite positive z and whose `_secant2_of_incidence` exceeds secant2_start; the
+    secant is computed here with the same float32 operations, in the same order.
 
     Args:
-        z_m: (H, W) float32 depth image, metres, H >= 3 and W >= 3.
-        K: (3, 3) camera intrinsics.
-        valid: (H, W) bool mask of the pixels with depth; modified.
-        effects: the grazing angles.
-        rng: source of the uniforms.
-    """
-    W = z_m.shape[1]
-    secant2 = _secant2_of_incidence(z_m, K)
-    # angle > start <=> cos < cos(start) <=> 1 / cos^2 > 1 / cos(start)^2; False where NaN.
-    candidate = secant2 > np.float32(1 / np.cos(np.radians(effects.grazing_start_deg))**2)
-    candidate &= valid
-    i = np.flatnonzero(candidate)  # (N,) row-major pixel indices.
-    z_flat = z_m.ravel()
-    neighbours_ok = np.ones(i.size, dtype=bool)
-    for offset in (-1, 1, -W, W):
-        z_neighbour = z_flat[i + offset]
-        neighbours_ok &= (z_neighbour > 0) & (z_neighbour < np.inf)
-    i = i[neighbours_ok]
+        depth: (H, W) float32 or float64 depth, metres, C-contiguous.
+        z: (H, W) float32 depth (depth itself when float32).
+        depth_min_m, depth_max_m: range limits, float64.
+        band_fb: f B, pixels x metres (float64); band_columns: columns that can be in the band.
+        grazing: look for candidates (needs H >= 3 and W >= 3).
+        a: (W,) float32 ray x / z of each column; b: (H,) float32 ray y / z of each row.
+        r2_a: (W,) float32 a^2; r2_b: (H,) float32 b^2 + 1 (so |r|^2 = r2_a[u] + r2_b[v]).
+        fx, fy: float32 focal lengths, pixels.
+        secant2_start: float32 1 / cos^2 of grazing_start_deg.
+        out: (H, W) float32 output, overwritten.
 
-    cos = 1 / np.sqrt(secant2.ravel()[i])
-    angle_deg = np.degrees(np.arccos(np.minimum(cos, 1)))
-    span_deg = effects.grazing_full_deg - effects.grazing_start_deg
-    p_drop = np.clip((angle_deg - effects.grazing_start_deg) / span_deg, 0, 1)
-    uniform = rng.random(i.size, dtype=np.float32)
-    valid.ravel()[i[uniform < p_drop]] = False
+    Returns:
+        (number of valid pixels, (N,) int64 row-major indices of the candidates, (N,) float32
+        their secants). The candidate buffers grow by doubling: a few percent of the pixels are
+        candidates, and whole-image buffers would cost their page faults on every call.
+    """
+    H, W = z.shape
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    row = np.empty(W, np.float32)
+    n_valid = 0
+    n_candidates = 0
+    index = np.empty(4 * W, np.int64)
+    secant2 = np.empty(4 * W, np.float32)
+    for v in range(H):
+        for u in range(W):
+            d = np.float64(depth[v, u])
+            ok = d >= depth_min_m and d <= depth_max_m
+            if ok and u < band_columns:
+                ok = np.float64(u) >= band_fb / d
+            if ok:
+                out[v, u] = z[v, u]
+                n_valid += 1
+            else:
+                out[v, u] = zero
+        if not grazing or v == 0 or v == H - 1:
+            continue
+        # g and h of `_secant2_of_incidence`, branch free, so that the loop vectorises.
+        for u in range(1, W - 1):
+            z_l, z_r, z_u, z_d = z[v, u - 1], z[v, u + 1], z[v - 1, u], z[v + 1, u]
+            g = (z_r - z_l) / (z_r + z_l) * fx
+            h = (z_d - z_u) / (z_d + z_u) * fy
+            t = g * a[u] + h * b[v] + one
+            row[u] = (t * t + g * g + h * h) * (r2_a[u] + r2_b[v])
+        if index.size - n_candidates < W:  # Room for a full row.
+            index = _grown(index, n_candidates)
+            secant2 = _grown(secant2, n_candidates)
+        for u in range(1, W - 1):
+            if row[u] > secant2_start and out[v, u] > zero:  # False where NaN.
+                z_l, z_r, z_u, z_d = z[v, u - 1], z[v, u + 1], z[v - 1, u], z[v + 1, u]
+                if (zero < z_l < np.inf and zero < z_r < np.inf and zero < z_u < np.inf
+                        and zero < z_d < np.inf):
+                    index[n_candidates] = v * W + u
+                    secant2[n_candidates] = row[u]
+                    n_candidates += 1
+    return n_valid, index[:n_candidates], secant2[:n_candidates]
+
+
+@_jit
+def _grown(buffer, n):  # pragma: no cover (compiled)
+    """A buffer twice the size of `buffer` that starts with its first n elements."""
+    new = np.empty(2 * buffer.size, buffer.dtype)
+    new[:n] = buffer[:n]
+    return new
+
+
+@_jit
+def _add_depth_noise(out, normal, scale):  # pragma: no cover (compiled)
+    """Adds normal[k] z^2 scale to the k-th pixel z > 0 of `out` (row-major), clamped at 0.
+
+    Args:
+        out: (H, W) float32 depth, 0 where invalid; modified.
+        normal: (N,) float32 standard normal numbers, N = the number of pixels > 0.
+        scale: float32 sigma_d / (f B).
+    """
+    H, W = out.shape
+    zero = np.float32(0.0)
+    k = 0
+    for v in range(H):
+        for u in range(W):
+            z = out[v, u]
+            if z > zero:
+                z = z + normal[k] * z * z * scale
+                out[v, u] = z if z > zero else zero  # np.maximum(z, 0); -0.0 gives 0.
+                k += 1
 
 
 def _standard_normal_f32(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -270,14 +344,16 @@ def _standard_normal_f32(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def apply_d400_effects(depth_m: np.ndarray, K: np.ndarray, effects: D400Effects,
-                       rng: np.random.Generator) -> np.ndarray:
+                       rng: np.random.Generator, out: np.ndarray | None = None) -> np.ndarray:
     """Turns an ideal rendered depth image into what a D400 would return.
 
     The effects are applied in this order, and the random numbers drawn in this order:
     1. range limits, then the left band (no random numbers);
     2. grazing dropout: one float32 uniform per candidate pixel, in row-major order; a candidate is
        a pixel still valid, not on the image border, whose four neighbours have a finite positive
-       depth and whose estimated incidence angle exceeds effects.grazing_start_deg;
+       depth and whose estimated incidence angle (`_secant2_of_incidence`) exceeds
+       effects.grazing_start_deg; it is dropped with a probability that rises linearly from 0 at
+       grazing_start_deg to 1 at grazing_full_deg;
     3. noise: one float32 standard normal per pixel still valid, in row-major order, from
        `_standard_normal_f32`.
     So the output is a function of the image, the effects and the generator's state. The grazing
@@ -285,7 +361,9 @@ def apply_d400_effects(depth_m: np.ndarray, K: np.ndarray, effects: D400Effects,
     perpendicular to the ray, much as a D400 loses data on object edges.
 
     The arithmetic is float32, except the range and band tests, which compare the input depth with
-    the float64 limits exactly; a 1280x720 image takes ~10-16 ms on one core.
+    the float64 limits exactly. The per-pixel work is two compiled passes (`_range_band_and_
+    candidates`, `_add_depth_noise`); numpy does the per-candidate angles and the random numbers. A
+    1280x720 view takes ~4 ms on one core.
 
     Args:
         depth_m: (H, W) ideal depth image, metres, in Drake's convention (0 = too close or no
@@ -293,42 +371,56 @@ def apply_d400_effects(depth_m: np.ndarray, K: np.ndarray, effects: D400Effects,
         K: (3, 3) camera intrinsics of the depth image.
         effects: which effects to apply, with the sensor parameters.
         rng: source of the random numbers; see `rng_for_image`.
+        out: optional (H, W) C-contiguous float32 array to write the result into (an output
+            image's buffer, say); must not overlap depth_m.
 
     Returns:
-        A new (H, W) float32 depth image, metres, with every invalid pixel 0.
+        The (H, W) float32 depth image, metres, with every invalid pixel 0: `out` if given.
     """
     depth_m, K = _check_depth_and_K(depth_m, K)
-    z = np.asarray(depth_m, dtype=np.float32)  # Read only: no copy for a float32 image.
-    H, W = z.shape
+    H, W = depth_m.shape
+    if depth_m.dtype != np.float32:
+        depth_m = depth_m.astype(np.float64)  # No copy for float64; exact for integers < 2^53.
+    depth_m = np.ascontiguousarray(depth_m)
+    z = np.ascontiguousarray(depth_m, dtype=np.float32)  # depth_m itself when float32.
+    if out is None:
+        out = np.empty((H, W), dtype=np.float32)
+    elif out.shape != (H, W) or out.dtype != np.float32 or not out.flags.c_contiguous:
+        raise BestviewError(f"apply_d400_effects: out must be a C-contiguous ({H}, {W}) float32 "
+                            f"array, got {out.dtype} {out.shape}")
 
-    with np.errstate(invalid="ignore", divide="ignore"):
-        # np.float64 limits: the comparison is exact for a float32 image too. NaN and inf fail it.
-        valid = ((depth_m >= np.float64(effects.depth_min_m))
-                 & (depth_m <= np.float64(effects.depth_max_m)))
-        if effects.left_band:
-            # A valid pixel has z >= depth_min_m, so only the columns u < f B / depth_min_m can be
-            # in the band.
-            W_band = min(W, int(np.ceil(
-                invalid_band_width_px(effects.depth_min_m, effects.fx_px, effects.baseline_m))))
-            u = np.arange(W_band, dtype=float)[np.newaxis, :]
-            valid[:, :W_band] &= u >= invalid_band_width_px(
-                depth_m[:, :W_band], effects.fx_px, effects.baseline_m)
-        if effects.grazing_dropout and H >= 3 and W >= 3:
-            _grazing_dropout(z, K, valid, effects, rng)
+    if effects.left_band:
+        band_fb = float(effects.fx_px * effects.baseline_m)  # As `invalid_band_width_px`.
+        # A valid pixel has z >= depth_min_m, so only the columns u < f B / depth_min_m can be in
+        # the band.
+        band_columns = min(W, int(np.ceil(
+            invalid_band_width_px(effects.depth_min_m, effects.fx_px, effects.baseline_m))))
+    else:
+        band_fb, band_columns = 0.0, 0
+    grazing = effects.grazing_dropout and H >= 3 and W >= 3
+    # The rays of `_secant2_of_incidence`, indexed by image column and row.
+    a = ((np.arange(W) - K[0, 2]) / K[0, 0]).astype(np.float32)
+    b = ((np.arange(H) - K[1, 2]) / K[1, 1]).astype(np.float32)
+    secant2_start = np.float32(1 / np.cos(np.radians(effects.grazing_start_deg))**2)
+    n_valid, index, secant2 = _range_band_and_candidates(
+        depth_m, z, float(effects.depth_min_m), float(effects.depth_max_m), band_fb, band_columns,
+        grazing, a, b, a * a, b * b + np.float32(1), np.float32(K[0, 0]), np.float32(K[1, 1]),
+        secant2_start, out)
 
-        z_valid = z[valid]  # (N,) float32 depths of the valid pixels, row-major, metres.
-        if effects.noise:
-            # sigma_z = z^2 sigma_d / (f B), as `depth_sigma_m`.
-            noise = _standard_normal_f32(rng, z_valid.size)
-            noise *= z_valid
-            noise *= z_valid
-            noise *= np.float32(
-                effects.sigma_disparity_px / (effects.fx_px * effects.baseline_m))
-            z_valid += noise
-            np.maximum(z_valid, 0, out=z_valid)  # A depth pushed to <= 0 is invalid: 0.
-
-    out = np.zeros((H, W), dtype=np.float32)
-    out[valid] = z_valid
+    if grazing:
+        # angle > start <=> 1 / cos^2 > 1 / cos(start)^2, the candidates' test.
+        cos = 1 / np.sqrt(secant2)
+        angle_deg = np.degrees(np.arccos(np.minimum(cos, 1)))
+        span_deg = effects.grazing_full_deg - effects.grazing_start_deg
+        p_drop = np.clip((angle_deg - effects.grazing_start_deg) / span_deg, 0, 1)
+        uniform = rng.random(index.size, dtype=np.float32)
+        dropped = index[uniform < p_drop]
+        out.ravel()[dropped] = 0  # A view: out is C-contiguous.
+        n_valid -= dropped.size
+    if effects.noise:
+        # sigma_z = z^2 sigma_d / (f B), as `depth_sigma_m`.
+        _add_depth_noise(out, _standard_normal_f32(rng, n_valid), np.float32(
+            effects.sigma_disparity_px / (effects.fx_px * effects.baseline_m)))
     return out
 
 

@@ -47,6 +47,8 @@ class D400DepthEffects(LeafSystem):
             raise BestviewError(f"D400DepthEffects: expected a {self._size[0]}x{self._size[1]} "
                                 f"depth image, got {image.width()}x{image.height()}")
         depth_m = image.data[:, :, 0]
-        result = apply_d400_effects(depth_m, self._K, self._effects,
-                                    rng_for_image(self._seed, depth_m))
-        output.get_mutable_value().mutable_data[:, :, 0] = result
+        # Written straight into the output image's (H, W, 1) buffer, which the cache keeps from one
+        # evaluation to the next: no new image and no copy.
+        out = output.get_mutable_value().mutable_data[:, :, 0]  # A view, C-contiguous.
+        apply_d400_effects(depth_m, self._K, self._effects, rng_for_image(self._seed, depth_m),
+                           out=out)
