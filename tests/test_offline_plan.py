@@ -1,6 +1,7 @@
 """The offline planner end to end on the demo cell, with a small budget."""
 
 import dataclasses
+import re
 import shutil
 import subprocess
 import tempfile
@@ -95,3 +96,12 @@ def test_report_opens_in_chromium_with_every_figure(demo_yaml, tmp_path):
         ).stdout
     assert dom.count('data-state="loaded"') == len(offline_run.FIGURES) == 4
     assert 'data-state="missing"' not in dom
+    # The summary and the best view are tables of numbers, not a Python dict's repr (issue 16).
+    assert '<table id="summary">' in dom and '<table id="best-view">' in dom and '<table id="best-views">' in dom
+    assert "<th>why</th>" in dom
+    assert "float64" not in dom and "np." not in dom
+    # A caption in words under every figure, naming the thesis figure it mirrors.
+    captions = re.findall(r"<figcaption>(.*?)</figcaption>", dom, re.S)
+    assert len(captions) == len(offline_run.FIGURES)
+    for caption, thesis in zip(captions, ("6.12", "6.13", "6.17 to 6.19", "6.22")):
+        assert thesis in caption and len(caption) > 80

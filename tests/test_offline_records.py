@@ -1,12 +1,15 @@
 """The ranked output file (table 4.4) and the comparison of runs."""
 
+import dataclasses
 import math
 
+import numpy as np
 import pytest
 
 from bestview_drake.errors import BestviewError
 from bestview_drake.offline.compare import best_correct, evaluations_to_reach
-from bestview_drake.offline.records import COLUMNS, ViewRecord, load_views_csv, ranked, save_views_csv
+from bestview_drake.offline.evaluation import judge
+from bestview_drake.offline.records import LOW_SCORE, COLUMNS, ViewRecord, load_views_csv, ranked, save_views_csv, why
 
 
 def _record(iteration, score, reach=1, correct=1, method="bo"):
@@ -51,3 +54,46 @@ def test_best_and_evaluations_to_reach():
     assert evaluations_to_reach(records, 0.59) == 4
     assert evaluations_to_reach(records, 0.59, thesis_mode=True) == 5
     assert evaluations_to_reach(records, 0.95) is None
+
+
+def _judged(score, correct, found=1, reach=1, add_mm=0.05):
+    return dataclasses.replace(_record(0, score, reach=reach, correct=correct), found=found, add_mm=add_mm)
+
+
+def test_why_says_what_zeroed_the_score():
+    assert why(_judged(0.0, 0, reach=-1)) == "unreachable: joint limits"
+    assert why(_judged(0.0, 0, found=0, add_mm=501.4)) == "nothing found"
+    assert why(_judged(0.31, 0, add_mm=61.1)) == "wrong pose (ADD 61.1 mm)"
+    assert why(_judged(0.0, 0, add_mm=47.2)) == "wrong pose (ADD 47.2 mm), unconstrained"
+    # A correct pose (0.05 mm) with score 0: min_constraint zeroed it (issue 16's contradiction).
+    assert why(_judged(0.0, 1)) == "unconstrained: score zeroed"
+    assert why(_judged(0.12, 1)) == f"low score (< {LOW_SCORE:g})"
+    assert why(_judged(0.4, 1)) == "ok"
+    # A file from before the `found` column (found -1): the identity pose of "nothing found" is a wrong pose.
+    assert why(_judged(0.0, 0, found=-1, add_mm=501.4)) == "wrong pose (ADD 501.4 mm), unconstrained"
+
+
+def test_views_file_without_the_found_column_still_loads(tmp_path):
+    records = [_judged(0.4, 1), _judged(0.0, 0, found=0)]
+    path = save_views_csv(tmp_path / "views.csv", records)
+    assert [r.found for r in load_views_csv(path)] == [1, 0]
+    lines = [line.rsplit(",", 1)[0] for line in path.read_text().splitlines()]  # found is the last column
+    assert lines[0].endswith("match_time_s")
+    (tmp_path / "old.csv").write_text("\n".join(lines) + "\n")
+    old = load_views_csv(tmp_path / "old.csv")
+    assert [r.found for r in old] == [-1, -1]
+    same = lambda rs: [dataclasses.replace(r, found=0) for r in rs]  # noqa: E731
+    assert same(old) == same(load_views_csv(path))
+
+
+def test_judge_tells_a_found_pose_from_nothing_found():
+    p_PM = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.04, 0.03]])
+    X_WP = np.eye(4)
+    X_WP[:3, 3] = [0.5, -0.2, 0.1]
+    close = X_WP.copy()
+    close[0, 3] += 1e-4
+    assert judge(close, 0.0, 0.1, X_WP, p_PM, 0.11, 0.1).found  # inferred: a pose was returned
+    assert judge(close, 0.0, 0.1, X_WP, p_PM, 0.11, 0.1).correct
+    nothing = judge(np.eye(4), 0.0, 0.1, X_WP, p_PM, 0.11, 0.1)  # the matcher's "nothing found" pose
+    assert not nothing.found and not nothing.correct
+    assert not judge(close, 0.0, 0.1, X_WP, p_PM, 0.11, 0.1, found=False).found  # Match.found given

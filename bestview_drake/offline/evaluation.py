@@ -30,6 +30,8 @@ class Outcome:
         correct: ADD below the threshold.
         translation_error_mm, rotation_error_deg, add_mm: errors against the true pose.
         match_time_s: the matcher's time.
+        found: the matcher returned a pose (false: empty scan or no hypothesis; the pose is then
+            the identity and the errors are against it).
     """
 
     score: float
@@ -38,6 +40,7 @@ class Outcome:
     rotation_error_deg: float
     add_mm: float
     match_time_s: float
+    found: bool = True
 
     @property
     def objective_score(self) -> float:
@@ -46,8 +49,14 @@ class Outcome:
 
 
 def judge(X_WP_est: np.ndarray, score: float, match_time_s: float, X_WP_true: np.ndarray, p_PM: np.ndarray,
-          diameter_m: float, correct_add_rel: float) -> Outcome:
-    """Judges an estimated part pose (4x4) against the true one (4x4), with model points p_PM (N, 3)."""
+          diameter_m: float, correct_add_rel: float, found: bool | None = None) -> Outcome:
+    """Judges an estimated part pose (4x4) against the true one (4x4), with model points p_PM (N, 3).
+
+    `found`: whether the matcher returned a pose (`Match.found`); None infers it from the pose,
+    which the matcher sets to exactly the identity when it finds nothing.
+    """
+    if found is None:
+        found = not np.array_equal(X_WP_est, np.eye(4))
     add_m = add(X_WP_est, X_WP_true, p_PM)
     return Outcome(
         score=float(score),
@@ -56,6 +65,7 @@ def judge(X_WP_est: np.ndarray, score: float, match_time_s: float, X_WP_true: np
         rotation_error_deg=rotation_error_deg(X_WP_est[:3, :3], X_WP_true[:3, :3]),
         add_mm=1000.0 * add_m,
         match_time_s=float(match_time_s),
+        found=bool(found),
     )
 
 
@@ -64,18 +74,19 @@ def view_record(view: View, outcome: Outcome | None, iteration: int, method: str
     reach = reach_code(view.reach.reachable)
     score = outcome.objective_score if outcome is not None else 0.0
     value = cost(reach, score, costs)
-    x, y, z, qx, qy, qz, qw = pose_to_xyz_quat(view.X_WS)
+    x, y, z, qx, qy, qz, qw = (float(v) for v in pose_to_xyz_quat(view.X_WS))  # plain floats, not np.float64
     nan = math.nan
     record = ViewRecord(
         x=x, y=y, z=z, qx=qx, qy=qy, qz=qz, qw=qw,
         reach=1 if view.reach.reachable else -1,
         score=outcome.score if outcome is not None else 0.0,
         phi_deg=math.degrees(view.phi), theta_deg=math.degrees(view.theta),
-        cost=value, iteration=iteration, method=method, reason=view.reach.reason,
+        cost=float(value), iteration=iteration, method=method, reason=view.reach.reason,
         translation_error_mm=outcome.translation_error_mm if outcome else nan,
         rotation_error_deg=outcome.rotation_error_deg if outcome else nan,
         add_mm=outcome.add_mm if outcome else nan,
         correct=int(bool(outcome and outcome.correct)),
         match_time_s=outcome.match_time_s if outcome else nan,
+        found=int(bool(outcome and outcome.found)),
     )
     return record, value

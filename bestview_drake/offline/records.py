@@ -3,9 +3,14 @@
 Columns: x y z qx qy qz qw (the sensor pose X_WS), reach (1 reachable, -1 not, as in table 4.4),
 score, then phi_deg theta_deg cost iteration (the number of views evaluated before this one)
 method reason, the pose error of the match against
-the true part pose (translation_error_mm, rotation_error_deg, add_mm), correct (1/0) and
-match_time_s. Rows are sorted by score, best first; unreachable views have score 0 and empty
-errors. Files are written atomically.
+the true part pose (translation_error_mm, rotation_error_deg, add_mm), correct (1/0),
+match_time_s and found (1: the matcher returned a pose, 0: nothing found or not rendered, -1:
+unknown, a file written before the column; a file without it still loads). Rows are sorted by
+score, best first; unreachable views have score 0 and empty errors. Files are written atomically.
+
+`why` says in a few words why a view's objective score is what it is (the report's "why"
+column): unreachable, nothing found, a wrong pose, a pose the matched surface leaves
+unconstrained (the matcher zeroes its score, `perception.score`'s `min_constraint`), a low score.
 """
 
 from __future__ import annotations
@@ -44,15 +49,44 @@ class ViewRecord:
     add_mm: float = math.nan
     correct: int = 0
     match_time_s: float = math.nan
+    found: int = -1
 
 
 COLUMNS = [f.name for f in fields(ViewRecord)]
 _TYPES = {f.name: f.type for f in fields(ViewRecord)}
+# Columns added after the first files were written: a file without them loads with the default.
+_OPTIONAL = {"found": -1}
+
+# A correct match scoring less than this is "low": the online inspection's default `min_score`
+# (online/config.py), under which it asks for the next view.
+LOW_SCORE = 0.2
 
 
 def ranked(records: list[ViewRecord]) -> list[ViewRecord]:
     """Best first: correct matches by score, then the rest by score, unreachable views last."""
     return sorted(records, key=lambda r: (-r.reach, -r.correct, -r.score, r.iteration))
+
+
+def why(record: ViewRecord, low_score: float = LOW_SCORE) -> str:
+    """Why the view's objective score is what it is, in a few words; "ok" for a usable match.
+
+    In order: unreachable (the IK's reason), nothing found (the scan was empty or the matcher
+    found no pose), wrong pose (ADD over the threshold: the objective is 0 whatever the score),
+    unconstrained (a correct pose with score 0: the matched surface leaves a motion free, so the
+    matcher zeroed the score), low score (correct but under `low_score`).
+    """
+    if record.reach != 1:
+        return f"unreachable: {record.reason}" if record.reason else "unreachable"
+    if record.found == 0:
+        return "nothing found"
+    if not record.correct:
+        add = "" if math.isnan(record.add_mm) else f" (ADD {record.add_mm:.1f} mm)"
+        return f"wrong pose{add}" + (", unconstrained" if record.score == 0 else "")
+    if record.score == 0:
+        return "unconstrained: score zeroed"
+    if record.score < low_score:
+        return f"low score (< {low_score:g})"
+    return "ok"
 
 
 def save_views_csv(path: str | Path, records: list[ViewRecord]) -> Path:
@@ -72,13 +106,15 @@ def load_views_csv(path: str | Path) -> list[ViewRecord]:
         raise BestviewError(f"{path}: views file not found")
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
-        missing = set(COLUMNS) - set(reader.fieldnames or [])
+        present = set(reader.fieldnames or [])
+        missing = set(COLUMNS) - present - set(_OPTIONAL)
         if missing:
             raise BestviewError(f"{path}: missing columns {sorted(missing)}; expected {COLUMNS}")
         records = []
         for line, row in enumerate(reader, start=2):
             try:
-                records.append(ViewRecord(**{k: _parse(row[k], _TYPES[k]) for k in COLUMNS}))
+                records.append(ViewRecord(**{k: _parse(row[k], _TYPES[k]) if k in present else _OPTIONAL[k]
+                                             for k in COLUMNS}))
             except ValueError as e:
                 raise BestviewError(f"{path}:{line}: {e}") from None
     return records

@@ -6,13 +6,19 @@
 - score and cost per iteration (6.17 to 6.19);
 - the best views as arrows on the sphere, pointing at the part (6.22).
 
-Drawing only: the numbers come from the records. Files are written atomically.
+The page opens with the run's summary and the best view as tables, then the best views with why
+each scores what it does (`records.why`), then the figures, each with a caption in words.
+
+Drawing only: the numbers come from the records, taken once into arrays; each class of points is
+one `scatter` call and both surfaces share one triangulation, so a report of a few thousand
+records takes a fraction of a second. Files are written atomically.
 """
 
 from __future__ import annotations
 
 import html
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -20,50 +26,93 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.interpolate import griddata  # noqa: E402
+from scipy.interpolate import LinearNDInterpolator  # noqa: E402
+from scipy.spatial import QhullError  # noqa: E402
 
 from bestview_drake.io.atomic import atomic_path, write_text_atomic  # noqa: E402
-from bestview_drake.offline.records import ViewRecord, ranked  # noqa: E402
+from bestview_drake.offline.records import ViewRecord, ranked, why  # noqa: E402
 
 FIGURES = ("score_surface.png", "cost_surface.png", "iterations.png", "best_views.png")
+
+# The summary's fields in the order shown, with their labels; others follow under their own names.
+_FACTS = {
+    "scenario": "scenario", "method": "method", "thesis_mode": "thesis mode (unreachable views in the GP)",
+    "seed": "seed", "evaluations": "evaluations (views rendered)", "reachability_checks": "reachability checks",
+    "views_recorded": "views recorded", "reachable_views": "reachable views", "correct_matches": "correct matches",
+    "wall_time_s": "wall time (s)",
+}
 
 
 def write_report(out_dir: Path, records: list[ViewRecord], summary: dict, p_WC: np.ndarray,
                  surface_records: list[ViewRecord] | None = None) -> Path:
     """Writes out_dir/report.html and its figures; returns the HTML path."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    background = surface_records if surface_records else records
-    _surface(out_dir / FIGURES[0], background, records, "score", "objective score (0 if the match is wrong)")
-    _surface(out_dir / FIGURES[1], background, records, "cost", "cost")
-    _iterations(out_dir / FIGURES[2], records)
-    _best_views(out_dir / FIGURES[3], records, p_WC)
+    views = _Views.of(records)
+    surfaces = _surfaces(_Views.of(surface_records) if surface_records else views)
+    best = next((r for r in ranked(records) if r.reach == 1), None) if records else None
+    _surface(out_dir / FIGURES[0], surfaces, 0, views, best, "objective score (0 if the match is wrong)")
+    _surface(out_dir / FIGURES[1], surfaces, 1, views, best, "cost")
+    _iterations(out_dir / FIGURES[2], views)
+    _best_views(out_dir / FIGURES[3], records, views, np.asarray(p_WC, dtype=float))
     return write_text_atomic(out_dir / "report.html", _html(records, summary, surface_records is not None))
 
 
-def _objective(record: ViewRecord) -> float:
-    return record.score if record.correct else 0.0
+@dataclass(frozen=True)
+class _Views:
+    """The records' columns as arrays (N,): what the figures draw."""
+
+    phi: np.ndarray
+    theta: np.ndarray
+    reachable: np.ndarray  # bool
+    objective: np.ndarray  # the score if the match is correct, else 0
+    cost: np.ndarray
+    iteration: np.ndarray
+    p_WS: np.ndarray  # (N, 3)
+
+    @staticmethod
+    def of(records: list[ViewRecord]) -> _Views:
+        table = np.array([(r.phi_deg, r.theta_deg, r.reach, r.score if r.correct else 0.0, r.cost, r.iteration,
+                           r.x, r.y, r.z) for r in records], dtype=float).reshape(-1, 9)
+        return _Views(table[:, 0], table[:, 1], table[:, 2] == 1, table[:, 3], table[:, 4], table[:, 5],
+                      table[:, 6:9])
 
 
-def _surface(path: Path, background: list[ViewRecord], points: list[ViewRecord], what: str, label: str) -> None:
-    value = _objective if what == "score" else (lambda r: r.cost)
+@dataclass(frozen=True)
+class _Surfaces:
+    """Objective and cost interpolated on one (phi, theta) grid: T, P (100, 150), Z (2, 100, 150)."""
+
+    T: np.ndarray
+    P: np.ndarray
+    Z: np.ndarray
+
+
+def _surfaces(background: _Views) -> _Surfaces | None:
+    """Both surfaces from one Delaunay triangulation of the background views (None: too few)."""
+    phi, theta = background.phi, background.theta
+    if len(phi) < 4 or np.ptp(phi) == 0 or np.ptp(theta) == 0:
+        return None
+    T, P = np.meshgrid(np.linspace(theta.min(), theta.max(), 150), np.linspace(phi.min(), phi.max(), 100))
+    try:
+        interpolate = LinearNDInterpolator(np.column_stack([theta, phi]),
+                                           np.column_stack([background.objective, background.cost]))
+    except QhullError:  # all views on one line
+        return None
+    return _Surfaces(T, P, np.moveaxis(interpolate(T, P), -1, 0))
+
+
+def _surface(path: Path, surfaces: _Surfaces | None, which: int, views: _Views, best: ViewRecord | None,
+             label: str) -> None:
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    phi = np.array([r.phi_deg for r in background])
-    theta = np.array([r.theta_deg for r in background])
-    z = np.array([value(r) for r in background])
-    if len(background) >= 4 and np.ptp(phi) > 0 and np.ptp(theta) > 0:
-        T, P = np.meshgrid(np.linspace(theta.min(), theta.max(), 150), np.linspace(phi.min(), phi.max(), 100))
-        Z = griddata((theta, phi), z, (T, P), method="linear")
-        image = ax.contourf(T, P, Z, levels=20, cmap="viridis")
+    if surfaces is not None:
+        image = ax.contourf(surfaces.T, surfaces.P, surfaces.Z[which], levels=20, cmap="viridis")
         fig.colorbar(image, ax=ax, label=label)
-    evaluated = [r for r in points if r.reach == 1]
-    unreachable = [r for r in points if r.reach != 1]
-    ax.scatter([r.theta_deg for r in evaluated], [r.phi_deg for r in evaluated], s=14, c="white",
-               edgecolors="black", linewidths=0.5, label="evaluated views")
-    if unreachable:
-        ax.scatter([r.theta_deg for r in unreachable], [r.phi_deg for r in unreachable], s=10, marker="x",
-                   c="red", linewidths=0.8, label="unreachable")
-    best = ranked(points)[0] if points else None
-    if best is not None and best.reach == 1:
+    reachable = views.reachable
+    ax.scatter(views.theta[reachable], views.phi[reachable], s=14, c="white", edgecolors="black", linewidths=0.5,
+               label="evaluated views")
+    if not reachable.all():
+        ax.scatter(views.theta[~reachable], views.phi[~reachable], s=10, marker="x", c="red", linewidths=0.8,
+                   label="unreachable")
+    if best is not None:
         ax.scatter([best.theta_deg], [best.phi_deg], s=120, marker="*", c="gold", edgecolors="black", label="best")
     ax.set_xlabel("theta (deg)")
     ax.set_ylabel("phi (deg)")
@@ -72,16 +121,16 @@ def _surface(path: Path, background: list[ViewRecord], points: list[ViewRecord],
     _save(fig, path)
 
 
-def _iterations(path: Path, records: list[ViewRecord]) -> None:
-    ordered = sorted(records, key=lambda r: r.iteration)
-    it = np.array([r.iteration for r in ordered])
+def _iterations(path: Path, views: _Views) -> None:
+    order = np.argsort(views.iteration, kind="stable")
+    it, objective, cost = views.iteration[order], views.objective[order], views.cost[order]
+    reachable = views.reachable[order]
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    for r in ordered:
-        marker, color = ("o", "green") if r.reach == 1 else ("x", "red")
-        top.scatter(r.iteration, _objective(r), marker=marker, c=color, s=14)
-        bottom.scatter(r.iteration, r.cost, marker=marker, c=color, s=14)
-    if len(ordered):
-        top.plot(it, np.maximum.accumulate([_objective(r) for r in ordered]), c="black", lw=1, label="best so far")
+    for axis, value in ((top, objective), (bottom, cost)):
+        axis.scatter(it[~reachable], value[~reachable], marker="x", c="red", s=14)
+        axis.scatter(it[reachable], value[reachable], marker="o", c="green", s=14)
+    if len(it):
+        top.plot(it, np.maximum.accumulate(objective), c="black", lw=1, label="best so far")
         top.legend(fontsize=7)
     top.set_ylabel("score")
     bottom.set_ylabel("cost")
@@ -90,13 +139,12 @@ def _iterations(path: Path, records: list[ViewRecord]) -> None:
     _save(fig, path)
 
 
-def _best_views(path: Path, records: list[ViewRecord], p_WC: np.ndarray, count: int = 5) -> None:
+def _best_views(path: Path, records: list[ViewRecord], views: _Views, p_WC: np.ndarray, count: int = 5) -> None:
     fig = plt.figure(figsize=(6, 6))
     ax = fig.add_subplot(projection="3d")
-    reachable = [r for r in records if r.reach == 1]
-    p = np.array([[r.x, r.y, r.z] for r in reachable]) if reachable else np.zeros((0, 3))
+    p = views.p_WS[views.reachable]
     if len(p):
-        ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=[_objective(r) for r in reachable], cmap="viridis", s=10, vmin=0, vmax=1)
+        ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=views.objective[views.reachable], cmap="viridis", s=10, vmin=0, vmax=1)
     for rank, r in enumerate([r for r in ranked(records) if r.reach == 1 and r.correct][:count]):
         start = np.array([r.x, r.y, r.z])
         arrow = 0.6 * (p_WC - start)
@@ -116,29 +164,112 @@ def _save(fig, path: Path) -> None:
     plt.close(fig)
 
 
+def _captions(has_grid: bool) -> dict[str, str]:
+    """Each figure's caption: what it shows and the thesis figure it mirrors."""
+    source = "a grid run's views" if has_grid else "this run's views"
+    marks = ("White dots: the views this run rendered; red crosses: views out of reach; gold star: the best view.")
+    return {
+        FIGURES[0]: f"Objective score over the view sphere (phi, theta), interpolated from {source}: the matcher's "
+                    f"score where the match is correct, 0 where it is wrong or nothing is found. {marks} "
+                    "Thesis figure 6.12.",
+        FIGURES[1]: f"Cost of each view (J1 or J2 of the score and the reachability) over the view sphere, "
+                    f"interpolated from {source}; the optimizer minimizes it. {marks} Thesis figure 6.13.",
+        FIGURES[2]: "Score (top) and cost (bottom) of each view in the order the planner evaluated them, reachable "
+                    "views green, unreachable red; the black line is the best score so far. "
+                    "Thesis figures 6.17 to 6.19.",
+        FIGURES[3]: "The reachable views in 3D (x, y, z of the sensor, coloured by score) and the five best correct "
+                    "views as arrows pointing at the part (black square), the best in red, labelled by rank and "
+                    "score. Thesis figure 6.22.",
+    }
+
+
 def _html(records: list[ViewRecord], summary: dict, has_grid: bool) -> str:
     rows = []
     for r in ranked(records)[:15]:
-        error = "" if math.isnan(r.translation_error_mm) else f"{r.translation_error_mm:.2f} mm / {r.rotation_error_deg:.2f} deg"
+        error = ("" if math.isnan(r.translation_error_mm) or r.found == 0
+                 else f"{r.translation_error_mm:.2f} mm / {r.rotation_error_deg:.2f} deg")
         rows.append(
             f"<tr><td>{r.phi_deg:.1f}</td><td>{r.theta_deg:.1f}</td><td>{r.reach}</td><td>{r.score:.3f}</td>"
-            f"<td>{'yes' if r.correct else 'no'}</td><td>{error}</td><td>{r.cost:.0f}</td><td>{r.iteration}</td></tr>"
+            f"<td>{'yes' if r.correct else 'no'}</td><td>{error}</td><td>{r.cost:.0f}</td><td>{r.iteration}</td>"
+            f"<td>{html.escape(why(r), quote=False)}</td></tr>"
         )
-    facts = "".join(f"<li><b>{html.escape(str(k))}</b>: {html.escape(str(v))}</li>" for k, v in summary.items() if k != "config")
-    surface_note = "interpolated from the grid run" if has_grid else "interpolated from this run's views"
+    captions = _captions(has_grid)
     figures = "".join(
-        f'<figure><img src="{name}" alt="{name}" onload="this.dataset.state=\'loaded\'" '
-        f'onerror="this.dataset.state=\'missing\';this.nextSibling.textContent=\'missing: {name}\'">'
-        f"<figcaption>{name}</figcaption></figure>"
-        for name in FIGURES
+        f'<figure><img src="{name}" alt="{html.escape(captions[name])}" onload="this.dataset.state=\'loaded\'" '
+        f'onerror="this.dataset.state=\'missing\';this.parentNode.querySelector(\'figcaption\')'
+        f'.prepend(\'missing: {name}. \')">'
+        f"<figcaption>Figure {i + 1}. {html.escape(captions[name], quote=False)}</figcaption></figure>"
+        for i, name in enumerate(FIGURES)
     )
+    config = summary.get("config")
+    config_html = (f"<details><summary>planner settings</summary><pre>{html.escape(str(config))}</pre></details>"
+                   if config else "")
     return f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>bestview plan report</title>
-<style>body{{font-family:sans-serif;margin:2em}} img{{max-width:46%;float:left;margin:0.5em}}
-table{{border-collapse:collapse}} td,th{{border:1px solid #aaa;padding:2px 6px}} figure{{margin:0}}</style></head>
-<body><h1>Offline plan</h1><ul>{facts}</ul>
-<h2>Best views</h2><table><tr><th>phi</th><th>theta</th><th>reach</th><th>score</th><th>correct</th>
-<th>pose error</th><th>cost</th><th>view</th></tr>{''.join(rows)}</table>
+<style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse;margin:0.5em 0}}
+td,th{{border:1px solid #aaa;padding:2px 6px;text-align:left}} th{{background:#eee}}
+.figures{{display:flex;flex-wrap:wrap;gap:1em}} figure{{margin:0;width:46%;min-width:320px}}
+figure img{{width:100%}} figcaption{{font-size:0.9em;color:#333}}</style></head>
+<body><h1>Offline plan</h1>
+<h2>Summary</h2>{_facts_table(summary)}
+<h3>Best view</h3>{_best_view_table(summary.get("best_view"))}{config_html}
+<h2>Best views</h2><p>"why": why the view scores what it does (ok: a usable correct match).</p>
+<table id="best-views"><tr><th>phi (deg)</th><th>theta (deg)</th><th>reach</th><th>score</th><th>correct</th>
+<th>pose error</th><th>cost</th><th>view</th><th>why</th></tr>{''.join(rows)}</table>
 <p><a href="scene.html">3D view (Meshcat): the views coloured by score, the best camera's frustum</a></p>
-<h2>Figures</h2><p>Surfaces {surface_note}.</p>{figures}</body></html>
+<h2>Figures</h2><div class="figures">{figures}</div></body></html>
 """
+
+
+def _facts_table(summary: dict) -> str:
+    shown_apart = ("best_view", "config")
+    keys = [k for k in _FACTS if k in summary] + [k for k in summary if k not in _FACTS and k not in shown_apart]
+    rows = "".join(f"<tr><th>{html.escape(_FACTS.get(k, k.replace('_', ' ')))}</th>"
+                   f"<td>{html.escape(_text(summary[k]), quote=False)}</td></tr>"
+                   for k in keys)
+    return f'<table id="summary">{rows}</table>'
+
+
+def _best_view_table(best: dict | None) -> str:
+    """The best view of the summary (run.py's `best_view`) as one row; numpy scalars are fine."""
+    head = ("<tr><th>phi (deg)</th><th>theta (deg)</th><th>score</th><th>pose error</th>"
+            "<th>position x, y, z (m)</th><th>quaternion qx, qy, qz, qw</th><th>view</th></tr>")
+    if not best:
+        return f'<table id="best-view">{head}<tr><td colspan="7">none: no view gave a correct match</td></tr></table>'
+    pose = best.get("pose", {})
+    position = ", ".join(_number(pose.get(k), 4, "f") for k in ("x", "y", "z"))
+    quaternion = ", ".join(_number(pose.get(k), 4, "f") for k in ("qx", "qy", "qz", "qw"))
+    error = (f"{_number(best.get('translation_error_mm'), 2, 'f')} mm / "
+             f"{_number(best.get('rotation_error_deg'), 2, 'f')} deg")
+    cells = (_number(best.get("phi_deg"), 1, "f"), _number(best.get("theta_deg"), 1, "f"),
+             _number(best.get("score"), 3, "f"), error, position, quaternion, _text(best.get("iteration")))
+    return f'<table id="best-view">{head}<tr>{"".join(f"<td>{html.escape(c)}</td>" for c in cells)}</tr></table>'
+
+
+def _number(value, digits: int, kind: str = "g") -> str:
+    """A number for the page: `digits` decimals ("f") or significant digits ("g"); "" if missing."""
+    if value is None:
+        return ""
+    value = float(value)
+    if math.isnan(value):
+        return ""
+    return f"{value:.{digits}{kind}}"
+
+
+def _text(value) -> str:
+    """A summary value as plain text: numpy scalars as numbers, dicts as "key: value" lists, never a repr."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return _number(value, 6)
+    if isinstance(value, dict):
+        return "; ".join(f"{k}: {_text(v)}" for k, v in value.items())
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return ", ".join(_text(v) for v in value)
+    return str(value)

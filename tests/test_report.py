@@ -1,0 +1,126 @@
+"""The offline report: tables in words and numbers (no reprs), a caption per figure, vectorised drawing."""
+
+import html
+import math
+import re
+
+import numpy as np
+import pytest
+from matplotlib.axes import Axes
+
+from bestview_drake.offline.records import ViewRecord
+from bestview_drake.offline.report import FIGURES, write_report
+
+P_WC = np.array([0.55, -0.1, 0.1])
+
+
+def _view(i, reach=1, score=0.0, correct=0, found=1, add_mm=0.05):
+    phi, theta = 10.0 + (i * 7) % 80, -150.0 + (i * 37) % 300
+    s, c = math.sin(math.radians(phi)), math.cos(math.radians(phi))
+    p = P_WC + 0.5 * np.array([s * math.cos(math.radians(theta)), s * math.sin(math.radians(theta)), c])
+    judged = reach == 1
+    return ViewRecord(
+        *map(float, p), 0.0, 0.0, 0.0, 1.0, reach, score if judged else 0.0, phi, theta,
+        -5000.0 + 5000 * score if judged else -48000.0, i, "bo", "reachable" if judged else "joint limits",
+        translation_error_mm=add_mm if judged else math.nan, rotation_error_deg=0.02 if judged else math.nan,
+        add_mm=add_mm if judged else math.nan, correct=correct if judged else 0,
+        match_time_s=0.4 if judged else math.nan, found=found if judged else 0)
+
+
+def _records():
+    return [
+        _view(0, score=0.4, correct=1),
+        _view(1, score=0.0, correct=1, add_mm=0.03),  # correct pose, score zeroed: unconstrained
+        _view(2, score=0.3, correct=0, add_mm=61.0),
+        _view(3, found=0, add_mm=500.8),
+        _view(4, score=0.12, correct=1),
+        _view(5, reach=-1),
+        _view(6, score=0.35, correct=1),
+    ]
+
+
+def _summary(best):
+    # What run.py's _summary gives: numpy scalars where the records' numbers came from numpy.
+    f = np.float64
+    return {
+        "scenario": "scenes/demo.yaml", "method": "bo", "thesis_mode": np.bool_(False), "seed": 0,
+        "evaluations": 6, "reachability_checks": 7, "views_recorded": 7, "reachable_views": np.int64(6),
+        "correct_matches": 4,
+        "best_view": {
+            "phi_deg": f(best.phi_deg), "theta_deg": f(best.theta_deg), "score": f(best.score),
+            "pose": {k: f(getattr(best, k)) for k in ("x", "y", "z", "qx", "qy", "qz", "qw")},
+            "translation_error_mm": f(0.10637831280416776), "rotation_error_deg": f(0.05065353867499644),
+            "iteration": best.iteration,
+        },
+        "wall_time_s": f(38.07), "config": "method: bo\nbo:\n  initial_views: 10\n",
+    }
+
+
+def _cells(page, table_id):
+    table = re.search(rf'<table id="{table_id}">(.*?)</table>', page, re.S).group(1)
+    return [[html.unescape(c) for c in re.findall(r"<t[dh][^>]*>(.*?)</t[dh]>", row)]
+            for row in re.findall(r"<tr>(.*?)</tr>", table, re.S)]
+
+
+def test_report_shows_tables_and_captions_not_reprs(tmp_path):
+    records = _records()
+    page = write_report(tmp_path, records, _summary(records[0]), P_WC).read_text()
+    assert "np." not in page and "float64" not in page and "{" not in page.split("</style>")[1]
+    facts = dict(_cells(page, "summary"))
+    assert facts["method"] == "bo" and facts["reachable views"] == "6" and facts["wall time (s)"] == "38.07"
+    assert facts["thesis mode (unreachable views in the GP)"] == "no"
+    head, row = _cells(page, "best-view")
+    assert head == ["phi (deg)", "theta (deg)", "score", "pose error", "position x, y, z (m)",
+                    "quaternion qx, qy, qz, qw", "view"]
+    best = records[0]
+    assert row[:4] == [f"{best.phi_deg:.1f}", f"{best.theta_deg:.1f}", "0.400", "0.11 mm / 0.05 deg"]
+    assert row[4] == f"{best.x:.4f}, {best.y:.4f}, {best.z:.4f}" and row[5] == "0.0000, 0.0000, 0.0000, 1.0000"
+    # Best views: every row says why it scores what it does; nothing-found rows show no pose error.
+    rows = _cells(page, "best-views")
+    assert rows[0][-1] == "why"
+    why = {int(r[7]): r[8] for r in rows[1:]}
+    assert why == {0: "ok", 6: "ok", 4: "low score (< 0.2)", 1: "unconstrained: score zeroed",
+                   2: "wrong pose (ADD 61.0 mm)", 3: "nothing found", 5: "unreachable: joint limits"}
+    assert next(r for r in rows[1:] if r[7] == "3")[5] == ""
+    # A caption in words under each figure, naming the thesis figure it mirrors.
+    captions = re.findall(r"<figure><img src=\"([^\"]+)\"[^>]*><figcaption>(.*?)</figcaption></figure>", page)
+    assert [name for name, _ in captions] == list(FIGURES)
+    for (name, caption), thesis in zip(captions, ("6.12", "6.13", "6.17 to 6.19", "6.22")):
+        assert f"Thesis figure{'s' if 'to' in thesis else ''} {thesis}." in caption and len(caption) > 80
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "this run's views" in captions[0][1]
+
+
+def test_report_without_a_best_view(tmp_path):
+    records = [_view(0, reach=-1), _view(1, found=0, add_mm=500.8)]
+    summary = {"method": "grid", "evaluations": 1, "best_view": None}
+    page = write_report(tmp_path, records, summary, P_WC, surface_records=_records()).read_text()
+    assert _cells(page, "best-view")[1] == ["none: no view gave a correct match"]
+    assert "a grid run's views" in page
+    assert write_report(tmp_path / "empty", [], {"best_view": None}, P_WC).is_file()
+
+
+def test_report_draws_each_class_of_points_in_one_call(tmp_path, monkeypatch):
+    """Drawing per record took 10 s for a 50-view BO run (2,748 scatter calls); now a few calls."""
+    calls = []
+    original = Axes.scatter
+
+    def counting(self, *args, **kwargs):
+        calls.append(1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Axes, "scatter", counting)
+    base = _records()
+    records = [_view(i, **({"reach": -1} if i % 3 else {"score": 0.3, "correct": 1})) for i in range(7, 600)] + base
+    write_report(tmp_path, records, _summary(base[0]), P_WC)
+    # Surfaces: reachable, unreachable, best (x 2); per view: 2 classes x 2 axes; 3D: views, centre.
+    assert len(calls) <= 12
+    calls.clear()
+    write_report(tmp_path, base[:1], _summary(base[0]), P_WC)
+    assert 0 < len(calls) <= 12
+
+
+@pytest.mark.parametrize("n", [3, 2])
+def test_report_with_too_few_views_for_a_surface(tmp_path, n):
+    records = _records()[:n]
+    assert write_report(tmp_path, records, _summary(records[0]), P_WC).is_file()
