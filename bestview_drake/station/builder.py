@@ -59,6 +59,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraInfo, PixelType, RgbdSensor
 
 from bestview_drake.config import Scenario, pose
+from bestview_drake.io.meshes import describe_mesh_file
 from bestview_drake.paths import MODELS_DIR
 from bestview_drake.sensing.d400 import D400Effects
 from bestview_drake.sensing.realsense import PRESETS, intrinsics
@@ -253,17 +254,19 @@ def _add_fixed_mesh_body(
     """
     instance = plant.AddModelInstance(name)
     body = plant.AddRigidBody(name, instance, SpatialInertia.SolidBoxWithMass(1.0, 0.1, 0.1, 0.1))
-    obj, _ = drake_obj(mesh_file, units=units, field=field, source=source, cache_dir=cache_dir)
+    obj = drake_obj(mesh_file, units=units, field=field, source=source, cache_dir=cache_dir, solid=collision == "hull")
     plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(str(obj)), f"{name}_visual", color)
     if collision == "hull":
         pieces = [obj]
     elif collision == "pieces" and collision_file:
         collision_field = field.replace(".file", ".collision_file")
-        collision_obj, _ = drake_obj(collision_file, units=units, field=collision_field, source=source, cache_dir=cache_dir)
-        pieces = convex_pieces(collision_obj, cache_dir / "convex", decompose=False)
+        collision_obj = drake_obj(collision_file, units=units, field=collision_field, source=source, cache_dir=cache_dir)
+        what = describe_mesh_file(Path(collision_file), field=collision_field, source=source)
+        pieces = convex_pieces(collision_obj, cache_dir / "convex", decompose=False, name=what)
     elif collision == "pieces":
         _log.info("Decomposing %s into convex pieces for collision (cached)", mesh_file)
-        pieces = convex_pieces(obj, cache_dir / "convex")
+        what = describe_mesh_file(Path(mesh_file), field=field, source=source)
+        pieces = convex_pieces(obj, cache_dir / "convex", name=what)
     else:
         pieces = []
     friction = CoulombFriction(0.5, 0.5)
