@@ -274,6 +274,17 @@ def dump_scenario(scenario: Scenario) -> str:
     return re.sub(r"^source: .*\n", "", text, flags=re.MULTILINE)
 
 
+def scenario_from_text(text: str, source: str) -> Scenario:
+    """A scenario from `dump_scenario`'s text (paths already absolute), e.g. in a worker process.
+
+    Drake's schema types do not pickle, so a scenario travels to a worker as this text.
+    """
+    from pydrake.common.yaml import yaml_load_typed
+
+    scenario = yaml_load_typed(schema=Scenario, data=text, retain_map_defaults=True)
+    return dataclasses.replace(scenario, source=source)
+
+
 def validate(scenario: Scenario, path: Path) -> None:
     """Checks values that types cannot express. Raises ScenarioError naming the field."""
 

@@ -1,16 +1,19 @@
 """How an offline run picks its views: Bayesian optimization, the sphere grid, random sampling.
 
-A policy is a pure object with an immutable state: `next_view(state)` returns the next view to
-evaluate (with its reachability already known) and the views it checked and found unreachable on
-the way; `observe(state, view, cost)` feeds back the evaluated cost. The ViewController
-LeafSystem keeps the state in its Context.
+A policy is a pure object with an immutable state: `next_batch(state, size)` returns up to
+`size` views to evaluate together (with their reachability known, or None where the caller's
+workers are to check it) and the views it checked and found unreachable on the way;
+`observe(state, view, cost)` feeds back an evaluated cost. The ViewController LeafSystem keeps
+the state in its Context.
 
 All three policies share a `ViewSpace`: the view sphere, a candidate set of (phi, theta) and the
-reachability check, memoized per candidate (a check is deterministic for a seed).
+reachability check, memoized per candidate (a check is deterministic for a seed) and, with a
+`ReachabilityCache`, across runs.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, replace
 from typing import Callable
 
@@ -20,18 +23,20 @@ from pydrake.math import RigidTransform
 from bestview_drake.geometry.viewpoints import sphere_grid
 from bestview_drake.optimization import bo
 from bestview_drake.planning.reachability import Reachability
+from bestview_drake.planning.reachability_cache import ReachabilityCache
 from bestview_drake.views import ViewSphere
 
 
 @dataclass(frozen=True)
 class View:
-    """A candidate view: its index in the view space, angles (radians), pose X_WS, reachability."""
+    """A candidate view: its index in the view space, angles (radians), pose X_WS, reachability
+    (None: not checked yet; a worker checks it before rendering)."""
 
     index: int
     phi: float
     theta: float
     X_WS: RigidTransform
-    reach: Reachability
+    reach: Reachability | None
 
 
 class ViewSpace:
@@ -41,26 +46,63 @@ class ViewSpace:
         sphere: the scenario's view sphere.
         phi, theta: candidate angles (n,), radians.
         check: the reachability check of a sensor pose (ReachabilityChecker.check).
+        cache: answers kept across runs (None: this run's memo only).
+
+    Counters: `checks` (answers asked for), `computed` (exact checks run here), `cached` (answers
+    found in the cache), `check_time_s` (time of the exact checks run here).
     """
 
-    def __init__(self, sphere: ViewSphere, phi: np.ndarray, theta: np.ndarray, check: Callable[[RigidTransform], Reachability]):
+    def __init__(self, sphere: ViewSphere, phi: np.ndarray, theta: np.ndarray,
+                 check: Callable[[RigidTransform], Reachability], cache: ReachabilityCache | None = None):
         self.sphere = sphere
         self.phi = np.asarray(phi, dtype=float)
         self.theta = np.asarray(theta, dtype=float)
         self._check = check
+        self._cache = cache
         self._answers: dict[int, Reachability] = {}
-        self.checks = 0
+        self.checks = self.computed = self.cached = 0
+        self.check_time_s = 0.0
 
     def __len__(self) -> int:
         return len(self.phi)
 
+    def pose(self, index: int) -> RigidTransform:
+        """X_WS of the candidate `index`."""
+        return self.sphere.sensor_pose(self.phi[index], self.theta[index])
+
+    def known(self, index: int) -> View:
+        """The view `index` with its reachability if it is known (memo or cache), else None."""
+        X_WS = self.pose(index)
+        answer = self._answers.get(index)
+        if answer is None and self._cache is not None:
+            answer = self._cache.get(X_WS)
+            if answer is not None:
+                self._answers[index] = answer
+                self.checks += 1
+                self.cached += 1
+        return View(index, float(self.phi[index]), float(self.theta[index]), X_WS, answer)
+
     def view(self, index: int) -> View:
         """The view `index`, its reachability checked (once)."""
-        X_WS = self.sphere.sensor_pose(self.phi[index], self.theta[index])
-        if index not in self._answers:
-            self._answers[index] = self._check(X_WS)
-            self.checks += 1
-        return View(index, float(self.phi[index]), float(self.theta[index]), X_WS, self._answers[index])
+        view = self.known(index)
+        if view.reach is None:
+            view = replace(view, reach=self._check(view.X_WS))
+            self.learn(view, computed_here=True)
+        return view
+
+    def learn(self, view: View, computed_here: bool = False) -> None:
+        """Stores the reachability answer of a view checked elsewhere (a worker) or here."""
+        self._answers[view.index] = view.reach
+        self.checks += 1
+        self.computed += 1
+        self.check_time_s += view.reach.time_s
+        if self._cache is not None:
+            self._cache.put(view.X_WS, view.reach)
+
+    def save_cache(self) -> None:
+        """Writes the new answers to the cache file (if there is one)."""
+        if self._cache is not None:
+            self._cache.save()
 
 
 @dataclass(frozen=True)
@@ -82,34 +124,37 @@ class ListPolicy:
     def initial(self) -> ListState:
         return ListState()
 
-    def next_view(self, state: ListState) -> tuple[View | None, ListState, list[View]]:
-        skipped = []
+    def next_batch(self, state: ListState, size: int, unchecked: bool = False) -> tuple[list[View], ListState, list[View]]:
+        """The next `size` views to render; with `unchecked`, views whose reachability is not
+        known come back with reach None (the caller's workers check them) and count in `size`."""
+        views, skipped = [], []
         position = state.position
-        while position < len(self.space):
-            view = self.space.view(position)
+        while position < len(self.space) and len(views) < size:
+            view = self.space.known(position) if unchecked else self.space.view(position)
             position += 1
-            if view.reach.reachable:
-                return view, replace(state, position=position), skipped
-            skipped.append(view)
-        return None, replace(state, position=position), skipped
+            if view.reach is None or view.reach.reachable:
+                views.append(view)
+            else:
+                skipped.append(view)
+        return views, replace(state, position=position), skipped
 
     def observe(self, state: ListState, view: View, cost: float) -> ListState:
         return replace(state, evaluations=state.evaluations + 1)
 
 
-def grid_policy(sphere: ViewSphere, check, n_phi: int = 20, n_theta: int = 20) -> ListPolicy:
+def grid_policy(sphere: ViewSphere, check, n_phi: int = 20, n_theta: int = 20, cache=None) -> ListPolicy:
     """The sphere grid of table 6.1 (20 x 20 over the phi/theta limits, limits included)."""
     grid = sphere_grid(sphere.limits, n_phi, n_theta)
-    return ListPolicy(ViewSpace(sphere, grid[:, 0], grid[:, 1], check), "grid")
+    return ListPolicy(ViewSpace(sphere, grid[:, 0], grid[:, 1], check, cache), "grid")
 
 
-def random_policy(sphere: ViewSphere, check, count: int, seed: int) -> ListPolicy:
+def random_policy(sphere: ViewSphere, check, count: int, seed: int, cache=None) -> ListPolicy:
     """`count` views drawn uniformly by area inside the limits (uniform in cos phi and theta)."""
     rng = np.random.default_rng(seed)
     limits = sphere.limits
     cos_phi = rng.uniform(np.cos(limits.phi_max), np.cos(limits.phi_min), count)
     theta = rng.uniform(limits.theta_min, limits.theta_max, count)
-    return ListPolicy(ViewSpace(sphere, np.arccos(cos_phi), theta, check), "random")
+    return ListPolicy(ViewSpace(sphere, np.arccos(cos_phi), theta, check, cache), "random")
 
 
 class BoPolicy:
@@ -122,31 +167,38 @@ class BoPolicy:
 
     name = "bo"
 
-    def __init__(self, sphere: ViewSphere, check, config: bo.BoConfig, seed: int):
+    def __init__(self, sphere: ViewSphere, check, config: bo.BoConfig, seed: int, cache=None):
         self.config = config
         self.seed = seed
         self.candidates = bo.candidate_views(sphere.limits, config.candidates)
-        self.space = ViewSpace(sphere, self.candidates.phi, self.candidates.theta, check)
+        self.space = ViewSpace(sphere, self.candidates.phi, self.candidates.theta, check, cache)
+        self.memory = bo.FeasibilityMemory(self.candidates, config)
+        self.gp_time_s = 0.0
 
     def initial(self) -> bo.BoState:
         return bo.initial_state(self.candidates, self.config, self.seed)
 
-    def next_view(self, state: bo.BoState) -> tuple[View | None, bo.BoState, list[View]]:
-        if bo.budget_spent(state, self.config):
-            return None, state, []
+    def next_batch(self, state: bo.BoState, size: int, unchecked: bool = False) -> tuple[list[View], bo.BoState, list[View]]:
+        """Up to `size` views (kriging believer), never more than the budget leaves; their
+        reachability is always checked here (the walk needs it)."""
+        size = min(size, self.config.initial_views + self.config.iterations - state.evaluations)
+        if size <= 0:
+            return [], state, []
         skipped: list[View] = []
 
         def feasible(index: int) -> tuple[bool, View]:
             view = self.space.view(index)
             return view.reach.reachable, view
 
-        proposal = bo.propose(
-            state, self.candidates, self.config, feasible, self.seed,
-            on_infeasible=lambda index, view: skipped.append(view),
+        start, checking = time.perf_counter(), self.space.check_time_s
+        proposals = bo.propose_batch(
+            state, self.candidates, self.config, feasible, self.seed, size,
+            on_infeasible=lambda index, view: skipped.append(view), memory=self.memory,
         )
-        if proposal is None:
-            return None, state, skipped
-        return proposal.feasibility, proposal.state, skipped
+        self.gp_time_s += time.perf_counter() - start - (self.space.check_time_s - checking)
+        if not proposals:
+            return [], state, skipped
+        return [p.feasibility for p in proposals], proposals[-1].state, skipped
 
     def observe(self, state: bo.BoState, view: View, cost: float) -> bo.BoState:
         return bo.observe(state, view.index, cost)

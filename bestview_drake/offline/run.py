@@ -27,16 +27,15 @@ from pydrake.systems.framework import DiagramBuilder
 from bestview_drake.config import Scenario, pose
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import write_text_atomic
-from bestview_drake.io.meshes import load_mesh
 from bestview_drake.offline.config import METHODS
 from bestview_drake.offline.evaluation import judge, view_record
+from bestview_drake.offline.evaluator import STAGES, add_view_pipeline, part_model, peak_rss_mb, stage_models
 from bestview_drake.offline.policies import BoPolicy, grid_policy, random_policy
 from bestview_drake.offline.records import ViewRecord, load_views_csv, ranked, save_views_csv
 from bestview_drake.offline.report import FIGURES, write_report
-from bestview_drake.perception.model import load_model
+from bestview_drake.offline.workers import LocalPool, check_workers
 from bestview_drake.planning.reachability import reachability_checker
-from bestview_drake.station.builder import make_station
-from bestview_drake.systems.surface_matcher import SurfaceMatcher
+from bestview_drake.planning.reachability_cache import cache_for
 from bestview_drake.systems.view_controller import ViewController
 from bestview_drake.views import view_sphere
 
@@ -54,16 +53,16 @@ class PlanResult:
     report: Path
 
 
-def make_policy(scenario: Scenario, method: str, check, seed: int):
+def make_policy(scenario: Scenario, method: str, check, seed: int, cache=None):
     """The policy of a method ("bo", "grid", "random") for the scenario's sphere."""
     sphere = view_sphere(scenario)
     planner = scenario.planner
     if method == "bo":
-        return BoPolicy(sphere, check, planner.bo, seed)
+        return BoPolicy(sphere, check, planner.bo, seed, cache)
     if method == "grid":
-        return grid_policy(sphere, check, planner.grid_n_phi, planner.grid_n_theta)
+        return grid_policy(sphere, check, planner.grid_n_phi, planner.grid_n_theta, cache)
     if method == "random":
-        return random_policy(sphere, check, planner.random_views, seed)
+        return random_policy(sphere, check, planner.random_views, seed, cache)
     raise BestviewError(f"unknown method {method!r}: expected one of {', '.join(METHODS)}")
 
 
@@ -77,8 +76,16 @@ def budget_of(scenario: Scenario, method: str) -> int:
     return planner.random_views
 
 
+def batch_size(scenario: Scenario, method: str, workers: int) -> int:
+    """Views per round: BO's `batch_size` (0: one per worker); lists: 4 per worker."""
+    if method == "bo":
+        return scenario.planner.bo.batch_size or workers
+    return 4 * workers
+
+
 def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path | None = None,
-         progress: bool = True, meshcat=None) -> PlanResult:
+         progress: bool = True, meshcat=None, workers: int = 1, pool=None,
+         reachability_cache: bool | Path = False) -> PlanResult:
     """Runs the offline planner and writes views.csv, summary.json and report.html into out_dir.
 
     Args:
@@ -88,54 +95,102 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
         surface_from: a grid run's folder whose views.csv draws the report's score surface.
         progress: draw a progress bar on stderr.
         meshcat: a Meshcat to draw the plan in (default: a private one, saved as scene.html).
+        workers: 1 evaluates the views through this process's diagram, one at a time; N > 1
+            starts N worker processes (offline/workers.py) and evaluates batches in parallel
+            (BO: a kriging-believer batch of N views per round). The same seed and worker count
+            give the same output; grid and random give the same output for any count.
+        pool: a started worker pool to use instead (e.g. a `RayPool`); `workers` is then ignored.
+        reachability_cache: True keeps the reachability answers in the station's cache folder
+            across runs (planning/reachability_cache.py), a Path in that folder; False: none.
     """
     start = time.perf_counter()
+    check_workers(workers)
+    timings: dict[str, float] = {}
     planner = scenario.planner
-    checker = reachability_checker(scenario)
-    policy = make_policy(scenario, method, checker.check, scenario.seed)
-    budget = budget_of(scenario, method)
+    owned_pool = None
+    if pool is None and workers > 1:
+        owned_pool = pool = LocalPool(scenario, workers)  # the workers build their stations meanwhile
+    try:
+        tic = time.perf_counter()
+        checker = reachability_checker(scenario)
+        cache = None
+        if reachability_cache:
+            cache = cache_for(scenario, None if reachability_cache is True else Path(reachability_cache))
+        policy = make_policy(scenario, method, checker.check, scenario.seed, cache)
+        budget = budget_of(scenario, method)
+        model = part_model(scenario)
+        X_WP_true = pose(scenario.part.X_WP).GetAsMatrix4()
 
-    source = Path(scenario.source) if scenario.source else None
-    mesh = load_mesh(Path(scenario.part.file), units=scenario.part.units, field="part.file", source=source)
-    model = load_model(mesh, scenario.matching)
-    X_WP_true = pose(scenario.part.X_WP).GetAsMatrix4()
+        def record(view, match, iteration, elapsed):
+            outcome = None
+            if match is not None:
+                outcome = judge(match.X_CP, match.score, match.time_s, X_WP_true, model.p_PD,
+                                model.diameter_m, planner.correct_add_rel)
+            return view_record(view, outcome, iteration, method, planner.cost)
 
-    def record(view, match, iteration, elapsed):
-        outcome = None
-        if match is not None:
-            outcome = judge(match.X_CP, match.score, match.time_s, X_WP_true, model.p_PD,
-                            model.diameter_m, planner.correct_add_rel)
-        return view_record(view, outcome, iteration, method, planner.cost)
+        builder = DiagramBuilder()
+        bar = _ProgressBar(budget, method) if progress else None
+        if pool is None:
+            station, matcher = add_view_pipeline(builder, scenario, model)
+            stages = stage_models()
+            controller = builder.AddNamedSystem("view_controller", ViewController(
+                policy, scenario.robot.q_home, record, budget, bar, stages=stages))
+            builder.Connect(controller.GetOutputPort("q"), station.GetInputPort("panda.position"))
+            builder.Connect(matcher.GetOutputPort("match"), controller.GetInputPort("outcome"))
+            for name, port in STAGES:
+                builder.Connect(station.GetOutputPort(port), controller.GetInputPort(name))
+        else:
+            controller = builder.AddNamedSystem("view_controller", ViewController(
+                policy, scenario.robot.q_home, record, budget, bar, pool=pool,
+                batch=batch_size(scenario, method, pool.workers)))
+        diagram = builder.Build()
+        timings["setup"] = time.perf_counter() - tic
 
-    builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", make_station(scenario, position_input=True))
-    nominal = X_WP_true if planner.use_roi else None
-    matcher = builder.AddNamedSystem("matcher", SurfaceMatcher(model, scenario.matching, X_CP_nominal=nominal))
-    bar = _ProgressBar(budget, method) if progress else None
-    controller = builder.AddNamedSystem(
-        "view_controller", ViewController(policy, scenario.robot.q_home, record, budget, bar)
-    )
-    builder.Connect(controller.GetOutputPort("q"), station.GetInputPort("panda.position"))
-    builder.Connect(station.GetOutputPort("camera.point_cloud"), matcher.GetInputPort("point_cloud"))
-    builder.Connect(station.GetOutputPort("camera.body_pose_in_world"), matcher.GetInputPort("X_WS"))
-    builder.Connect(matcher.GetOutputPort("match"), controller.GetInputPort("outcome"))
-    diagram = builder.Build()
-
-    simulator = Simulator(diagram)
-    simulator.Initialize()
-    simulator.AdvanceTo(float(budget + len(policy.space) + 2))
-    run = controller.run_state(controller.GetMyContextFromRoot(simulator.get_context()))
+        simulator = Simulator(diagram)
+        simulator.Initialize()
+        tic = time.perf_counter()
+        simulator.AdvanceTo(float(budget + len(policy.space) + 2))
+        timings["loop"] = time.perf_counter() - tic
+        run = controller.run_state(controller.GetMyContextFromRoot(simulator.get_context()))
+    finally:
+        if owned_pool is not None:
+            owned_pool.close()
     if bar is not None:
         bar.close()
+    policy.space.save_cache()
     records = ranked(list(run.records))
-    summary = _summary(scenario, method, records, run.evaluations, policy.space.checks, time.perf_counter() - start)
+    stage_times = dict(run.stage_time_s)
+    # Reachability checks run in this process (the BO walk, lists without workers) plus the
+    # workers' checks (in stage_times["check"]).
+    stage_times["reachability"] = policy.space.check_time_s
+    stage_times.pop("check", None)
+    if isinstance(policy, BoPolicy):
+        stage_times["gp"] = policy.gp_time_s
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = save_views_csv(out_dir / "views.csv", records)
-    summary_path = write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+    tic = time.perf_counter()
     surface = load_views_csv(surface_from / "views.csv") if surface_from else None
+    summary = _summary(scenario, method, records, run.evaluations, policy.space, time.perf_counter() - start)
     report = write_report(out_dir, records, summary, view_sphere(scenario).p_WC, surface)
     _write_scene_html(out_dir / "scene.html", scenario, records, checker, meshcat)
+    stage_times["report"] = time.perf_counter() - tic
+    summary.update(_timing_summary(stage_times, timings, run, pool, time.perf_counter() - start))
+    summary_path = write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     return PlanResult(records, summary, csv_path, summary_path, report)
+
+
+def _timing_summary(stage_times: dict, timings: dict, run, pool, wall_s: float) -> dict:
+    """Where the time went: wall time per stage (summed over workers), counts, memory."""
+    return {
+        "wall_time_s": round(wall_s, 2),
+        "workers": 1 if pool is None else pool.workers,
+        "stage_time_s": {k: round(v, 3) for k, v in sorted(stage_times.items())},
+        "setup_time_s": round(timings.get("setup", 0.0), 3),
+        "loop_time_s": round(timings.get("loop", 0.0), 3),
+        "views_per_s": round(run.evaluations / timings["loop"], 2) if timings.get("loop") else None,
+        "worker_peak_rss_mb": round(run.worker_peak_rss_mb, 1) if pool is not None else None,
+        "peak_rss_mb": round(peak_rss_mb(), 1),
+    }
 
 
 def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord], checker, meshcat=None) -> None:
@@ -156,7 +211,7 @@ def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord],
     write_text_atomic(path, meshcat.StaticHtml())
 
 
-def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluations: int, checks: int, wall_s: float) -> dict:
+def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluations: int, space, wall_s: float) -> dict:
     best = next((r for r in records if r.reach == 1 and r.correct), None)
     from pydrake.common.yaml import yaml_dump_typed
 
@@ -166,7 +221,9 @@ def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluat
         "thesis_mode": bool(scenario.planner.bo.thesis_mode) if method == "bo" else False,
         "seed": scenario.seed,
         "evaluations": evaluations,
-        "reachability_checks": checks,
+        "reachability_checks": space.checks,
+        "reachability_computed": space.computed,
+        "reachability_cached": space.cached,
         "views_recorded": len(records),
         "reachable_views": sum(r.reach == 1 for r in records),
         "correct_matches": sum(r.correct for r in records),
@@ -182,7 +239,7 @@ def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluat
 
 
 class _ProgressBar:
-    """A one-line progress bar on stderr: views evaluated, budget, best correct score."""
+    """A one-line progress bar on stderr: views evaluated, budget, views per second, best correct score."""
 
     def __init__(self, total: int, label: str):
         self.total, self.label, self.start = total, label, time.perf_counter()
@@ -191,8 +248,10 @@ class _ProgressBar:
     def __call__(self, done: int, total: int, best: float) -> None:
         width = 30
         filled = int(width * done / max(total, 1))
+        elapsed = time.perf_counter() - self.start
+        rate = done / elapsed if elapsed > 0 else 0.0
         line = (f"{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total} views, "
-                f"best score {best:.3f}, {time.perf_counter() - self.start:.0f} s")
+                f"{rate:.1f} views/s, best score {best:.3f}, {elapsed:.0f} s")
         if self.interactive:
             sys.stderr.write("\r" + line)
             sys.stderr.flush()

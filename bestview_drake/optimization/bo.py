@@ -16,10 +16,23 @@ targets. The acquisition is maximized over the candidate set:
   (`ucb_kappa`). Setting `kappa` directly bypasses it.
 - EI, the expected improvement over the best observation.
 
-Reachability is a known, cheap constraint: a proposed candidate is first checked by the caller's
+Reachability is a known constraint: a proposed candidate is first checked by the caller's
 `feasible` function; an infeasible one is removed from the candidates and never enters the GP,
 and the next best candidate is tried. `thesis_mode` keeps the thesis's behaviour instead: the
 unreachable view enters the GP with the penalty cost given by the caller.
+
+An exact check costs an IK solve (milliseconds, tens of them for an unreachable pose), and since
+infeasible candidates never enter the GP, the acquisition keeps pointing into an unreachable
+region: walking its order candidate by candidate cost 1,370 checks for 50 views on the demo cell.
+So the walk skips, without checking, a candidate whose neighbourhood (`skip_radius` candidate
+spacings) holds at least `skip_neighbours` checked candidates and none of them feasible: the
+interior of a region already found unreachable. Its boundary is still checked exactly, so a
+reachable island is lost only if it is smaller than the radius and surrounded by checked
+unreachable views.
+
+Batches (`propose_batch`) use the kriging believer (Ginsbourger, Le Riche and Carraro, "Kriging is
+well-suited to parallelize optimization", 2010): each proposal after the first is made as if the
+pending ones had returned the GP's mean, with the hyperparameters of the batch's first fit.
 
 The state of a run (`BoState`) is an immutable value, so the controller LeafSystem can keep it in
 its Context.
@@ -62,6 +75,11 @@ class BoConfig:
         thesis_mode: feed unreachable views to the GP with the penalty cost (the thesis)
             instead of treating reachability as a known constraint.
         gp_restarts: restarts of the GP hyperparameter fit.
+        skip_neighbours: skip a candidate (without checking it) when at least this many
+            checked candidates lie within `skip_radius` spacings and none is feasible; 0 checks
+            every candidate the walk reaches (the behaviour before the skip).
+        skip_radius: the neighbourhood radius in candidate spacings (sqrt(4 pi / candidates)).
+        batch_size: views proposed per round (evaluated in parallel); 0 = one per worker.
     """
 
     initial_views: int = 10
@@ -73,6 +91,9 @@ class BoConfig:
     candidates: int = 6000
     thesis_mode: bool = False
     gp_restarts: int = 1
+    skip_neighbours: int = 3
+    skip_radius: float = 3.0
+    batch_size: int = 0
 
 
 def fibonacci_sphere(n: int) -> np.ndarray:
@@ -99,11 +120,23 @@ def angles(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class Candidates:
-    """The candidate views: phi, theta (n,) in radians and unit directions d (n, 3)."""
+    """The candidate views: phi, theta (n,) in radians and unit directions d (n, 3).
+
+    `spacing` is the mean distance between neighbouring Fibonacci points (chordal, radians for
+    small angles): sqrt(4 pi / n_sphere).
+    """
 
     phi: np.ndarray
     theta: np.ndarray
     d: np.ndarray
+    spacing: float = 0.05
+
+    def neighbours(self, radius: float) -> list[np.ndarray]:
+        """For each candidate, the indices of the others within `radius` (chordal)."""
+        from scipy.spatial import cKDTree
+
+        lists = cKDTree(self.d).query_ball_point(self.d, radius)
+        return [np.array([j for j in row if j != i], dtype=int) for i, row in enumerate(lists)]
 
 
 def candidate_views(limits: SphereLimits, n_sphere: int) -> Candidates:
@@ -113,7 +146,7 @@ def candidate_views(limits: SphereLimits, n_sphere: int) -> Candidates:
     inside = (phi >= limits.phi_min) & (phi <= limits.phi_max) & (theta >= limits.theta_min) & (theta <= limits.theta_max)
     if not inside.any():
         raise ValueError("no candidate view lies inside the phi/theta limits: widen them or add candidates")
-    return Candidates(phi[inside], theta[inside], d[inside])
+    return Candidates(phi[inside], theta[inside], d[inside], float(np.sqrt(4 * np.pi / n_sphere)))
 
 
 def farthest_point_design(d: np.ndarray, k: int, rng: np.random.Generator, exclude=()) -> list[int]:
@@ -210,6 +243,34 @@ class Proposal:
     state: BoState
 
 
+class FeasibilityMemory:
+    """Which candidates' neighbourhoods are known to be unreachable (the walk's skip rule).
+
+    Args:
+        candidates: the candidate set.
+        config: `skip_neighbours` and `skip_radius`.
+    """
+
+    def __init__(self, candidates: Candidates, config: BoConfig):
+        self.enabled = config.skip_neighbours > 0 and not config.thesis_mode
+        self._minimum = config.skip_neighbours
+        self._neighbours = candidates.neighbours(config.skip_radius * candidates.spacing) if self.enabled else []
+
+    def skip(self, index: int, feasible: set[int], infeasible: set[int]) -> bool:
+        """Whether `index` lies inside a region of checked, all unreachable candidates."""
+        if not self.enabled:
+            return False
+        around = self._neighbours[index]
+        bad = good = 0
+        for j in around:
+            if j in infeasible:
+                bad += 1
+            elif j in feasible:
+                good += 1
+                break
+        return good == 0 and bad >= self._minimum
+
+
 def propose(
     state: BoState,
     candidates: Candidates,
@@ -217,28 +278,82 @@ def propose(
     feasible: Callable[[int], tuple[bool, object]],
     seed: int,
     on_infeasible: Callable[[int, object], None] | None = None,
+    memory: FeasibilityMemory | None = None,
 ) -> Proposal | None:
     """The next view: from the design first, then by the acquisition; None when nothing is left.
 
     `feasible(index)` returns (reachable, answer). In known-constraint mode an infeasible
     candidate is recorded in `state.infeasible` (and reported to `on_infeasible`) and the next best
-    one is tried. In thesis mode the first proposal is returned whatever its reachability.
+    one is tried; candidates that `memory` says lie inside a known unreachable region are passed
+    over unchecked. In thesis mode the first proposal is returned whatever its reachability.
     """
-    excluded = set(state.observed) | set(state.infeasible)
-    design = [i for i in state.design if i not in excluded]
-    order = design + _acquisition_order(state, candidates, config, seed, excluded)
+    batch = propose_batch(state, candidates, config, feasible, seed, 1, on_infeasible, memory)
+    return batch[0] if batch else None
+
+
+def propose_batch(
+    state: BoState,
+    candidates: Candidates,
+    config: BoConfig,
+    feasible: Callable[[int], tuple[bool, object]],
+    seed: int,
+    size: int,
+    on_infeasible: Callable[[int, object], None] | None = None,
+    memory: FeasibilityMemory | None = None,
+) -> list[Proposal]:
+    """Up to `size` views to evaluate together (kriging believer, see the module docstring).
+
+    Each proposal's `state` is the state after choosing it (the design and the infeasible set
+    updated); the last one's is the state to observe the batch into. Fewer than `size` when the
+    candidates run out.
+    """
+    proposals: list[Proposal] = []
+    pending: list[int] = []
+    fantasies: list[float] = []
+    gp = None
     infeasible = set(state.infeasible)
-    for index in order:
-        if index in infeasible:
-            continue
-        ok, answer = feasible(index)
-        if ok or config.thesis_mode:
-            rest = tuple(i for i in design if i != index)
-            return Proposal(index, answer, replace(state, infeasible=frozenset(infeasible), design=rest))
-        infeasible.add(index)
-        if on_infeasible is not None:
-            on_infeasible(index, answer)
-    return None
+    while len(proposals) < size:
+        excluded = set(state.observed) | infeasible | set(pending)
+        design = [i for i in state.design if i not in excluded]
+        if design:
+            order = design
+        else:
+            order, gp = _acquisition_order(state, candidates, config, seed, excluded, pending, fantasies, gp)
+        good = set(state.observed) | set(pending)
+        chosen = None
+        for index in order:
+            if index in infeasible:
+                continue
+            if memory is not None and index not in design and memory.skip(index, good, infeasible):
+                continue
+            ok, answer = feasible(index)
+            if ok or config.thesis_mode:
+                chosen = (index, answer)
+                break
+            infeasible.add(index)
+            if on_infeasible is not None:
+                on_infeasible(index, answer)
+        if chosen is None:
+            if not design:
+                break
+            continue  # the whole design was unreachable: on to the acquisition
+        index, answer = chosen
+        rest = tuple(i for i in state.design if i != index)
+        state = replace(state, infeasible=frozenset(infeasible), design=rest)
+        proposals.append(Proposal(index, answer, state))
+        pending.append(index)
+        fantasies.append(_believed_cost(gp, candidates, index, state))
+    if proposals:  # infeasible candidates found after the last proposal belong to the state too
+        last = proposals[-1]
+        proposals[-1] = replace(last, state=replace(last.state, infeasible=frozenset(infeasible)))
+    return proposals
+
+
+def _believed_cost(gp, candidates: Candidates, index: int, state: BoState) -> float:
+    """The kriging believer's stand-in for a pending view: the GP mean, or the mean cost."""
+    if gp is not None:
+        return float(gp.predict(candidates.d[[index]])[0])
+    return float(np.mean(state.costs)) if state.costs else 0.0
 
 
 def observe(state: BoState, index: int, cost: float) -> BoState:
@@ -251,18 +366,34 @@ def observe(state: BoState, index: int, cost: float) -> BoState:
     )
 
 
-def _acquisition_order(state: BoState, candidates: Candidates, config: BoConfig, seed: int, excluded: set) -> list[int]:
-    """Candidate indices not yet excluded, best acquisition value first (random if no data)."""
+def _acquisition_order(state: BoState, candidates: Candidates, config: BoConfig, seed: int, excluded: set,
+                       pending=(), fantasies=(), gp=None):
+    """Candidate indices not yet excluded, best acquisition value first (random if no data), and
+    the GP fitted for them (None without data).
+
+    `pending` views enter the GP with the costs `fantasies` (kriging believer); a given `gp`
+    lends its fitted hyperparameters (no new hyperparameter fit).
+    """
     remaining = np.array([i for i in range(len(candidates.d)) if i not in excluded], dtype=int)
     if len(remaining) == 0:
-        return []
-    if len(state.observed) < 2:
-        rng = np.random.default_rng([seed, len(state.observed), len(excluded)])
-        return [int(i) for i in rng.permutation(remaining)]
-    X = candidates.d[list(state.observed)]
-    y = np.array(state.costs)
+        return [], gp
+    observed = list(state.observed) + list(pending)
+    if len(observed) < 2:
+        rng = np.random.default_rng([seed, len(observed), len(excluded)])
+        return [int(i) for i in rng.permutation(remaining)], gp
+    X = candidates.d[observed]
+    y = np.array(list(state.costs) + list(fantasies))
     # Tens of points: multithreaded BLAS only costs here (5x slower on a busy 2-core machine).
     with threadpool_limits(limits=1, user_api="blas"):
-        gp = fit_gp(X, y, seed, config.gp_restarts)
+        if gp is None or not pending:
+            gp = fit_gp(X, y, seed, config.gp_restarts)
+        else:
+            gp = refit_gp(gp, X, y)
         values = acquisition(gp, candidates.d[remaining], y, config)
-    return [int(i) for i in remaining[np.argsort(-values, kind="stable")]]
+    return [int(i) for i in remaining[np.argsort(-values, kind="stable")]], gp
+
+
+def refit_gp(gp: GaussianProcessRegressor, X: np.ndarray, y: np.ndarray) -> GaussianProcessRegressor:
+    """The GP conditioned on (X, y) with `gp`'s fitted hyperparameters kept (no optimizer)."""
+    fixed = GaussianProcessRegressor(gp.kernel_, normalize_y=True, optimizer=None)
+    return fixed.fit(X, y)

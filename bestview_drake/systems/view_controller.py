@@ -12,21 +12,24 @@ Every second of simulated time a periodic unrestricted update
 3. records every view, the unreachable ones the policy skipped included;
 4. ends the simulation (EventStatus.ReachedTermination) when the policy has nothing left.
 
-The run's state (the policy's state, the current view, the records) lives in the Context.
+With a worker pool behind it, an update instead asks the policy for a batch of views and has
+the pool's workers (each with its own station and matcher) check, render and match them in
+parallel; the `q` output then shows the batch's last view.
+
+The run's state (the policy's state, the current view, the records, the time spent per stage)
+lives in the Context. It is an immutable value shared, not copied, between updates.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
-
-from bestview_drake.offline.policies import View
 
 _log = logging.getLogger(__name__)
 
@@ -36,10 +39,18 @@ class RunState:
     """The controller's state: the policy's, the view under evaluation, the records so far."""
 
     policy_state: object
-    current: View | None
+    current: object  # the policy's View under evaluation, or None
     records: tuple = ()
     evaluations: int = 0
     best_score: float = 0.0
+    stage_time_s: dict = field(default_factory=dict)
+    worker_peak_rss_mb: float = 0.0
+
+    def __deepcopy__(self, memo) -> "RunState":
+        # Drake copies an abstract state value on every update; this value is immutable (frozen,
+        # tuples of frozen records), so sharing it is safe and keeps the copy O(1) instead of
+        # O(records).
+        return self
 
 
 class ViewController(LeafSystem):
@@ -49,54 +60,126 @@ class ViewController(LeafSystem):
         policy: a BoPolicy or ListPolicy (offline/policies.py).
         q_home: the arm's joint angles (7,) while no view is commanded.
         record: `record(view, outcome, iteration, elapsed_s) -> (ViewRecord, cost)`: the row and
-            cost of a view; outcome is the matcher's output, None for a view that was not rendered
-            (unreachable); iteration is the number of views evaluated before it.
+            cost of a view; outcome is the matcher's Match, None for a view that was not
+            rendered (unreachable); iteration is the number of views evaluated before it.
         budget: the most views to render (the policy may stop earlier).
         progress: called with (evaluations, budget, best score) after each evaluation.
+        pool: None: each view is evaluated through the diagram (q -> station -> matcher ->
+            `outcome`), one per update. A worker pool (offline/workers.py): each update asks the
+            policy for a batch of `batch` views and has the pool evaluate them in parallel.
+        batch: views per update with a pool.
+        stages: (name, model value) of abstract input ports to pull, in order, before `outcome`
+            (the station's intermediate images, connected by the run), so that each stage is
+            timed.
     """
 
-    def __init__(self, policy, q_home, record: Callable, budget: int, progress: Callable | None = None):
+    def __init__(self, policy, q_home, record: Callable, budget: int, progress: Callable | None = None,
+                 pool=None, batch: int = 1, stages: tuple = ()):
         super().__init__()
         self._policy = policy
         self._q_home = np.asarray(q_home, dtype=float)
         self._record = record
         self._budget = budget
         self._progress = progress
+        self._pool = pool
+        self._batch = max(1, batch) if pool is not None else 1
         self._outcome = self.DeclareAbstractInputPort("outcome", AbstractValue.Make(object()))
+        self._stages = [(name, self.DeclareAbstractInputPort(name, model)) for name, model in stages]
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(RunState(policy.initial(), None)))
         self.DeclareVectorOutputPort("q", BasicVector(len(self._q_home)), self._calc_q, {self.abstract_state_ticket(self._state_index)})
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0, 0.0, self._update)
 
     def run_state(self, context) -> RunState:
-        """The run's state in `context` (records, evaluations)."""
+        """The run's state in `context` (records, evaluations, stage times)."""
         return context.get_abstract_state(self._state_index).get_value()
 
     def _calc_q(self, context, output) -> None:
         run = self.run_state(context)
-        output.SetFromVector(run.current.reach.q if run.current is not None and run.current.reach.reachable else self._q_home)
+        reach = run.current.reach if run.current is not None else None
+        output.SetFromVector(reach.q if reach is not None and reach.reachable else self._q_home)
 
     def _update(self, context, state) -> EventStatus:
         run = self.run_state(context)
-        records = list(run.records)
-        policy_state = run.policy_state
-        evaluations, best = run.evaluations, run.best_score
-        if run.current is not None:
-            view = run.current
-            start = time.perf_counter()
-            outcome = self._outcome.Eval(context) if view.reach.reachable else None
-            record, cost = self._record(view, outcome, evaluations, time.perf_counter() - start)
-            records.append(record)
-            policy_state = self._policy.observe(policy_state, view, cost)
-            evaluations += 1
-            if record.correct:
-                best = max(best, record.score)
-            if self._progress is not None:
-                self._progress(evaluations, self._budget, best)
-        view, policy_state, skipped = (None, policy_state, []) if evaluations >= self._budget else self._policy.next_view(policy_state)
-        for unreachable in skipped:
-            records.append(self._record(unreachable, None, evaluations, 0.0)[0])
-        new = RunState(policy_state, view, tuple(records), evaluations, best)
+        step = _Step(run, self)
+        if self._pool is None:
+            if run.current is not None:
+                view = run.current
+                outcome, stages = self._evaluate_here(context) if view.reach.reachable else (None, {})
+                step.evaluated(view, outcome, stages)
+            views = step.next_views(1, unchecked=False)
+            current = views[0] if views else None
+        else:
+            views = step.next_views(self._batch, unchecked=True)
+            results = self._pool.evaluate(views)
+            for view, result in zip(views, results):
+                if view.reach is None:  # checked by the worker
+                    view = replace(view, reach=result.reach)
+                    self._policy.space.learn(view)
+                step.evaluated(view, result.match, result.stages, result.peak_rss_mb)
+            current = views[-1] if views else None
+        new = step.state(current)
         state.get_mutable_abstract_state(self._state_index).set_value(new)
-        if view is None:
-            return EventStatus.ReachedTermination(self, f"run finished after {evaluations} evaluations")
+        if not views:
+            return EventStatus.ReachedTermination(self, f"run finished after {new.evaluations} evaluations")
         return EventStatus.Succeeded()
+
+    def _evaluate_here(self, context):
+        """The outcome of the commanded view through the diagram, each stage timed."""
+        stages = {}
+        for name, port in self._stages:
+            start = time.perf_counter()
+            port.Eval(context)
+            stages[name] = time.perf_counter() - start
+        start = time.perf_counter()
+        outcome = self._outcome.Eval(context)
+        stages["match"] = time.perf_counter() - start
+        return outcome, stages
+
+
+class _Step:
+    """One update's bookkeeping: records, policy state, counts and stage times (new values only:
+    the RunState it started from is never changed)."""
+
+    def __init__(self, run: RunState, controller: ViewController):
+        self._c = controller
+        self.records = list(run.records)
+        self.policy_state = run.policy_state
+        self.evaluations, self.best = run.evaluations, run.best_score
+        self.stage_time_s = dict(run.stage_time_s)
+        self.peak_rss_mb = run.worker_peak_rss_mb
+
+    def evaluated(self, view, outcome, stages: dict, rss_mb: float = 0.0) -> None:
+        c = self._c
+        for name, seconds in stages.items():
+            self.stage_time_s[name] = self.stage_time_s.get(name, 0.0) + seconds
+        self.peak_rss_mb = max(self.peak_rss_mb, rss_mb)
+        if not view.reach.reachable and not _enters_policy(c._policy, view):
+            self.records.append(c._record(view, None, self.evaluations, 0.0)[0])
+            return
+        record, cost = c._record(view, outcome if view.reach.reachable else None, self.evaluations, 0.0)
+        self.records.append(record)
+        self.policy_state = c._policy.observe(self.policy_state, view, cost)
+        self.evaluations += 1
+        if record.correct:
+            self.best = max(self.best, record.score)
+        if c._progress is not None:
+            c._progress(self.evaluations, c._budget, self.best)
+
+    def next_views(self, size: int, unchecked: bool) -> list:
+        c = self._c
+        if self.evaluations >= c._budget:
+            return []
+        views, self.policy_state, skipped = c._policy.next_batch(self.policy_state, size, unchecked=unchecked)
+        for unreachable in skipped:
+            self.records.append(c._record(unreachable, None, self.evaluations, 0.0)[0])
+        return views
+
+    def state(self, current) -> RunState:
+        return RunState(self.policy_state, current, tuple(self.records), self.evaluations, self.best,
+                        dict(self.stage_time_s), self.peak_rss_mb)
+
+
+def _enters_policy(policy, view) -> bool:
+    """Whether an unreachable view proposed by the policy is evaluated (the thesis's penalty mode)."""
+    config = getattr(policy, "config", None)
+    return bool(config is not None and config.thesis_mode)
