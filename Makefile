@@ -18,10 +18,21 @@ demo: venv
 test: venv
 	$(BIN)/python -m pytest -q
 
+# Every benchmark under bench/, each rewriting its committed results table; the README's table lists
+# the same commands. Times on 2 shared cores: foundation and calibration about a minute each,
+# speed see bench/speed, inspection 4 min, reconstruction about 15 min (its planner runs resume from
+# out/bench_reconstruction), matching about 35 min then its timing a few minutes (timing wants a quiet
+# machine), the thesis's experiments about 45 min (resume with --reuse). `make -k bench` goes on past
+# a failing one; run a single line to redo one table.
 bench: venv
 	$(BIN)/python bench/foundation.py --out bench/foundation.md
 	$(BIN)/python bench/calibration/bench_calibration.py --trials 100 --out bench/calibration/results.md
-	$(BIN)/python bench/thesis_experiments/run.py --out bench/thesis_experiments/results.md
+	$(BIN)/python bench/speed/run.py --out bench/speed/results.md
+	$(BIN)/python bench/inspection/bench_inspection.py --trials 50 --out bench/inspection/results.md
+	$(BIN)/python bench/reconstruction/run.py --out bench/reconstruction/results.md
+	$(BIN)/python bench/matching/run.py --out bench/matching --other-grid 8
+	$(BIN)/python bench/matching/timing.py --views bench/matching/views.csv --out bench/matching/timing.md --opencv --max-views 12
+	$(BIN)/python bench/thesis_experiments/run.py --out bench/thesis_experiments/results.md --seeds 10 --sensitivity-seeds 3
 
 venv: $(VENV)/.installed
 

@@ -1,6 +1,6 @@
 """Scene reconstruction benchmark (thesis sections 5.3 and 6.7) on the demo cell's twin.
 
-    /tmp/venv/bin/python bench/reconstruction/run.py --out bench/reconstruction/results.md
+    .venv/bin/python bench/reconstruction/run.py --out bench/reconstruction/results.md
 
 1. Reconstruction error against the true surface vs the voxel size and the number of scans of
    the spherical path (phi 45 deg, radius 0.45 m around the part), with the D415's noise and the
@@ -24,6 +24,7 @@ import logging
 import math
 import os
 import platform
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -212,10 +213,7 @@ def main() -> int:
     if not args.skip_planning:
         reconstructed = load_scenario(SCENES_DIR / "demo_reconstructed.yaml")
         plan_rows = planning_rows(cad, reconstructed, truth, args.seeds, args.runs)
-    command = ("/tmp/venv/bin/python bench/reconstruction/run.py --out bench/reconstruction/results.md"
-               + (f" --scans {' '.join(map(str, args.scans))}" if args.scans != [1, 3, 5, 7] else "")
-               + (f" --seeds {args.seeds}" if args.seeds != 3 else "")
-               + (" --skip-planning" if args.skip_planning else ""))
+    command = shlex.join([".venv/bin/python", "bench/reconstruction/run.py", *sys.argv[1:]])  # as it was run
     lines = [
         "# Scene reconstruction benchmark (thesis sections 5.3 and 6.7)",
         "",
