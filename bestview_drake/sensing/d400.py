@@ -214,18 +214,20 @@ def incidence_angle_rad(depth_m: np.ndarray, K: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(cos, 0.0, 1.0))  # NaN stays NaN.
 
 
-# The per-pixel passes of `apply_d400_effects`, compiled by numba (cached on disk, so a process
-# compiles them once per dtype, ~2 s, and later processes load them in ~0.1 s). error_model="numpy":
-# a float division by zero gives inf or NaN, as in numpy, instead of raising. No fastmath: the float32
-# operations are the IEEE ones, in the order of the numpy expressions they stand for, so the results
-# are bit-for-bit those of the straightforward numpy implementation (tests/test_d400.py checks it).
+# The per-pixel passes of `apply_d400_effects`, compiled by numba on first use, once per kind of
+# input (float32, float64, read-only), a few seconds each, and cached on disk (__pycache__): a later
+# process loads them in ~0.5 s. error_model="numpy": a float division by zero gives inf or NaN, as
+# in numpy, instead of raising. No fastmath: the float32 operations are the IEEE ones, in the order
+# of the numpy expressions they stand for, so the results are bit-for-bit those of the plain numpy
+# implementation (tests/test_d400.py compares them). The random numbers and the transcendental
+# functions (arccos, log, cos, sin) stay in numpy, whose float32 versions differ from libm's in the
+# last bit: moving them into the compiled code would move the images.
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
 def _range_band_and_candidates(depth, z, depth_min_m, depth_max_m, band_fb, band_columns,
-                               grazing, a, b, r2_a, r2_b, fx, fy, secant2_start,
-                               out):  # pragma: no cover (compiled)
+                               grazing, a, b, r2_a, r2_b, fx, fy, secant2_start, out):
     """Writes z where the depth is valid, 0 elsewhere, into `out`; lists the grazing candidates.
 
     One row-major pass over the image. A pixel is valid when depth_min_m <= depth <= depth_max_m
@@ -294,7 +296,7 @@ def _range_band_and_candidates(depth, z, depth_min_m, depth_max_m, band_fb, band
 
 
 @_jit
-def _grown(buffer, n):  # pragma: no cover (compiled)
+def _grown(buffer, n):
     """A buffer twice the size of `buffer` that starts with its first n elements."""
     new = np.empty(2 * buffer.size, buffer.dtype)
     new[:n] = buffer[:n]
@@ -302,7 +304,7 @@ def _grown(buffer, n):  # pragma: no cover (compiled)
 
 
 @_jit
-def _add_depth_noise(out, normal, scale):  # pragma: no cover (compiled)
+def _add_depth_noise(out, normal, scale):
     """Adds normal[k] z^2 scale to the k-th pixel z > 0 of `out` (row-major), clamped at 0.
 
     Args:
