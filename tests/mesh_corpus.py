@@ -105,9 +105,9 @@ def flipped_normals() -> CorpusMesh:
 
 def non_manifold() -> CorpusMesh:
     """Two boxes sharing an edge (four faces on it) and a fin triangle hanging off a box edge."""
-    a = _box((-0.1, -0.1, 0.0), (0.0, 0.1, 0.06))
-    b = _box((0.0, -0.1, 0.06), (0.1, 0.1, 0.12))  # touches a along the edge x = 0, z = 0.06
-    fin = trimesh.Trimesh([[-0.1, -0.1, 0.06], [-0.1, 0.1, 0.06], [-0.2, 0.0, 0.06]], [[0, 1, 2]])
+    a = _box((-0.05, -0.1, 0.0), (0.05, 0.1, 0.06))
+    b = _box((0.05, -0.1, 0.06), (0.15, 0.1, 0.12))  # touches a along the edge x = 0.05, z = 0.06
+    fin = trimesh.Trimesh([[-0.05, -0.1, 0.06], [-0.05, 0.1, 0.06], [-0.15, 0.0, 0.06]], [[0, 1, 2]])
     v, f = _join([a, b, fin])
     return CorpusMesh("non_manifold", v, f, top_z=0.06, pieces=(2, 2))
 
@@ -138,7 +138,7 @@ def millimetres() -> CorpusMesh:
     """A 200 x 200 x 50 mm block written in millimetres (the scenario declares metres)."""
     box = _box((-0.1, -0.1, 0.0), (0.1, 0.1, 0.05))
     return CorpusMesh(
-        "millimetres", np.asarray(box.vertices), np.asarray(box.faces), scale=1000.0, top_z=0.05,
+        "millimetres", np.asarray(box.vertices), np.asarray(box.faces), scale=1000.0, top_z=0.05, pieces=(1, 1),
         refused=r"it looks like millimetres; set scene.units: mm", refused_at="load",
     )
 
@@ -151,11 +151,12 @@ def some_nan_vertices() -> CorpusMesh:
 
 
 def huge(subdivisions: int = 4) -> CorpusMesh:
-    """A finely tessellated dome on a slab: 20 * 4^subdivisions sphere triangles (5120 for 4)."""
+    """A slab and a finely tessellated sphere beside it: 20 * 4^subdivisions + 12 triangles (5132 for 4)."""
     sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=0.08)
-    slab = _box((-0.12, -0.12, -0.02), (0.12, 0.12, 0.0))
+    sphere.apply_translation((0.2, 0.0, 0.08))
+    slab = _box((-0.1, -0.1, -0.02), (0.1, 0.1, 0.0))
     v, f = _join([sphere, slab], merge=False)
-    return CorpusMesh("huge", v, f, top_z=0.08, pieces=(2, 2))
+    return CorpusMesh("huge", v, f, top_z=0.0, pieces=(2, 2))
 
 
 def no_faces() -> CorpusMesh:

@@ -32,6 +32,9 @@ _log = logging.getLogger(__name__)
 
 #: Bump when the conversion changes: old cache entries are then ignored.
 _VERSION = 2
+#: A PLY without faces is a point-cloud scene only with at least this many points (a scan has
+#: hundreds of thousands); fewer is a mesh that lost its faces.
+MIN_CLOUD_POINTS = 1000
 
 
 def drake_obj(
@@ -54,6 +57,12 @@ def drake_obj(
     mesh_file = Path(mesh_file)
     what = describe_mesh_file(mesh_file, field=field, source=source)
     if is_point_cloud_file(mesh_file):
+        points = _ply_vertex_count(mesh_file)
+        if points < MIN_CLOUD_POINTS:
+            raise MeshError(
+                f"{what} holds no triangles, and its {points} points are too few for a point-cloud scene "
+                f"(at least {MIN_CLOUD_POINTS}): expected a surface mesh or a scanned cloud"
+            )
         try:
             return cloud_obj(mesh_file, units=units, field=field, source=source, cache_dir=cache_dir)[0]
         except PointCloudError as exc:
@@ -105,6 +114,17 @@ def _read_info(path: Path) -> dict | None:
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return info if ok else None
+
+
+def _ply_vertex_count(path: Path) -> int:
+    """The vertex count in a PLY file's header (0 when it has none)."""
+    with open(path, "rb") as f:
+        header = f.read(4096).split(b"end_header")[0].decode("ascii", errors="replace")
+    for line in header.splitlines():
+        words = line.split()
+        if len(words) == 3 and words[:2] == ["element", "vertex"] and words[2].isdigit():
+            return int(words[2])
+    return 0
 
 
 def _has_normals(obj_file: Path) -> bool:
