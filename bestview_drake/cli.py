@@ -3,6 +3,7 @@
     bestview view      SCENARIO               Meshcat: robot, scene, part, candidate views by reachability
     bestview sense     SCENARIO --phi --theta one simulated scan from a view: PLY + JSON, reachability
     bestview plan      SCENARIO --method --out the offline planner: ranked views, report
+    bestview plan-batch SCENARIO... --out      many plans: a local process pool or a Ray cluster
     bestview compare   RUN [RUN ...]          table 6.3 of offline runs
     bestview calibrate ...                    hand-eye calibration with an AprilTag
     bestview match --model MESH --scene PLY   the part's pose in a scan, its score and the time

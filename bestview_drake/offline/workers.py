@@ -19,10 +19,12 @@ shorter table.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
 import os
 import socket
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
@@ -60,11 +62,33 @@ def default_workers() -> int:
 
 
 def limit_threads() -> None:
-    """One BLAS/OpenMP thread in this process (a worker)."""
-    os.environ.update(SINGLE_THREAD_ENV)
+    """One BLAS/OpenMP/numba thread in this process (a worker).
+
+    The environment variables are set where unset (numba refuses a change of NUMBA_NUM_THREADS
+    once its threads run); libraries already loaded are limited through threadpoolctl and numba.
+    """
+    for key, value in SINGLE_THREAD_ENV.items():
+        os.environ.setdefault(key, value)
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
+    if "numba" in sys.modules:
+        sys.modules["numba"].set_num_threads(1)
+
+
+@contextlib.contextmanager
+def single_thread_env():
+    """The environment of processes spawned inside: one thread per library (restored after)."""
+    saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
+    os.environ.update(SINGLE_THREAD_ENV)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def _start_worker(text: str, source: str) -> None:
