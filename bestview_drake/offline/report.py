@@ -49,7 +49,7 @@ def write_report(out_dir: Path, records: list[ViewRecord], summary: dict, p_WC: 
     out_dir.mkdir(parents=True, exist_ok=True)
     views = _Views.of(records)
     surfaces = _surfaces(_Views.of(surface_records) if surface_records else views)
-    best = next((r for r in ranked(records) if r.reach == 1), None) if records else None
+    best = next((r for r in ranked(records) if r.reach == 1), None)
     _surface(out_dir / FIGURES[0], surfaces, 0, views, best, "objective score (0 if the match is wrong)")
     _surface(out_dir / FIGURES[1], surfaces, 1, views, best, "cost")
     _iterations(out_dir / FIGURES[2], views)
@@ -167,7 +167,7 @@ def _save(fig, path: Path) -> None:
 def _captions(has_grid: bool) -> dict[str, str]:
     """Each figure's caption: what it shows and the thesis figure it mirrors."""
     source = "a grid run's views" if has_grid else "this run's views"
-    marks = ("White dots: the views this run rendered; red crosses: views out of reach; gold star: the best view.")
+    marks = "White dots: the views this run rendered; red crosses: views out of reach; gold star: the best view."
     return {
         FIGURES[0]: f"Objective score over the view sphere (phi, theta), interpolated from {source}: the matcher's "
                     f"score where the match is correct, 0 where it is wrong or nothing is found. {marks} "
