@@ -1,5 +1,7 @@
 """The Bayesian optimizer on synthetic objectives with a known optimum on the sphere."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -12,8 +14,10 @@ from bestview_drake.optimization.bo import (
     direction,
     fibonacci_sphere,
     initial_state,
+    FeasibilityMemory,
     observe,
     propose,
+    propose_batch,
     ucb_kappa,
 )
 from bestview_drake.optimization.costs import CostConfig, cost, j1, j2
@@ -21,9 +25,10 @@ from bestview_drake.optimization.costs import CostConfig, cost, j1, j2
 LIMITS = SphereLimits()
 
 
-def _run(objective, config, seed, feasible=lambda d: True):
+def _run(objective, config, seed, feasible=lambda d: True, skip=False, batch=1):
     candidates = candidate_views(LIMITS, config.candidates)
     state = initial_state(candidates, config, seed)
+    memory = FeasibilityMemory(candidates, config) if skip else None
     checks = []
     history = []
     while not budget_spent(state, config):
@@ -31,12 +36,14 @@ def _run(objective, config, seed, feasible=lambda d: True):
             checks.append(i)
             return feasible(candidates.d[i]), None
 
-        proposal = propose(state, candidates, config, check, seed)
-        if proposal is None:
+        proposals = propose_batch(state, candidates, config, check, seed, batch, memory=memory)
+        if not proposals:
             break
-        value = objective(candidates.d[proposal.index])
-        history.append((proposal.index, value))
-        state = observe(proposal.state, proposal.index, value)
+        state = proposals[-1].state
+        for proposal in proposals:
+            value = objective(candidates.d[proposal.index])
+            history.append((proposal.index, value))
+            state = observe(state, proposal.index, value)
     return candidates, state, history, checks
 
 
@@ -85,6 +92,45 @@ def test_unreachable_candidates_are_never_evaluated():
     assert len(evaluated) == 25
     assert state.infeasible and not set(state.infeasible) & set(state.observed)
     assert len(checks) == len(evaluated) + len(state.infeasible)
+
+
+def test_the_walk_skips_known_unreachable_regions_and_still_finds_the_boundary_optimum():
+    # Half the patch unreachable, the objective's peak inside it: without the skip, every
+    # proposal walks through the unreachable half candidate by candidate.
+    d_star = direction(np.deg2rad(50.0), np.deg2rad(30.0))
+    reachable = lambda d: angles(d)[1] <= 0.0
+    config = BoConfig(initial_views=10, iterations=20, kappa=2.0)
+    boundary = direction(np.deg2rad(50.0), 0.0)
+    found = {}
+    for skip in (False, True):
+        candidates, state, history, checks = _run(_bump(d_star, 0.6), config, 0, reachable, skip=skip)
+        assert len(history) == 30 and all(reachable(candidates.d[i]) for i, _ in history)
+        best = max(history, key=lambda h: h[1])[0]
+        found[skip] = (len(checks), _angle_deg(candidates.d[best], boundary))
+    assert found[True][0] < 0.5 * found[False][0]  # far fewer exact checks
+    assert found[True][1] < 10.0 and found[False][1] < 10.0  # both end at the boundary
+
+
+def test_a_batch_holds_distinct_views_and_finds_the_optimum():
+    d_star = direction(np.deg2rad(55.0), np.deg2rad(-116.0))
+    config = BoConfig(initial_views=10, iterations=20, kappa=2.0)
+    hits = 0
+    for seed in range(6):
+        candidates, state, history, _ = _run(_bump(d_star), config, seed, batch=3)
+        indices = [i for i, _ in history]
+        assert len(indices) == 30 == len(set(indices))
+        best = max(history, key=lambda h: h[1])[0]
+        hits += _angle_deg(candidates.d[best], d_star) <= 3.0
+    assert hits >= 5
+    # The kriging believer spreads a batch: the three views of one round are not neighbours.
+    candidates = candidate_views(LIMITS, config.candidates)
+    state = initial_state(candidates, config, 0)
+    for i in state.design:
+        state = observe(state, i, _bump(d_star)(candidates.d[i]))
+    state = dataclasses.replace(state, design=())
+    batch = propose_batch(state, candidates, config, lambda i: (True, None), 0, 3)
+    d = candidates.d[[p.index for p in batch]]
+    assert min(_angle_deg(d[a], d[b]) for a in range(3) for b in range(a + 1, 3)) > 2 * np.degrees(candidates.spacing)
 
 
 def test_thesis_mode_feeds_unreachable_views_to_the_gp():

@@ -125,7 +125,7 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
             outcome = None
             if match is not None:
                 outcome = judge(match.X_CP, match.score, match.time_s, X_WP_true, model.p_PD,
-                                model.diameter_m, planner.correct_add_rel)
+                                model.diameter_m, planner.correct_add_rel, found=match.found)
             return view_record(view, outcome, iteration, method, planner.cost)
 
         builder = DiagramBuilder()

@@ -244,7 +244,11 @@ class Proposal:
 
 
 class FeasibilityMemory:
-    """Which candidates' neighbourhoods are known to be unreachable (the walk's skip rule).
+    """Which candidates lie inside a region known to be unreachable (the walk's skip rule).
+
+    Keeps, for every candidate, how many of its neighbours (within `skip_radius` spacings) were
+    found feasible and infeasible; `start` sets the counts from a state, `feasible` and
+    `infeasible` add one answer.
 
     Args:
         candidates: the candidate set.
@@ -252,23 +256,41 @@ class FeasibilityMemory:
     """
 
     def __init__(self, candidates: Candidates, config: BoConfig):
+        from scipy.sparse import csr_matrix
+
         self.enabled = config.skip_neighbours > 0 and not config.thesis_mode
         self._minimum = config.skip_neighbours
-        self._neighbours = candidates.neighbours(config.skip_radius * candidates.spacing) if self.enabled else []
+        n = len(candidates.d)
+        self._bad = np.zeros(n, dtype=np.int32)
+        self._good = np.zeros(n, dtype=np.int32)
+        self._rows = candidates.neighbours(config.skip_radius * candidates.spacing) if self.enabled else []
+        if self.enabled:
+            cols = np.concatenate(self._rows) if n else np.zeros(0, int)
+            rows = np.repeat(np.arange(n), [len(r) for r in self._rows])
+            self._adjacency = csr_matrix((np.ones(len(cols), np.int32), (rows, cols)), shape=(n, n))
 
-    def skip(self, index: int, feasible: set[int], infeasible: set[int]) -> bool:
-        """Whether `index` lies inside a region of checked, all unreachable candidates."""
+    def start(self, feasible: set[int], infeasible: set[int]) -> None:
+        """Counts the neighbours' answers of every candidate from scratch."""
         if not self.enabled:
-            return False
-        around = self._neighbours[index]
-        bad = good = 0
-        for j in around:
-            if j in infeasible:
-                bad += 1
-            elif j in feasible:
-                good += 1
-                break
-        return good == 0 and bad >= self._minimum
+            return
+        n = len(self._bad)
+        good, bad = np.zeros(n, np.int32), np.zeros(n, np.int32)
+        good[list(feasible)] = 1
+        bad[list(infeasible)] = 1
+        self._good = self._adjacency @ good
+        self._bad = self._adjacency @ bad
+
+    def feasible(self, index: int) -> None:
+        if self.enabled:
+            self._good[self._rows[index]] += 1
+
+    def infeasible(self, index: int) -> None:
+        if self.enabled:
+            self._bad[self._rows[index]] += 1
+
+    def skip(self, index: int) -> bool:
+        """Whether `index` lies inside a region of checked, all unreachable candidates."""
+        return self.enabled and self._good[index] == 0 and self._bad[index] >= self._minimum
 
 
 def propose(
@@ -312,6 +334,8 @@ def propose_batch(
     fantasies: list[float] = []
     gp = None
     infeasible = set(state.infeasible)
+    if memory is not None:
+        memory.start(set(state.observed), infeasible)
     while len(proposals) < size:
         excluded = set(state.observed) | infeasible | set(pending)
         design = [i for i in state.design if i not in excluded]
@@ -319,18 +343,21 @@ def propose_batch(
             order = design
         else:
             order, gp = _acquisition_order(state, candidates, config, seed, excluded, pending, fantasies, gp)
-        good = set(state.observed) | set(pending)
         chosen = None
         for index in order:
             if index in infeasible:
                 continue
-            if memory is not None and index not in design and memory.skip(index, good, infeasible):
+            if memory is not None and index not in design and memory.skip(index):
                 continue
             ok, answer = feasible(index)
             if ok or config.thesis_mode:
                 chosen = (index, answer)
+                if memory is not None:
+                    memory.feasible(index)
                 break
             infeasible.add(index)
+            if memory is not None:
+                memory.infeasible(index)
             if on_infeasible is not None:
                 on_infeasible(index, answer)
         if chosen is None:
