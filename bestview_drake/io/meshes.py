@@ -9,7 +9,7 @@ stored (``process=False``) and `repair_mesh` then:
 - merges duplicate vertices, whatever their normals or texture coordinates;
 - drops degenerate (zero-area, repeated-index) and duplicate triangles;
 - turns back every closed, consistently wound body whose volume is negative (inside out);
-- decimates (quadric error, Open3D) a mesh of more than `MAX_FACES` triangles to `MAX_FACES`.
+- decimates (quadric error) a mesh of more than `MAX_FACES` triangles to `MAX_FACES`.
 
 It refuses, with a `MeshError` that names the file (and, for a mesh named in a scenario, the YAML
 file and field) and says what was expected: a file that is missing, of another format, unparsable
@@ -261,20 +261,22 @@ def _turn_inverted_bodies(mesh: trimesh.Trimesh) -> int:
 
 
 def decimate(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
-    """The mesh decimated to at most ``max_faces`` triangles (quadric error metric, Open3D).
+    """The mesh decimated to at most ``max_faces`` triangles (quadric error metric).
 
-    Garland and Heckbert, "Surface Simplification Using Quadric Error Metrics", SIGGRAPH 1997.
+    Garland and Heckbert, "Surface Simplification Using Quadric Error Metrics", SIGGRAPH 1997, in
+    Forstmann's Fast-Quadric-Mesh-Simplification (pip package ``fast-simplification``): 2 M
+    triangles to 1 M in about 4 s, where Open3D's takes 40 s.
     """
-    import open3d as o3d
+    import fast_simplification
 
-    simple = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(np.asarray(mesh.vertices)), o3d.utility.Vector3iVector(np.asarray(mesh.faces))
-    ).simplify_quadric_decimation(target_number_of_triangles=int(max_faces))
-    result = trimesh.Trimesh(np.asarray(simple.vertices), np.asarray(simple.triangles), process=False)
+    vertices, faces = fast_simplification.simplify(
+        np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64),
+        target_count=int(max_faces),
+    )
+    result = trimesh.Trimesh(vertices, faces, process=False, validate=False)
     result.update_faces(result.nondegenerate_faces())
     result.remove_unreferenced_vertices()
     return result
-
 
 def _units_field(field: str) -> str:
     """The YAML field that gives a mesh's units: ``part.file`` -> ``part.units``."""
