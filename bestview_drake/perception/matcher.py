@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from bestview_drake.perception.config import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
@@ -82,12 +81,11 @@ def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config
     hypotheses = backend.hypotheses(scene)
     if not hypotheses:
         return Match(np.eye(4), 0.0, 0.0, 0.0, 0, time.perf_counter() - start, backend.name)
-    tree = cKDTree(scene.p_CQ)
-    scores = [score_pose(h.X_CP, model, scene, config, tree, visibility=False) for h in hypotheses]
+    scores = [score_pose(h.X_CP, model, scene, config, visibility=False) for h in hypotheses]
     best = max(range(len(hypotheses)), key=lambda i: (scores[i].score, hypotheses[i].votes))
     _log.debug("%s: %d hypotheses, scores %s", backend.name, len(hypotheses),
                ", ".join(f"{s.score:.3f}" for s in scores))
-    chosen = score_pose(hypotheses[best].X_CP, model, scene, config, tree)
+    chosen = score_pose(hypotheses[best].X_CP, model, scene, config)
     return Match(hypotheses[best].X_CP, chosen.score, chosen.score_visible, float(hypotheses[best].votes),
                  len(hypotheses), time.perf_counter() - start, backend.name)
 

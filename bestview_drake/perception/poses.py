@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -33,21 +36,11 @@ def cluster_poses(X: np.ndarray, weights: np.ndarray, max_distance_m: float, max
     """
     order = np.argsort(-weights, kind="stable")
     X, weights = X[order], weights[order]
-    centres: list[int] = []
-    label = np.empty(len(X), dtype=np.int64)
-    for i in range(len(X)):
-        if centres:
-            c = np.asarray(centres)
-            near = (np.linalg.norm(X[c, :3, 3] - X[i, :3, 3], axis=1) < max_distance_m) & (
-                rotation_angle(X[c, :3, :3], X[i, :3, :3]) < max_angle_rad)
-            hits = np.flatnonzero(near)
-            if len(hits):
-                label[i] = hits[0]
-                continue
-        label[i] = len(centres)
-        centres.append(i)
-    total = np.bincount(label, weights, minlength=len(centres))
-    size = np.bincount(label, minlength=len(centres))
+    label = _greedy_labels(np.ascontiguousarray(X[:, :3, 3]), np.ascontiguousarray(X[:, :3, :3]),
+                           float(max_distance_m), math.cos(max_angle_rad))
+    n_clusters = int(label.max()) + 1 if len(label) else 0
+    total = np.bincount(label, weights, minlength=n_clusters)
+    size = np.bincount(label, minlength=n_clusters)
     top = np.argsort(-total, kind="stable")[:keep]
     result = np.tile(np.eye(4), (len(top), 1, 1))
     for row, k in enumerate(top):
@@ -56,6 +49,38 @@ def cluster_poses(X: np.ndarray, weights: np.ndarray, max_distance_m: float, max
         result[row, :3, 3] = np.average(X[members, :3, 3], axis=0, weights=w)
         result[row, :3, :3] = Rotation.from_matrix(X[members, :3, :3]).mean(weights=w).as_matrix()
     return result, total[top], size[top]
+
+
+@numba.njit(cache=True)
+def _greedy_labels(p, R, max_distance_m, min_cosine):
+    """Drost's greedy clustering of poses sorted by weight: (H,) cluster labels, numbered in order.
+
+    A pose joins the first cluster whose first pose is closer than max_distance_m (p: (H, 3)
+    translations, m) and whose relative rotation (R: (H, 3, 3)) has (trace - 1) / 2 above
+    min_cosine, the cosine of the angle threshold; else it starts a cluster.
+    """
+    label = np.empty(len(p), np.int64)
+    centres = np.empty(len(p), np.int64)
+    n_centres = 0
+    limit = max_distance_m * max_distance_m
+    for i in range(len(p)):
+        label[i] = n_centres
+        for c in range(n_centres):
+            j = centres[c]
+            gap = (p[i, 0] - p[j, 0]) ** 2 + (p[i, 1] - p[j, 1]) ** 2 + (p[i, 2] - p[j, 2]) ** 2
+            if gap >= limit:
+                continue
+            trace = 0.0
+            for a in range(3):
+                for b in range(3):
+                    trace += R[i, a, b] * R[j, a, b]
+            if (trace - 1.0) / 2.0 > min_cosine:
+                label[i] = c
+                break
+        if label[i] == n_centres:
+            centres[n_centres] = i
+            n_centres += 1
+    return label
 
 
 def invert(X: np.ndarray) -> np.ndarray:

@@ -17,12 +17,16 @@ From Vidal, Lin, Lladó and Martí ("A method for 6D pose estimation of free-for
 point pair features on range data", Sensors 2018, the best PPF method of the BOP challenge 2017/18):
 scene pairs are limited to the model diameter; a feature value close to a bin edge also votes in
 the neighbouring bin (in the direction of its quantization error); the votes of a reference point
-for one (feature, alpha_s) are cast once only (their flag array, here a sort); and the alpha
-votes spread to the neighbouring alpha bins. One addition of ours keeps numpy voting fast: a scene
-pair votes for at most `cap` model pairs of a bin. A fuller bin (coplanar pairs all share a few)
-is stored in a fixed pseudo-random order and each pair takes a window of `cap` entries at its own
-phase. This weights ambiguous features down, much as the inverse bin frequency of Hinterstoisser
-et al. ("Going further with point pair features", ECCV 2016) does.
+for one (feature, alpha_s) are cast once only (their flag array: one bit per alpha bin); and the
+alpha votes spread to the neighbouring alpha bins. One addition of ours: a scene pair votes for at
+most `cap` model pairs of a bin. A fuller bin (coplanar pairs all share a few) is stored in a fixed
+pseudo-random order and each pair takes a window of `cap` entries at its own phase. This weights
+ambiguous features down, much as the inverse bin frequency of Hinterstoisser et al. ("Going
+further with point pair features", ECCV 2016) does, and bounds the votes of a pair.
+
+The voting loop is compiled with numba (`_vote_block`; one pass per reference point, no pair
+arrays), with the angle bins read from a table of cosine thresholds instead of an acos per value
+(`_angle_lookup`, exact); it gives the same peaks as the numpy voting it replaced.
 
 Shapes: model points p_PM (N, 3) and normals n_PM (N, 3) in the part frame P, metres; scene points
 p_CS (S, 3), normals n_CS (S, 3) in the cloud frame C.
@@ -31,13 +35,12 @@ p_CS (S, 3), normals n_CS (S, 3) in the cloud frame C.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 
+import numba
 import numpy as np
-from scipy.spatial import cKDTree
-
-# Reference points voted for together: bounds the accumulator at chunk x N x n_alpha counts.
-_CHUNK = 48
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,9 @@ class PpfTable:
             in a fixed pseudo-random order within the bin.
         model_cell: (P,) int32 m_r * n_alpha of each entry, its row in the accumulator.
         alpha_bin: (P,) int16 quantized alpha_m of each entry.
+        vote_cell: (P,) int32 2 m_r n_alpha + n_alpha - alpha_m, derived from the two above: a
+            scene pair with alpha_s votes at vote_cell + alpha_s in the doubled accumulator of
+            `_vote_block` (no wrap-around to test per vote).
     """
 
     distance_step_m: float
@@ -62,6 +68,11 @@ class PpfTable:
     offsets: np.ndarray
     model_cell: np.ndarray
     alpha_bin: np.ndarray
+    vote_cell: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        cell = 2 * self.model_cell.astype(np.int32) + (self.n_alpha - self.alpha_bin.astype(np.int32))
+        object.__setattr__(self, "vote_cell", cell)
 
 
 @dataclass(frozen=True)
@@ -172,32 +183,13 @@ def train_ppf(p_PM: np.ndarray, n_PM: np.ndarray, distance_step_m: float, angle_
                     np.concatenate(alphas)[order].astype(np.int16))
 
 
-def _spread_keys(table: PpfTable, scaled: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
-    """The pair's own key and, for each value within `margin` of a bin edge, the key across it.
-
-    Returns:
-        keys (Q,) and the index (Q,) of the pair each key belongs to.
-    """
-    bins = np.floor(scaled).astype(np.int64)
-    own = _keys(table, bins)
-    keys, owners = [own], [np.arange(len(bins))]
-    if margin > 0:
-        frac = scaled - bins
-        a = table.n_angle
-        for dim, stride in enumerate((a**3, a * a, a, 1)):
-            below, above = frac[:, dim] < margin, frac[:, dim] > 1 - margin
-            limit = (table.n_distance if dim == 0 else a) - 1
-            below &= bins[:, dim] > 0
-            above &= bins[:, dim] < limit
-            for chosen, sign in ((below, -1), (above, 1)):
-                keys.append(own[chosen] + sign * stride)
-                owners.append(np.flatnonzero(chosen))
-    return np.concatenate(keys), np.concatenate(owners)
-
-
 def vote(table: PpfTable, n_model: int, p_CS: np.ndarray, n_CS: np.ndarray, references: np.ndarray,
          max_distance_m: float, cap: int, spread_margin: float) -> Votes:
     """Votes in the (model point, alpha) accumulator of each reference point; returns its peaks.
+
+    The scene pairs are found on a grid of cells of edge max_distance_m (`_cell_grid`); the voting
+    is `_vote_block`, compiled by numba (cached on disk: the first call in a fresh environment
+    compiles it, a few seconds), run on blocks of reference points in threads.
 
     Args:
         table: the model's table (`train_ppf`).
@@ -209,58 +201,256 @@ def vote(table: PpfTable, n_model: int, p_CS: np.ndarray, n_CS: np.ndarray, refe
         spread_margin: fraction of a bin; values this close to an edge also vote across it, and
             alpha votes spread to the neighbouring bins (0 = neither).
     """
-    tree = cKDTree(p_CS)
-    frames = local_frames(n_CS)
-    n_alpha, n_keys = table.n_alpha, len(table.offsets) - 1
-    peaks = []
-    for start in range(0, len(references), _CHUNK):
-        r_chunk = references[start:start + _CHUNK]
-        lists = tree.query_ball_point(p_CS[r_chunk], max_distance_m)
-        lengths = np.fromiter(map(len, lists), np.int64, len(lists))
-        s = np.concatenate(lists).astype(np.int64) if lengths.sum() else np.zeros(0, np.int64)
-        local = np.repeat(np.arange(len(r_chunk)), lengths)
-        r = r_chunk[local]
-        keep = r != s
-        r, s, local = r[keep], s[keep], local[keep]
-        d = p_CS[s] - p_CS[r]
-        alpha_s = _alpha_bin(pair_alpha(frames[r], d), n_alpha)
-        keys, owner = _spread_keys(table, _scaled(table, pair_features(d, n_CS[r], n_CS[s])), spread_margin)
-        # Vidal's flags: one vote set per (reference, feature, alpha_s).
-        code = np.sort((local[owner] * n_keys + keys) * n_alpha + alpha_s[owner])
-        code = code[np.concatenate(([True], code[1:] != code[:-1]))]
-        alpha_s = code % n_alpha
-        keys = (code // n_alpha) % n_keys
-        local = code // (n_alpha * n_keys)
-        first = table.offsets[keys]
-        count = table.offsets[keys + 1] - first
-        taken = np.minimum(count, cap) if cap > 0 else count
-        # A window of `taken` consecutive entries of the (shuffled) bin, starting at a phase that
-        # differs between pairs: entry = first + phase + (vote number within the pair).
-        phase = code % (count - taken + 1)
-        ends = np.cumsum(taken)
-        entry = np.repeat((first + phase - (ends - taken)).astype(np.int32), taken)
-        entry += np.arange(len(entry), dtype=np.int32)
-        # The cell of (m_r, alpha_s - alpha_m modulo n_alpha) in the reference's accumulator.
-        alpha_s_vote = np.repeat(alpha_s.astype(np.int16), taken)
-        alpha_m_vote = table.alpha_bin[entry]
-        cell = np.repeat((local * n_model * n_alpha).astype(np.int32), taken) + table.model_cell[entry]
-        cell += alpha_s_vote
-        cell -= alpha_m_vote
-        cell += n_alpha * (alpha_m_vote > alpha_s_vote)
-        accumulator = np.bincount(cell, minlength=len(r_chunk) * n_model * n_alpha).reshape(-1, n_alpha)
-        if spread_margin > 0:  # each vote also counts in the previous alpha bin: peaks at k + 1/2
-            wrapped = accumulator[:, 0].copy()
-            accumulator[:, :-1] += accumulator[:, 1:]
-            accumulator[:, -1] += wrapped
-        flat = accumulator.reshape(len(r_chunk), -1)
-        best = np.argmax(flat, axis=1)
-        peaks.append((r_chunk, best // n_alpha, best % n_alpha, flat[np.arange(len(r_chunk)), best]))
-    if not peaks:
+    references = np.asarray(references, dtype=np.int64)
+    if len(references) == 0 or len(p_CS) == 0:
         empty = np.zeros(0, np.int64)
         return Votes(empty, empty, np.zeros(0), np.zeros(0))
-    reference, model_index, alpha_bin, votes = (np.concatenate(x) for x in zip(*peaks))
+    cell, order, cell_keys, cell_start, extent = _cell_grid(np.asarray(p_CS, dtype=np.float64), max_distance_m)
+    # The kernel sees the points in cell order, so that a cell's points lie together.
+    p_sorted = np.ascontiguousarray(p_CS, dtype=np.float64)[order]
+    frames = local_frames(np.asarray(n_CS, dtype=np.float64)[order])
+    n_sorted, e_y, e_z = (np.ascontiguousarray(frames[:, k]) for k in range(3))
+    position = np.empty(len(order), np.int64)
+    position[order] = np.arange(len(order))
+    grid = (cell[order], cell_keys, cell_start, extent)
+    quantization = (table.n_distance, table.n_angle, table.n_alpha, table.distance_step_m, table.angle_step_rad)
+    angles = _angle_lookup(table.n_angle, table.angle_step_rad, float(spread_margin))
+    sorted_references = position[references]
+    model_index, alpha_bin, votes = (np.zeros(len(references), np.int64) for _ in range(3))
+
+    def run(block: tuple[int, int]) -> None:
+        _vote_block(block[0], block[1], p_sorted, n_sorted, e_y, e_z, sorted_references, grid,
+                    float(max_distance_m), table.offsets, table.vote_cell, n_model, quantization, angles, int(cap),
+                    float(spread_margin), model_index, alpha_bin, votes)
+
+    # The kernel releases the GIL: blocks of reference points run in threads, each writing its
+    # own rows, so the result does not depend on the number of threads.
+    workers = max(1, min(os.cpu_count() or 1, len(references) // 64))
+    edges = np.linspace(0, len(references), 4 * workers + 1).astype(np.int64)
+    with ThreadPoolExecutor(workers) as pool:
+        list(pool.map(run, zip(edges[:-1], edges[1:])))
     centre = alpha_bin + (0.5 if spread_margin > 0 else 0.0)
-    return Votes(reference, model_index, centre * (2 * math.pi / n_alpha), votes.astype(float))
+    return Votes(references, model_index, centre * (2 * math.pi / table.n_alpha), votes.astype(float))
+
+
+def _cell_grid(p: np.ndarray, edge_m: float) -> tuple[np.ndarray, ...]:
+    """Points binned in cubic cells of edge `edge_m`: the points within edge_m of a point lie in
+    the 3 x 3 x 3 cells around its own.
+
+    Returns:
+        cell (S, 3) int64 cell coordinates of each point (from 0); order (S,) the points sorted by
+        cell; cell_keys (C,) the sorted linear keys of the occupied cells; cell_start (C + 1,)
+        their runs in the sorted points; extent (3,) int64 cells along each axis.
+    """
+    cell = np.floor((p - p.min(axis=0)) / edge_m).astype(np.int64)
+    extent = cell.max(axis=0) + 1
+    key = (cell[:, 0] * extent[1] + cell[:, 1]) * extent[2] + cell[:, 2]
+    order = np.argsort(key, kind="stable")
+    cell_keys, cell_start = np.unique(key[order], return_index=True)
+    return cell, order, cell_keys, np.append(cell_start, len(p)).astype(np.int64), extent
+
+
+@numba.njit(cache=True)
+def _angle_rank(c, angle_step_rad, margin):
+    """3 bin + 0, 1 or 2 of the angle acos(c): 0 within `margin` (a fraction of a bin) of the bin's
+    lower edge, 2 within it of the upper edge, else 1; computed as the numpy voting did."""
+    value = math.acos(min(max(c, -1.0), 1.0)) / angle_step_rad
+    bin_a = math.floor(value)
+    frac = value - bin_a
+    near = 0 if frac < margin else 2 if frac > 1 - margin else 1
+    return 3 * bin_a + near
+
+
+@numba.njit(cache=True)
+def _angle_lookup(n_angle, angle_step_rad, margin):
+    """The angle ranks (`_angle_rank`) of cosines without an acos per value.
+
+    The rank falls as c grows, so rank(c) = #{j : c <= thresholds[j]}, thresholds[j] the largest
+    cosine of rank > j (found by bisection on the same acos, so the ranks are exactly those of
+    `_angle_rank`). grid_start (G,) counts the thresholds above each of G equal cells of [-1, 1],
+    where the count of a cosine starts.
+
+    Returns:
+        thresholds (3 n_angle + 3,) non-increasing; grid_start (G,) int64.
+    """
+    n_ranks = 3 * n_angle + 3
+    thresholds = np.full(n_ranks, -np.inf)
+    for j in range(n_ranks):
+        if _angle_rank(-1.0, angle_step_rad, margin) <= j:
+            continue
+        lo, hi = -1.0, 1.0  # rank(lo) > j
+        if _angle_rank(hi, angle_step_rad, margin) > j:
+            lo = hi
+        while True:
+            mid = 0.5 * (lo + hi)
+            if mid == lo or mid == hi:
+                break
+            if _angle_rank(mid, angle_step_rad, margin) > j:
+                lo = mid
+            else:
+                hi = mid
+        thresholds[j] = lo
+    cells = 4096
+    grid_start = np.zeros(cells, np.int64)
+    for g in range(cells):
+        top = -1.0 + (g + 1) * (2.0 / cells) + 1e-9  # above every cosine put in cell g
+        while grid_start[g] < n_ranks and thresholds[grid_start[g]] >= top:
+            grid_start[g] += 1
+    return thresholds, grid_start
+
+
+@numba.njit(cache=True, nogil=True)
+def _vote_block(lo, hi, p_CS, n_CS, e_y, e_z, references, grid, max_distance_m, offsets, vote_cell, n_model,
+                quantization, angles, cap, margin, out_model, out_alpha, out_votes):
+    """PPF voting for the reference points lo:hi (Drost et al. 2010 section 3.3, with the
+    improvements of Vidal et al. 2018).
+
+    For each reference point s_r = p_CS[references[i]], every scene point s_i within
+    max_distance_m (Vidal: pairs limited to the model diameter) gives the pair feature F(s_r, s_i)
+    (|d| m and three angles rad, as `pair_features`) and alpha_s (`pair_alpha`), bin a_s. Its
+    quantized key, and the key across each bin edge its value lies within `margin` of (Vidal's
+    neighbouring bins), select the model pairs of that feature in the table; each (key, a_s) votes
+    once per reference point (Vidal's flags, one bit per alpha bin). A selected model pair
+    (m_r, a_m) casts one vote for (m_r, a_s - a_m mod n_alpha) (Drost's alpha = alpha_s -
+    alpha_m): at vote_cell + a_s of a doubled (N, 2 n_alpha) accumulator whose halves are summed
+    at the end. A bin with more than `cap` entries (cap > 0) gives a window of `cap` consecutive
+    entries starting at the phase ((i mod 48) K + key) n_alpha + a_s modulo (count - cap + 1), K
+    the number of keys: the numpy voting this replaces worked on chunks of 48 reference points,
+    and that phase keeps its results. With margin > 0 a vote also counts in the previous alpha
+    bin (Vidal's spread), so the peak's alpha lies between two bins.
+
+    Args:
+        lo, hi: the positions in `references` to vote for.
+        p_CS, n_CS: (S, 3) scene points (metres) and unit normals, sorted by cell; e_y, e_z:
+            (S, 3) the 2nd and 3rd rows of their local frames (`local_frames`).
+        references: (R,) int64 indices of the reference points (in the sorted points).
+        grid: (cell, cell_keys, cell_start, extent) of `_cell_grid(p_CS, max_distance_m)`, cell
+            sorted as the points.
+        offsets, vote_cell: the table's (`PpfTable`); n_model: N model points.
+        quantization: (n_distance, n_angle, n_alpha, distance_step_m, angle_step_rad).
+        angles: `_angle_lookup(n_angle, angle_step_rad, margin)`, the angle bins from cosines.
+        cap: the most entries of a bin one pair votes for (0 = all).
+        margin: the spread margin, a fraction of a bin (0 = no spread).
+        out_model, out_alpha, out_votes: (R,) int64, written at lo:hi: the model point, alpha bin
+            and (spread) count of each reference's peak, the first maximum in (m_r, alpha) order.
+    """
+    cell, cell_keys, cell_start, extent = grid
+    n_distance, n_angle, n_alpha, distance_step_m, angle_step_rad = quantization
+    thresholds, grid_start = angles
+    half_grid = len(grid_start) / 2.0
+    n_keys = len(offsets) - 1
+    flags = np.zeros((n_keys, (n_alpha + 63) // 64), np.uint64)
+    stamp = np.full(n_keys, -1, np.int64)
+    accumulator = np.zeros(n_model * 2 * n_alpha, np.int32)
+    r2 = max_distance_m * max_distance_m
+    alpha_scale = n_alpha / (2.0 * math.pi)
+    strides = np.array([n_angle ** 3, n_angle * n_angle, n_angle, 1], np.int64)
+    limits = np.array([n_distance - 1, n_angle - 1, n_angle - 1, n_angle - 1], np.int64)
+    cosines = np.empty(3)
+    keys = np.empty(9, np.int64)
+    for i in range(lo, hi):
+        r = references[i]
+        accumulator[:] = 0
+        local = i % 48
+        for dx in range(-1, 2):
+            cx = cell[r, 0] + dx
+            if cx < 0 or cx >= extent[0]:
+                continue
+            for dy in range(-1, 2):
+                cy = cell[r, 1] + dy
+                if cy < 0 or cy >= extent[1]:
+                    continue
+                for dz in range(-1, 2):
+                    cz = cell[r, 2] + dz
+                    if cz < 0 or cz >= extent[2]:
+                        continue
+                    key = (cx * extent[1] + cy) * extent[2] + cz
+                    c = np.searchsorted(cell_keys, key)
+                    if c == len(cell_keys) or cell_keys[c] != key:
+                        continue
+                    for s in range(cell_start[c], cell_start[c + 1]):
+                        if s == r:
+                            continue
+                        d0 = p_CS[s, 0] - p_CS[r, 0]
+                        d1 = p_CS[s, 1] - p_CS[r, 1]
+                        d2 = p_CS[s, 2] - p_CS[r, 2]
+                        dd = d0 * d0 + d1 * d1 + d2 * d2
+                        if dd > r2:
+                            continue
+                        dist = math.sqrt(dd)
+                        length = max(dist, 1e-12)
+                        h0, h1, h2 = d0 / length, d1 / length, d2 / length
+                        cosines[0] = n_CS[r, 0] * h0 + n_CS[r, 1] * h1 + n_CS[r, 2] * h2
+                        cosines[1] = n_CS[s, 0] * h0 + n_CS[s, 1] * h1 + n_CS[s, 2] * h2
+                        cosines[2] = n_CS[r, 0] * n_CS[s, 0] + n_CS[r, 1] * n_CS[s, 1] + n_CS[r, 2] * n_CS[s, 2]
+                        scaled = dist / distance_step_m
+                        bin_d = math.floor(scaled)
+                        own = min(bin_d, limits[0]) * strides[0]
+                        n_own = 1
+                        if margin > 0:
+                            frac = scaled - bin_d
+                            if frac < margin and bin_d > 0:
+                                keys[n_own] = -strides[0]
+                                n_own += 1
+                            if frac > 1 - margin and bin_d < limits[0]:
+                                keys[n_own] = strides[0]
+                                n_own += 1
+                        for k in range(3):
+                            # rank = 3 bin + (0: within margin of the lower edge, 1: not near, 2: near
+                            # the upper edge), as from acos(c) / angle_step_rad (`_angle_lookup`).
+                            c = min(max(cosines[k], -1.0), 1.0)
+                            rank = grid_start[min(int((c + 1.0) * half_grid), len(grid_start) - 1)]
+                            while rank < len(thresholds) and c <= thresholds[rank]:
+                                rank += 1
+                            bin_a, near = rank // 3, rank % 3
+                            own += min(bin_a, limits[k + 1]) * strides[k + 1]
+                            if near == 0 and bin_a > 0:
+                                keys[n_own] = -strides[k + 1]
+                                n_own += 1
+                            if near == 2 and bin_a < limits[k + 1]:
+                                keys[n_own] = strides[k + 1]
+                                n_own += 1
+                        keys[0] = 0
+                        for q in range(n_own):
+                            keys[q] += own
+                        alpha = math.atan2(e_z[r, 0] * d0 + e_z[r, 1] * d1 + e_z[r, 2] * d2,
+                                           e_y[r, 0] * d0 + e_y[r, 1] * d1 + e_y[r, 2] * d2)
+                        a_s = int(math.floor((alpha + math.pi) * alpha_scale)) % n_alpha
+                        word, bit = a_s // 64, np.uint64(1) << np.uint64(a_s % 64)
+                        for q in range(n_own):
+                            k = keys[q]
+                            first = offsets[k]
+                            count = offsets[k + 1] - first
+                            if count == 0:
+                                continue
+                            if stamp[k] != i:
+                                stamp[k] = i
+                                flags[k, :] = 0
+                            if flags[k, word] & bit:
+                                continue
+                            flags[k, word] |= bit
+                            taken = min(count, cap) if cap > 0 else count
+                            start = first + ((local * n_keys + k) * n_alpha + a_s) % (count - taken + 1)
+                            for e in range(start, start + taken):
+                                accumulator[vote_cell[e] + a_s] += 1
+        best, best_votes = 0, -1
+        for m in range(n_model):
+            row = 2 * m * n_alpha
+            wrapped = accumulator[row] + accumulator[row + n_alpha]
+            value = wrapped
+            for a in range(n_alpha):
+                count_a = value
+                if a + 1 < n_alpha:
+                    value = accumulator[row + a + 1] + accumulator[row + n_alpha + a + 1]
+                else:
+                    value = wrapped
+                if margin > 0:
+                    count_a += value
+                if count_a > best_votes:
+                    best, best_votes = m * n_alpha + a, count_a
+        out_model[i] = best // n_alpha
+        out_alpha[i] = best % n_alpha
+        out_votes[i] = best_votes
 
 
 def poses_from_votes(votes: Votes, p_PM: np.ndarray, n_PM: np.ndarray, p_CS: np.ndarray,

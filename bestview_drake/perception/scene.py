@@ -13,10 +13,12 @@ voting; a general scan (`bestview match`) is matched without it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import open3d as o3d
+from scipy.spatial import cKDTree
 
 from bestview_drake.errors import PointCloudError
 from bestview_drake.perception.config import MatcherConfig
@@ -43,6 +45,7 @@ class SceneCloud:
             the viewpoint: ICP and the score use them.
         p_CS, n_CS: (S, 3) the same sampled at `sampling_rel` x d (normal-aware): the pairs.
         p_CV: (3,) the viewpoint.
+        tree_Q: KD-tree of p_CQ, built once for the refinement and the scores.
     """
 
     p_CQ: np.ndarray
@@ -50,6 +53,7 @@ class SceneCloud:
     p_CS: np.ndarray
     n_CS: np.ndarray
     p_CV: np.ndarray
+    tree_Q: cKDTree = field(repr=False, compare=False)
 
     @property
     def empty(self) -> bool:
@@ -99,11 +103,13 @@ def prepare_scene(p_CQ: np.ndarray, n_CQ: np.ndarray | None, p_CV: np.ndarray, d
     Returns:
         The prepared scene; `empty` when fewer than MIN_SCENE_POINTS points remain.
     """
-    p, n = check_cloud(p_CQ, n_CQ)
     p_CV = np.asarray(p_CV, dtype=float).reshape(3)
-    if roi is not None:
-        inside = np.linalg.norm(p - np.asarray(roi.p_CO, dtype=float), axis=1) <= roi.radius_m
-        p, n = p[inside], None if n is None else n[inside]
+    if roi is not None:  # crop first: one pass over the whole scan instead of a copy of it
+        _check_shapes(p_CQ, n_CQ)
+        inside = _in_sphere(np.asarray(p_CQ, dtype=float), np.asarray(roi.p_CO, dtype=float).reshape(3),
+                            float(roi.radius_m))
+        p_CQ, n_CQ = np.asarray(p_CQ)[inside], None if n_CQ is None else np.asarray(n_CQ)[inside]
+    p, n = check_cloud(p_CQ, n_CQ)
     if len(p) < MIN_SCENE_POINTS:
         return _empty(p_CV)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
@@ -117,9 +123,27 @@ def prepare_scene(p_CQ: np.ndarray, n_CQ: np.ndarray | None, p_CV: np.ndarray, d
         cloud.orient_normals_towards_camera_location(p_CV)
     p_fine, n_fine = check_cloud(np.asarray(cloud.points), np.asarray(cloud.normals))
     p_sampled, n_sampled = thin_by_normals(p_fine, n_fine, config.sampling_rel * diameter_m)
-    return SceneCloud(p_fine, n_fine, p_sampled, n_sampled, p_CV)
+    return SceneCloud(p_fine, n_fine, p_sampled, n_sampled, p_CV, cKDTree(p_fine))
 
 
 def _empty(p_CV: np.ndarray) -> SceneCloud:
     none = np.zeros((0, 3))
-    return SceneCloud(none, none, none, none, p_CV)
+    return SceneCloud(none, none, none, none, p_CV, cKDTree(none))
+
+
+def _check_shapes(p_CQ: np.ndarray, n_CQ: np.ndarray | None) -> None:
+    shape = np.shape(p_CQ)
+    if len(shape) != 2 or shape[1] != 3:
+        raise PointCloudError(f"scene cloud: expected points of shape (N, 3), got {shape}")
+    if n_CQ is not None and np.shape(n_CQ) != shape:
+        raise PointCloudError(f"scene cloud: expected normals of shape {shape}, got {np.shape(n_CQ)}")
+
+
+@numba.njit(cache=True)
+def _in_sphere(p, p_CO, radius_m):
+    """Mask (N,) of the points p (N, 3) within radius_m of p_CO (3,); False for a NaN point."""
+    inside = np.zeros(len(p), np.bool_)
+    for i in range(len(p)):
+        gap = (p[i, 0] - p_CO[0]) ** 2 + (p[i, 1] - p_CO[1]) ** 2 + (p[i, 2] - p_CO[2]) ** 2
+        inside[i] = gap <= radius_m * radius_m
+    return inside

@@ -95,13 +95,13 @@ def score_pose(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, config:
         model: the part.
         scene: the prepared scene.
         config: score_distance_rel, score_normal_deg, min_constraint, scene_voxel_rel.
-        scene_tree: KD-tree of scene.p_CQ, to reuse.
+        scene_tree: KD-tree of scene.p_CQ; default scene.tree_Q.
         visibility: compute the visible-fraction variant (else score_visible and visible are 0).
     """
     total = len(model.p_PD)
     if len(scene.p_CQ) == 0:
         return Score(0.0, 0.0, 0, 0, total, 0.0)
-    scene_tree = scene_tree or cKDTree(scene.p_CQ)
+    scene_tree = scene_tree or scene.tree_Q
     tolerance = config.score_distance_rel * model.diameter_m
     matched = surface_matches(X_CP, model, scene, scene_tree, tolerance, config.score_normal_deg)
     if visibility:

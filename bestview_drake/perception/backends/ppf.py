@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from bestview_drake.perception.config import MatcherConfig
 from bestview_drake.perception.matcher import Hypothesis
@@ -47,8 +46,7 @@ class PpfBackend:
         clusters, weights, _ = cluster_poses(X, votes.votes, config.cluster_distance_rel * model.diameter_m,
                                              math.radians(config.cluster_angle_deg), config.refine_top)
         refined = [refine_pose(X_CP, model, scene, config, self._target, fine=False) for X_CP in clusters]
-        tree = cKDTree(scene.p_CQ)
-        fits = [surface_matches(X_CP, model, scene, tree, config.score_distance_rel * model.diameter_m,
+        fits = [surface_matches(X_CP, model, scene, scene.tree_Q, config.score_distance_rel * model.diameter_m,
                                 config.score_normal_deg).sum() for X_CP in refined]
         best = int(np.argmax(fits))
         refined[best] = refine_pose(refined[best], model, scene, config, self._target, fine=True)
