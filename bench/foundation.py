@@ -55,6 +55,9 @@ def main() -> int:
                              "meshes: the huge-mesh rows only")
     parser.add_argument("--mesh-faces", type=int, default=2_000_000, help="triangles of the huge mesh's torus")
     args = parser.parse_args()
+    if args.only == "render" and args.out:
+        parser.error("--only render prints the render rows; it does not write --out (which would "
+                     "lose the reachability rows)")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     old = args.out.read_text() if args.out and args.out.is_file() else ""
     mesh_section = _mesh_bench(args.mesh_faces) if args.only in ("all", "meshes") else (
@@ -126,7 +129,7 @@ def main() -> int:
     ]
     rows = render_rows if args.only == "render" else reach_rows + render_rows
     command = "bench/foundation.py" + (" --only render" if args.only == "render" else "") + (
-        f" --out {args.out}" if args.out else "")
+        f" --out {args.out}" if args.out else "")  # --only render has no --out.
     lines = [
         "# Foundation benchmark",
         "",
