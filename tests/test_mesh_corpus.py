@@ -200,5 +200,6 @@ def test_cli_prints_one_line_and_exits_2(corpus_dir, cache_dir, monkeypatch, cap
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert len(err.splitlines()) == 1
-    assert err.startswith(f"bestview: error: {path}: scene.file '") and "only_nan_vertices.stl' has only non-finite" in err
+    assert err.startswith(f"bestview: error: {path}: scene.file '")
+    assert "only_nan_vertices.stl' has only non-finite" in err
 

@@ -79,12 +79,17 @@ class Repairs:
 
     def describe(self) -> str:
         """``"merged 12 duplicate vertices, dropped 2 degenerate triangles"``, or ``""``."""
+        def n(count: int, one: str, many: str) -> str:
+            return f"{count:,} {one if count == 1 else many}"
+
         parts = [
-            (self.non_finite_faces, f"dropped {self.non_finite_faces} triangles with non-finite vertices"),
-            (self.merged_vertices, f"merged {self.merged_vertices} duplicate vertices"),
-            (self.degenerate_faces, f"dropped {self.degenerate_faces} degenerate triangles"),
-            (self.duplicate_faces, f"dropped {self.duplicate_faces} duplicate triangles"),
-            (self.inverted_bodies, f"turned {self.inverted_bodies} inside-out bodies back"),
+            (self.non_finite_faces,
+             f"dropped {n(self.non_finite_faces, 'triangle', 'triangles')} with non-finite vertices"),
+            (self.merged_vertices, f"merged {n(self.merged_vertices, 'duplicate vertex', 'duplicate vertices')}"),
+            (self.degenerate_faces,
+             f"dropped {n(self.degenerate_faces, 'degenerate triangle', 'degenerate triangles')}"),
+            (self.duplicate_faces, f"dropped {n(self.duplicate_faces, 'duplicate triangle', 'duplicate triangles')}"),
+            (self.inverted_bodies, f"turned {n(self.inverted_bodies, 'inside-out body', 'inside-out bodies')} back"),
             (self.decimated_from, f"decimated from {self.decimated_from:,} triangles"),
         ]
         return ", ".join(text for count, text in parts if count)
@@ -151,7 +156,7 @@ def read_mesh(
     mesh, repairs = repair_mesh(mesh, what=what, max_faces=max_faces, refuse_faces=refuse_faces)
     if repairs.describe():
         log = _log.warning if repairs.changed_surface() else _log.info
-        log("%s: %s; %d triangles left", what, repairs.describe(), len(mesh.faces))
+        log("%s: %s; %s triangles left", what, repairs.describe(), f"{len(mesh.faces):,}")
     mesh.metadata["repairs"] = repairs
     return mesh
 
