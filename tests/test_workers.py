@@ -86,14 +86,15 @@ def test_a_worker_that_dies_names_the_lost_views(small):
     from bestview_drake.offline.policies import grid_policy
     from bestview_drake.views import view_sphere
 
-    pool = LocalPool(small, 2)
+    pool = LocalPool(small, 3)  # this process and two worker processes
     try:
         space = grid_policy(view_sphere(small), None, 3, 4).space
         views = [space.known(i) for i in range(4)]
-        pool.evaluate(views[:1])  # the workers are up
+        assert [r.index for r in pool.evaluate(views)] == [0, 1, 2, 3]  # the workers are up
         for pid in list(pool._executor._processes):
             os.kill(pid, signal.SIGKILL)
-        with pytest.raises(WorkerLost, match=r"results of \d+ view\(s\) were lost \(candidate indices 0"):
+        # Views 0 and 3 are this process's share; 1 and 2 were on the dead workers.
+        with pytest.raises(WorkerLost, match=r"results of 2 view\(s\) were lost \(candidate indices 1, 2\)"):
             pool.evaluate(views)
     finally:
         pool.close()

@@ -5,9 +5,11 @@ scenario as YAML text (`dump_scenario`, sent once when the worker starts) and bu
 `ViewWorker` (offline/evaluator.py) from it. Tasks and results are small picklable values
 (a pose, a Reachability, a Match).
 
-- `LocalPool`: worker processes on this machine (`concurrent.futures`, started with "spawn":
-  forking a process that holds Drake, VTK and OpenMP threads is unsafe). BLAS and OpenMP are
-  limited to one thread per worker, so N workers use N cores.
+- `LocalPool`: N workers on this machine: this process and N - 1 worker processes
+  (`concurrent.futures`, started with "spawn": forking a process that holds Drake, VTK and
+  OpenMP threads is unsafe). The calling process evaluates its share of each batch itself,
+  between batches it runs the optimizer, so no core idles and one process fewer pays for the
+  imports and the station. BLAS and OpenMP are limited to one thread per worker process.
 - `RayPool`: Ray actors on a cluster (`pip install bestview_drake[ray]`); the scenario text is
   put in the object store once and passed to the actors by reference. The mesh files must be at
   the same paths on every node (a shared file system), as on a local cluster.
@@ -91,6 +93,27 @@ def single_thread_env():
                 os.environ[key] = value
 
 
+@contextlib.contextmanager
+def _one_thread_here(limit: bool):
+    """One BLAS/OpenMP/numba thread in this process meanwhile (its share of a batch runs beside
+    the worker processes), if `limit`."""
+    if not limit:
+        yield
+        return
+    from threadpoolctl import threadpool_limits
+
+    numba = sys.modules.get("numba")
+    threads = numba.get_num_threads() if numba else None
+    with threadpool_limits(1):
+        if numba:
+            numba.set_num_threads(1)
+        try:
+            yield
+        finally:
+            if numba:
+                numba.set_num_threads(threads)
+
+
 def _start_worker(text: str, source: str) -> None:
     global _worker
     limit_threads()
@@ -102,31 +125,27 @@ def _run_task(task: ViewTask) -> ViewResult:
 
 
 class LocalPool:
-    """`workers` processes on this machine, each with its own station.
+    """`workers` workers on this machine, each with its own station: this process and
+    `workers - 1` worker processes.
 
     Args:
         scenario: the loaded scenario.
-        workers: the number of processes (>= 1).
+        workers: the number of workers (>= 1).
     """
 
     def __init__(self, scenario: Scenario, workers: int):
         self.workers = check_workers(workers)
-        saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
-        os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers before they import numpy
-        try:
-            self._executor = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_start_worker, initargs=(dump_scenario(scenario), scenario.source))
-            # Start every worker now, so that they build their stations while the caller works.
-            futures = [self._executor.submit(os.getpid) for _ in range(self.workers)]
-        finally:
-            for key, value in saved.items():
-                if value is None:
-                    os.environ.pop(key, None)
-                else:
-                    os.environ[key] = value
-
-        self._started = futures
+        self._scenario = scenario
+        self._local: ViewWorker | None = None  # built at the first batch, while the processes start
+        self._executor = None
+        self._started = []
+        if self.workers > 1:
+            with single_thread_env():  # inherited by the workers, spawned by the submits below
+                self._executor = ProcessPoolExecutor(
+                    max_workers=self.workers - 1, mp_context=multiprocessing.get_context("spawn"),
+                    initializer=_start_worker, initargs=(dump_scenario(scenario), scenario.source))
+                # Start every worker now, so that they build their stations while the caller works.
+                self._started = [self._executor.submit(os.getpid) for _ in range(self.workers - 1)]
 
     def _check_started(self) -> None:
         """Waits for the workers' start; raises WorkerLost if one could not build its station."""
@@ -138,23 +157,37 @@ class LocalPool:
         self._started = []
 
     def evaluate(self, views) -> list[ViewResult]:
-        """The results of the views, in order. Raises WorkerLost if a worker died."""
-        self._check_started()
+        """The results of the views, in order. Raises WorkerLost if a worker died.
+
+        Every `workers`-th view (the first, then each N-th) is evaluated here, the others by the
+        worker processes meanwhile.
+        """
         tasks = _tasks(views)
-        futures = [self._executor.submit(_run_task, task) for task in tasks]
-        results, lost = [], []
-        for task, future in zip(tasks, futures):
+        remote = [task for i, task in enumerate(tasks) if i % self.workers != 0]
+        futures = [self._executor.submit(_run_task, task) for task in remote] if remote else []
+        if self._local is None:
+            self._local = ViewWorker(self._scenario)
+        with _one_thread_here(self.workers > 1):
+            local = [self._local.run(task) for i, task in enumerate(tasks) if i % self.workers == 0]
+        if remote:
+            self._check_started()
+        by_index, lost = {}, []
+        for task, future in zip(remote, futures):
             try:
-                results.append(future.result())
+                by_index[id(task)] = future.result()
             except BrokenProcessPool:
                 lost.append(task.index)
+        results, mine = [], iter(local)
+        for i, task in enumerate(tasks):
+            results.append(next(mine) if i % self.workers == 0 else by_index.get(id(task)))
         if lost:
             raise WorkerLost(f"a worker process died: the results of {len(lost)} view(s) were lost "
                              f"(candidate indices {', '.join(map(str, lost))}); the run is stopped")
         return results
 
     def close(self) -> None:
-        self._executor.shutdown(wait=True, cancel_futures=True)
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
 
 
 def connect_ray(address: str, timeout_s: float = 10.0):

@@ -45,10 +45,6 @@ from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
-from scipy.stats import norm
 from threadpoolctl import threadpool_limits
 
 from bestview_drake.geometry.viewpoints import SphereLimits
@@ -169,8 +165,17 @@ def farthest_point_design(d: np.ndarray, k: int, rng: np.random.Generator, exclu
     return chosen
 
 
-def fit_gp(X: np.ndarray, y: np.ndarray, seed: int, restarts: int) -> GaussianProcessRegressor:
-    """A GP with a Matern 5/2 kernel, amplitude and noise learned, on standardized targets."""
+# scikit-learn is imported where a GP is fitted: the scenario's config imports this module, and
+# every command (and every worker process) would pay a second for it.
+
+
+def fit_gp(X: np.ndarray, y: np.ndarray, seed: int, restarts: int):
+    """A GP (sklearn GaussianProcessRegressor) with a Matern 5/2 kernel, amplitude and noise
+    learned, on standardized targets."""
+    from sklearn.exceptions import ConvergenceWarning
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
     kernel = (
         ConstantKernel(1.0, (1e-2, 1e2)) * Matern(length_scale=0.5, length_scale_bounds=(0.05, 5.0), nu=2.5)
         + WhiteKernel(1e-2, (1e-6, 1.0))
@@ -190,8 +195,10 @@ def ucb_kappa(config: BoConfig, y: np.ndarray) -> float:
     return config.alpha / spread if spread > 0 else 1.0
 
 
-def acquisition(gp: GaussianProcessRegressor, X: np.ndarray, y: np.ndarray, config: BoConfig) -> np.ndarray:
+def acquisition(gp, X: np.ndarray, y: np.ndarray, config: BoConfig) -> np.ndarray:
     """The acquisition values (n,) at candidate inputs X (n, dim), on standardized targets."""
+    from scipy.stats import norm
+
     mu, sigma = gp.predict(X, return_std=True)
     scale = float(np.std(y)) or 1.0
     mu_z, sigma_z = (mu - np.mean(y)) / scale, sigma / scale
@@ -420,7 +427,9 @@ def _acquisition_order(state: BoState, candidates: Candidates, config: BoConfig,
     return [int(i) for i in remaining[np.argsort(-values, kind="stable")]], gp
 
 
-def refit_gp(gp: GaussianProcessRegressor, X: np.ndarray, y: np.ndarray) -> GaussianProcessRegressor:
+def refit_gp(gp, X: np.ndarray, y: np.ndarray):
     """The GP conditioned on (X, y) with `gp`'s fitted hyperparameters kept (no optimizer)."""
+    from sklearn.gaussian_process import GaussianProcessRegressor
+
     fixed = GaussianProcessRegressor(gp.kernel_, normalize_y=True, optimizer=None)
     return fixed.fit(X, y)
