@@ -203,3 +203,17 @@ def test_cli_prints_one_line_and_exits_2(corpus_dir, cache_dir, monkeypatch, cap
     assert err.startswith(f"bestview: error: {path}: scene.file '")
     assert "only_nan_vertices.stl' has only non-finite" in err
 
+
+
+def test_obj_with_normals_needing_no_repair_is_rendered_as_it_is(corpus_dir, tmp_path):
+    # split_vertices.obj has per-face normals and needs only merging: Drake gets the file itself
+    # (flat shading kept); a copy elsewhere with the same content gets itself, not the first one.
+    original = corpus_dir / "split_vertices.obj"
+    kwargs = dict(units="m", field="scene.file", source=None, cache_dir=tmp_path / "cache")
+    assert drake_meshes.drake_obj(original, **kwargs) == original
+    copy = tmp_path / "copy.obj"
+    copy.write_bytes(original.read_bytes())
+    assert drake_meshes.drake_obj(copy, **kwargs) == copy
+    # Repaired (degenerate triangles dropped) or in millimetres: a converted copy in the cache.
+    repaired = drake_meshes.drake_obj(corpus_dir / "degenerate_faces.obj", **kwargs)
+    assert repaired.parent == tmp_path / "cache" / "meshes" and len(trimesh.load(repaired).faces) == 12

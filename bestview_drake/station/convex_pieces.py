@@ -58,8 +58,9 @@ class CoacdSettings:
             non-manifold input).
         resolution: surface samples for the concavity.
         mcts_iterations, mcts_max_depth, mcts_nodes: the tree search of the cutting planes.
-        max_faces: a body with more triangles is decimated to this many first (CoACD's time and
-            memory grow with the triangles; its pieces are hulls of a remeshed surface anyway).
+        max_faces: a body with more triangles is decimated to this many first. CoACD's time grows
+            with the triangles, its pieces do not: on a torus, 20,000 triangles take 45 s, 5,000
+            take 16 s, both give 12 pieces.
     """
 
     preprocess_resolution: int = 50
@@ -67,7 +68,7 @@ class CoacdSettings:
     mcts_iterations: int = 150
     mcts_max_depth: int = 3
     mcts_nodes: int = 20
-    max_faces: int = 20000
+    max_faces: int = 5000
 
 
 #: The settings `convex_pieces` uses when none are given (CoACD's own defaults).
@@ -189,8 +190,11 @@ def _compute_pieces(
     pieces: list[trimesh.Trimesh] = []
     flat = 0
     for index, component in enumerate(components):
-        diagonal = float(np.linalg.norm(component.extents))
-        if len(component.faces) < 4 or is_flat(hull_volume(component.vertices), diagonal):
+        try:
+            volume = component.convex_hull.volume  # cached: is_convex and the piece reuse it
+        except Exception:  # qhull fails on flat or degenerate input
+            volume = 0.0
+        if len(component.faces) < 4 or is_flat(volume, float(np.linalg.norm(component.extents))):
             flat += 1
             continue
         if is_convex(component):

@@ -75,29 +75,33 @@ def drake_obj(
     if info is None:
         info = _convert(mesh_file, stem, units=units, field=field, source=source)
     else:
-        _log.debug("%s: OBJ from the cache %s", what, info["obj"])
+        _log.debug("%s: OBJ from the cache %s", what, info["obj"] or "(the file itself)")
     if solid and is_flat(info["hull_volume_m3"], info["diagonal_m"]):
         raise MeshError(
             f"{what} is flat: its convex hull has no volume, and it needs a body for collision queries; "
             "expected a solid mesh"
         )
-    return Path(info["obj"])
+    return Path(info["obj"]) if info["obj"] else mesh_file
 
 
 def _convert(mesh_file: Path, stem: Path, *, units: str, field: str, source: Path | None) -> dict:
-    """Reads and repairs the mesh, writes the OBJ (unless the file can be used as it is) and its JSON."""
+    """Reads and repairs the mesh, writes the OBJ and its JSON record.
+
+    The record's ``obj`` is empty when the file itself is used (an OBJ in metres, with normals, that
+    needed no repair): a copy of it elsewhere, with the same content, then uses itself.
+    """
     mesh = load_mesh(mesh_file, units=units, field=field, source=source)
     repairs = mesh.metadata["repairs"]
     as_is = (
         mesh_file.suffix.lower() == ".obj" and units == "m" and not repairs.changed_surface()
         and _has_normals(mesh_file)
     )
-    obj = mesh_file.resolve() if as_is else stem.with_suffix(".obj")
+    obj = stem.with_suffix(".obj")
     if not as_is:
         with atomic_path(obj) as tmp:
             mesh.export(tmp, file_type="obj", include_normals=True, include_texture=False)
     info = {
-        "obj": str(obj), "source": str(mesh_file), "units": units, "faces": int(len(mesh.faces)),
+        "obj": "" if as_is else str(obj), "source": str(mesh_file), "units": units, "faces": int(len(mesh.faces)),
         "hull_volume_m3": hull_volume(np.asarray(mesh.vertices)),
         "diagonal_m": float(np.linalg.norm(mesh.extents)), "repairs": repairs.describe(),
     }
@@ -110,7 +114,8 @@ def _read_info(path: Path) -> dict | None:
     """The cache entry's record, or None when it is missing, broken or its OBJ is gone."""
     try:
         info = json.loads(path.read_text())
-        ok = Path(info["obj"]).is_file() and float(info["hull_volume_m3"]) >= 0 and float(info["diagonal_m"]) >= 0
+        ok = (not info["obj"] or Path(info["obj"]).is_file()) and float(info["hull_volume_m3"]) >= 0 \
+            and float(info["diagonal_m"]) >= 0
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return info if ok else None
