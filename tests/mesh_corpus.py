@@ -3,9 +3,9 @@
 Each `CorpusMesh` is one defect (or the issue's tote-and-pillar scene), in metres, centred on the
 origin in x and y with something at (0, 0) whose top is at ``top_z`` (what a camera looking down
 at the origin sees first), and what the pipeline should make of it. `write_corpus_mesh` writes it
-as STL, PLY, OBJ or GLB keeping the defect (the OBJ writer is ours, so that split vertices get
-per-face normals as CAD exporters write them; the STL writer too, so that degenerate and NaN
-triangles are stored as given).
+as STL, PLY, OBJ, GLB or glTF (JSON, buffer embedded) keeping the defect (the OBJ writer is ours,
+so that split vertices get per-face normals as CAD exporters write them; the STL writer too, so
+that degenerate and NaN triangles are stored as given).
 """
 
 from __future__ import annotations
@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from trimesh.exchange.gltf import export_gltf
 
-FORMATS = (".stl", ".ply", ".obj", ".glb")
+FORMATS = (".stl", ".ply", ".obj", ".glb", ".gltf")
 
 
 @dataclass(frozen=True)
@@ -195,7 +196,7 @@ def corpus() -> list[CorpusMesh]:
 
 
 def write_corpus_mesh(mesh: CorpusMesh, path: Path) -> Path:
-    """Writes a corpus mesh as STL, PLY, OBJ or GLB (by ``path``'s suffix), keeping its defect."""
+    """Writes a corpus mesh as STL, PLY, OBJ, GLB or glTF (by ``path``'s suffix), keeping its defect."""
     path = Path(path)
     v, f = np.asarray(mesh.vertices, dtype=np.float64) * mesh.scale, np.asarray(mesh.faces, dtype=np.int64)
     suffix = path.suffix.lower()
@@ -203,9 +204,12 @@ def write_corpus_mesh(mesh: CorpusMesh, path: Path) -> Path:
         _write_stl(path, v, f)
     elif suffix == ".obj":
         _write_obj(path, v, f, mesh.per_face_normals)
-    elif suffix in (".ply", ".glb"):
+    elif suffix in (".ply", ".glb", ".gltf"):
         data = trimesh.PointCloud(v) if len(f) == 0 else trimesh.Trimesh(v, f, process=False, validate=False)
-        path.write_bytes(data.export(file_type=suffix[1:]))
+        if suffix == ".gltf":  # one JSON file, its buffer embedded
+            path.write_bytes(export_gltf(trimesh.Scene(data), embed_buffers=True)["model.gltf"])
+        else:
+            path.write_bytes(data.export(file_type=suffix[1:]))
     else:
         raise ValueError(f"unknown format {suffix}")
     return path
