@@ -207,7 +207,7 @@ def _compute_pieces(
         start = time.perf_counter()
         try:
             parts = _coacd_pieces(component, threshold, settings)
-        except Exception as exc:  # CoACD raises RuntimeError on input its preprocessing cannot mend
+        except Exception as exc:  # whatever CoACD cannot handle: the hull is the conservative answer
             _log.warning("%s: CoACD failed on body %d (%s); using its convex hull", name, index + 1, exc)
             parts = []
         parts = parts or [component.convex_hull]
