@@ -29,6 +29,8 @@ _SCRIPT = textwrap.dedent(
     import bestview_drake
     failed = {}
     for info in pkgutil.walk_packages(bestview_drake.__path__, "bestview_drake."):
+        if info.name.endswith(".__main__"):  # an entry point: importing it would run it
+            continue
         try:
             importlib.import_module(info.name)
         except Exception as exc:
