@@ -87,8 +87,8 @@ class BoConfig:
     candidates: int = 6000
     thesis_mode: bool = False
     gp_restarts: int = 1
-    skip_neighbours: int = 3
-    skip_radius: float = 3.0
+    skip_neighbours: int = 2
+    skip_radius: float = 4.0
     batch_size: int = 0
 
 
@@ -169,9 +169,14 @@ def farthest_point_design(d: np.ndarray, k: int, rng: np.random.Generator, exclu
 # every command (and every worker process) would pay a second for it.
 
 
-def fit_gp(X: np.ndarray, y: np.ndarray, seed: int, restarts: int):
+def fit_gp(X: np.ndarray, y: np.ndarray, seed: int, restarts: int, theta0=()):
     """A GP (sklearn GaussianProcessRegressor) with a Matern 5/2 kernel, amplitude and noise
-    learned, on standardized targets."""
+    learned, on standardized targets.
+
+    `theta0`: log-hyperparameters of an earlier fit to start from; the fit is then a local one
+    (no restarts): one more view moves the optimum little, and a warm local fit costs a third of
+    a fit from the default start plus `restarts` random ones.
+    """
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
@@ -180,6 +185,8 @@ def fit_gp(X: np.ndarray, y: np.ndarray, seed: int, restarts: int):
         ConstantKernel(1.0, (1e-2, 1e2)) * Matern(length_scale=0.5, length_scale_bounds=(0.05, 5.0), nu=2.5)
         + WhiteKernel(1e-2, (1e-6, 1.0))
     )
+    if len(theta0):
+        kernel, restarts = kernel.clone_with_theta(np.asarray(theta0, dtype=float)), 0
     gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=restarts, random_state=seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -222,6 +229,7 @@ class BoState:
         infeasible: indices found unreachable (known-constraint mode: never in the GP).
         design: the initial design's indices still to evaluate.
         evaluations: views evaluated (rendered, or fed to the GP as penalties in thesis mode).
+        theta: the log-hyperparameters of the last GP fit (the next fit starts from them).
     """
 
     observed: tuple[int, ...] = ()
@@ -229,6 +237,7 @@ class BoState:
     infeasible: frozenset[int] = frozenset()
     design: tuple[int, ...] = ()
     evaluations: int = 0
+    theta: tuple[float, ...] = ()
 
 
 def initial_state(candidates: Candidates, config: BoConfig, seed: int) -> BoState:
@@ -373,7 +382,8 @@ def propose_batch(
             continue  # the whole design was unreachable: on to the acquisition
         index, answer = chosen
         rest = tuple(i for i in state.design if i != index)
-        state = replace(state, infeasible=frozenset(infeasible), design=rest)
+        theta = tuple(float(t) for t in gp.kernel_.theta) if gp is not None else state.theta
+        state = replace(state, infeasible=frozenset(infeasible), design=rest, theta=theta)
         proposals.append(Proposal(index, answer, state))
         pending.append(index)
         fantasies.append(_believed_cost(gp, candidates, index, state))
@@ -420,7 +430,7 @@ def _acquisition_order(state: BoState, candidates: Candidates, config: BoConfig,
     # Tens of points: multithreaded BLAS only costs here (5x slower on a busy 2-core machine).
     with threadpool_limits(limits=1, user_api="blas"):
         if gp is None or not pending:
-            gp = fit_gp(X, y, seed, config.gp_restarts)
+            gp = fit_gp(X, y, seed, config.gp_restarts, state.theta)
         else:
             gp = refit_gp(gp, X, y)
         values = acquisition(gp, candidates.d[remaining], y, config)
