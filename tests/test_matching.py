@@ -242,3 +242,21 @@ def test_match_command_input_errors(tmp_path, capsys):
         assert main(["match", "--model", model, *argv]) == 2
         assert words in capsys.readouterr().err
     assert issubclass(MatchingError, BestviewError)
+
+
+def test_scene_normals_agree_with_open3d_and_face_the_viewpoint():
+    from bestview_drake.perception.scene import estimate_normals, voxel_down
+
+    rng = np.random.default_rng(2)
+    direction = rng.normal(size=(4000, 3))
+    direction[:, 2] = -np.abs(direction[:, 2])  # the half of a 50 mm sphere that faces the origin
+    p = 0.025 * direction / np.linalg.norm(direction, axis=1, keepdims=True) + [0.0, 0.0, 0.4]
+    p += rng.normal(0, 0.0002, p.shape)
+    q, _ = voxel_down(p, None, 0.002)
+    assert len(q) < len(p) and np.all(np.abs(np.linalg.norm(q - [0.0, 0.0, 0.4], axis=1) - 0.025) < 0.001)
+    n = estimate_normals(q, 0.006, np.zeros(3))
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(q))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(0.006, 30))
+    cloud.orient_normals_towards_camera_location(np.zeros(3))
+    cosine = np.einsum("ij,ij->i", n, np.asarray(cloud.normals))
+    assert np.all(np.einsum("ij,ij->i", n, -q) > 0) and np.percentile(cosine, 1) > 1 - 1e-9

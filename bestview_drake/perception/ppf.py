@@ -42,6 +42,8 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from bestview_drake.perception.grid import cell_grid, column_runs
+
 
 @dataclass(frozen=True)
 class PpfTable:
@@ -187,7 +189,7 @@ def vote(table: PpfTable, n_model: int, p_CS: np.ndarray, n_CS: np.ndarray, refe
          max_distance_m: float, cap: int, spread_margin: float) -> Votes:
     """Votes in the (model point, alpha) accumulator of each reference point; returns its peaks.
 
-    The scene pairs are found on a grid of cells of edge max_distance_m (`_cell_grid`); the voting
+    The scene pairs are found on a grid of cells of edge max_distance_m (`grid.cell_grid`); the voting
     is `_vote_block`, compiled by numba (cached on disk: the first call in a fresh environment
     compiles it, a few seconds), run on blocks of reference points in threads.
 
@@ -205,14 +207,14 @@ def vote(table: PpfTable, n_model: int, p_CS: np.ndarray, n_CS: np.ndarray, refe
     if len(references) == 0 or len(p_CS) == 0:
         empty = np.zeros(0, np.int64)
         return Votes(empty, empty, np.zeros(0), np.zeros(0))
-    cell, order, cell_keys, cell_start, extent = _cell_grid(np.asarray(p_CS, dtype=np.float64), max_distance_m)
-    # The kernel sees the points in cell order, so that a cell's points lie together.
-    p_sorted = np.ascontiguousarray(p_CS, dtype=np.float64)[order]
-    frames = local_frames(np.asarray(n_CS, dtype=np.float64)[order])
+    p_CS = np.asarray(p_CS, dtype=np.float64)
+    cells = cell_grid(p_CS, max_distance_m)  # the kernel sees the points in cell order
+    frames = local_frames(np.asarray(n_CS, dtype=np.float64)[cells.order])
     n_sorted, e_y, e_z = (np.ascontiguousarray(frames[:, k]) for k in range(3))
-    position = np.empty(len(order), np.int64)
-    position[order] = np.arange(len(order))
-    grid = (cell[order], cell_keys, cell_start, extent)
+    p_sorted = p_CS[cells.order]
+    position = np.empty(len(p_CS), np.int64)
+    position[cells.order] = np.arange(len(p_CS))
+    grid = cells.arrays()
     quantization = (table.n_distance, table.n_angle, table.n_alpha, table.distance_step_m, table.angle_step_rad)
     angles = _angle_lookup(table.n_angle, table.angle_step_rad, float(spread_margin))
     sorted_references = position[references]
@@ -231,23 +233,6 @@ def vote(table: PpfTable, n_model: int, p_CS: np.ndarray, n_CS: np.ndarray, refe
         list(pool.map(run, zip(edges[:-1], edges[1:])))
     centre = alpha_bin + (0.5 if spread_margin > 0 else 0.0)
     return Votes(references, model_index, centre * (2 * math.pi / table.n_alpha), votes.astype(float))
-
-
-def _cell_grid(p: np.ndarray, edge_m: float) -> tuple[np.ndarray, ...]:
-    """Points binned in cubic cells of edge `edge_m`: the points within edge_m of a point lie in
-    the 3 x 3 x 3 cells around its own.
-
-    Returns:
-        cell (S, 3) int64 cell coordinates of each point (from 0); order (S,) the points sorted by
-        cell; cell_keys (C,) the sorted linear keys of the occupied cells; cell_start (C + 1,)
-        their runs in the sorted points; extent (3,) int64 cells along each axis.
-    """
-    cell = np.floor((p - p.min(axis=0)) / edge_m).astype(np.int64)
-    extent = cell.max(axis=0) + 1
-    key = (cell[:, 0] * extent[1] + cell[:, 1]) * extent[2] + cell[:, 2]
-    order = np.argsort(key, kind="stable")
-    cell_keys, cell_start = np.unique(key[order], return_index=True)
-    return cell, order, cell_keys, np.append(cell_start, len(p)).astype(np.int64), extent
 
 
 @numba.njit(cache=True)
@@ -324,8 +309,7 @@ def _vote_block(lo, hi, p_CS, n_CS, e_y, e_z, references, grid, max_distance_m, 
         p_CS, n_CS: (S, 3) scene points (metres) and unit normals, sorted by cell; e_y, e_z:
             (S, 3) the 2nd and 3rd rows of their local frames (`local_frames`).
         references: (R,) int64 indices of the reference points (in the sorted points).
-        grid: (cell, cell_keys, cell_start, extent) of `_cell_grid(p_CS, max_distance_m)`, cell
-            sorted as the points.
+        grid: `grid.cell_grid(p_CS, max_distance_m).arrays()`.
         offsets, vote_cell: the table's (`PpfTable`); n_model: N model points.
         quantization: (n_distance, n_angle, n_alpha, distance_step_m, angle_step_rad).
         angles: `_angle_lookup(n_angle, angle_step_rad, margin)`, the angle bins from cosines.
@@ -334,7 +318,6 @@ def _vote_block(lo, hi, p_CS, n_CS, e_y, e_z, references, grid, max_distance_m, 
         out_model, out_alpha, out_votes: (R,) int64, written at lo:hi: the model point, alpha bin
             and (spread) count of each reference's peak, the first maximum in (m_r, alpha) order.
     """
-    cell, cell_keys, cell_start, extent = grid
     n_distance, n_angle, n_alpha, distance_step_m, angle_step_rad = quantization
     thresholds, grid_start = angles
     half_grid = len(grid_start) / 2.0
@@ -342,110 +325,97 @@ def _vote_block(lo, hi, p_CS, n_CS, e_y, e_z, references, grid, max_distance_m, 
     flags = np.zeros((n_keys, (n_alpha + 63) // 64), np.uint64)
     stamp = np.full(n_keys, -1, np.int64)
     accumulator = np.zeros(n_model * 2 * n_alpha, np.int32)
+    folded = np.empty(n_alpha + 1, np.int64)
     r2 = max_distance_m * max_distance_m
     alpha_scale = n_alpha / (2.0 * math.pi)
     strides = np.array([n_angle ** 3, n_angle * n_angle, n_angle, 1], np.int64)
     limits = np.array([n_distance - 1, n_angle - 1, n_angle - 1, n_angle - 1], np.int64)
     cosines = np.empty(3)
+    runs = np.empty((9, 2), np.int64)
     keys = np.empty(9, np.int64)
     for i in range(lo, hi):
         r = references[i]
-        accumulator[:] = 0
         local = i % 48
-        for dx in range(-1, 2):
-            cx = cell[r, 0] + dx
-            if cx < 0 or cx >= extent[0]:
-                continue
-            for dy in range(-1, 2):
-                cy = cell[r, 1] + dy
-                if cy < 0 or cy >= extent[1]:
+        for run in range(column_runs(grid, r, runs)):
+            for s in range(runs[run, 0], runs[run, 1]):
+                if s == r:
                     continue
-                for dz in range(-1, 2):
-                    cz = cell[r, 2] + dz
-                    if cz < 0 or cz >= extent[2]:
-                        continue
-                    key = (cx * extent[1] + cy) * extent[2] + cz
-                    c = np.searchsorted(cell_keys, key)
-                    if c == len(cell_keys) or cell_keys[c] != key:
-                        continue
-                    for s in range(cell_start[c], cell_start[c + 1]):
-                        if s == r:
-                            continue
-                        d0 = p_CS[s, 0] - p_CS[r, 0]
-                        d1 = p_CS[s, 1] - p_CS[r, 1]
-                        d2 = p_CS[s, 2] - p_CS[r, 2]
-                        dd = d0 * d0 + d1 * d1 + d2 * d2
-                        if dd > r2:
-                            continue
-                        dist = math.sqrt(dd)
-                        length = max(dist, 1e-12)
-                        h0, h1, h2 = d0 / length, d1 / length, d2 / length
-                        cosines[0] = n_CS[r, 0] * h0 + n_CS[r, 1] * h1 + n_CS[r, 2] * h2
-                        cosines[1] = n_CS[s, 0] * h0 + n_CS[s, 1] * h1 + n_CS[s, 2] * h2
-                        cosines[2] = n_CS[r, 0] * n_CS[s, 0] + n_CS[r, 1] * n_CS[s, 1] + n_CS[r, 2] * n_CS[s, 2]
-                        scaled = dist / distance_step_m
-                        bin_d = math.floor(scaled)
-                        own = min(bin_d, limits[0]) * strides[0]
-                        n_own = 1
-                        if margin > 0:
-                            frac = scaled - bin_d
-                            if frac < margin and bin_d > 0:
-                                keys[n_own] = -strides[0]
-                                n_own += 1
-                            if frac > 1 - margin and bin_d < limits[0]:
-                                keys[n_own] = strides[0]
-                                n_own += 1
-                        for k in range(3):
-                            # rank = 3 bin + (0: within margin of the lower edge, 1: not near, 2: near
-                            # the upper edge), as from acos(c) / angle_step_rad (`_angle_lookup`).
-                            c = min(max(cosines[k], -1.0), 1.0)
-                            rank = grid_start[min(int((c + 1.0) * half_grid), len(grid_start) - 1)]
-                            while rank < len(thresholds) and c <= thresholds[rank]:
-                                rank += 1
-                            bin_a, near = rank // 3, rank % 3
-                            own += min(bin_a, limits[k + 1]) * strides[k + 1]
-                            if near == 0 and bin_a > 0:
-                                keys[n_own] = -strides[k + 1]
-                                n_own += 1
-                            if near == 2 and bin_a < limits[k + 1]:
-                                keys[n_own] = strides[k + 1]
-                                n_own += 1
-                        keys[0] = 0
-                        for q in range(n_own):
-                            keys[q] += own
-                        alpha = math.atan2(e_z[r, 0] * d0 + e_z[r, 1] * d1 + e_z[r, 2] * d2,
-                                           e_y[r, 0] * d0 + e_y[r, 1] * d1 + e_y[r, 2] * d2)
-                        a_s = int(math.floor((alpha + math.pi) * alpha_scale)) % n_alpha
-                        word, bit = a_s // 64, np.uint64(1) << np.uint64(a_s % 64)
-                        for q in range(n_own):
-                            k = keys[q]
-                            first = offsets[k]
-                            count = offsets[k + 1] - first
-                            if count == 0:
-                                continue
-                            if stamp[k] != i:
-                                stamp[k] = i
-                                flags[k, :] = 0
-                            if flags[k, word] & bit:
-                                continue
-                            flags[k, word] |= bit
-                            taken = min(count, cap) if cap > 0 else count
-                            start = first + ((local * n_keys + k) * n_alpha + a_s) % (count - taken + 1)
-                            for e in range(start, start + taken):
-                                accumulator[vote_cell[e] + a_s] += 1
-        best, best_votes = 0, -1
-        for m in range(n_model):
-            row = 2 * m * n_alpha
-            wrapped = accumulator[row] + accumulator[row + n_alpha]
-            value = wrapped
-            for a in range(n_alpha):
-                count_a = value
-                if a + 1 < n_alpha:
-                    value = accumulator[row + a + 1] + accumulator[row + n_alpha + a + 1]
-                else:
-                    value = wrapped
+                d0 = p_CS[s, 0] - p_CS[r, 0]
+                d1 = p_CS[s, 1] - p_CS[r, 1]
+                d2 = p_CS[s, 2] - p_CS[r, 2]
+                dd = d0 * d0 + d1 * d1 + d2 * d2
+                if dd > r2:
+                    continue
+                dist = math.sqrt(dd)
+                length = max(dist, 1e-12)
+                h0, h1, h2 = d0 / length, d1 / length, d2 / length
+                cosines[0] = n_CS[r, 0] * h0 + n_CS[r, 1] * h1 + n_CS[r, 2] * h2
+                cosines[1] = n_CS[s, 0] * h0 + n_CS[s, 1] * h1 + n_CS[s, 2] * h2
+                cosines[2] = n_CS[r, 0] * n_CS[s, 0] + n_CS[r, 1] * n_CS[s, 1] + n_CS[r, 2] * n_CS[s, 2]
+                scaled = dist / distance_step_m
+                bin_d = math.floor(scaled)
+                own = min(bin_d, limits[0]) * strides[0]
+                n_own = 1
                 if margin > 0:
-                    count_a += value
+                    frac = scaled - bin_d
+                    if frac < margin and bin_d > 0:
+                        keys[n_own] = -strides[0]
+                        n_own += 1
+                    if frac > 1 - margin and bin_d < limits[0]:
+                        keys[n_own] = strides[0]
+                        n_own += 1
+                for k in range(3):
+                    # rank = 3 bin + (0: within margin of the lower edge, 1: not near, 2: near
+                    # the upper edge), as from acos(c) / angle_step_rad (`_angle_lookup`).
+                    c = min(max(cosines[k], -1.0), 1.0)
+                    rank = grid_start[min(int((c + 1.0) * half_grid), len(grid_start) - 1)]
+                    while rank < len(thresholds) and c <= thresholds[rank]:
+                        rank += 1
+                    bin_a, near = rank // 3, rank % 3
+                    own += min(bin_a, limits[k + 1]) * strides[k + 1]
+                    if near == 0 and bin_a > 0:
+                        keys[n_own] = -strides[k + 1]
+                        n_own += 1
+                    if near == 2 and bin_a < limits[k + 1]:
+                        keys[n_own] = strides[k + 1]
+                        n_own += 1
+                keys[0] = 0
+                for q in range(n_own):
+                    keys[q] += own
+                alpha = math.atan2(e_z[r, 0] * d0 + e_z[r, 1] * d1 + e_z[r, 2] * d2,
+                                   e_y[r, 0] * d0 + e_y[r, 1] * d1 + e_y[r, 2] * d2)
+                a_s = int(math.floor((alpha + math.pi) * alpha_scale))  # >= 0: alpha >= -pi
+                if a_s >= n_alpha:
+                    a_s -= n_alpha
+                word, bit = a_s // 64, np.uint64(1) << np.uint64(a_s % 64)
+                for q in range(n_own):
+                    k = keys[q]
+                    first = offsets[k]
+                    count = offsets[k + 1] - first
+                    if count == 0:
+                        continue
+                    if stamp[k] != i:
+                        stamp[k] = i
+                        flags[k, :] = 0
+                    if flags[k, word] & bit:
+                        continue
+                    flags[k, word] |= bit
+                    taken = min(count, cap) if cap > 0 else count
+                    start = first
+                    if count > taken:
+                        start += ((local * n_keys + k) * n_alpha + a_s) % (count - taken + 1)
+                    for e in range(start, start + taken):
+                        accumulator[vote_cell[e] + a_s] += 1
+        best, best_votes = 0, -1
+        for m in range(n_model):  # the peak, folding the halves and clearing them for the next point
+            row = 2 * m * n_alpha
+            for a in range(n_alpha):
+                folded[a] = accumulator[row + a] + accumulator[row + n_alpha + a]
+                accumulator[row + a] = 0
+                accumulator[row + n_alpha + a] = 0
+            folded[n_alpha] = folded[0] if margin > 0 else 0  # the spread: bin a + 1, wrapped
+            for a in range(n_alpha):
+                count_a = folded[a] + (folded[a + 1] if margin > 0 else 0)
                 if count_a > best_votes:
                     best, best_votes = m * n_alpha + a, count_a
         out_model[i] = best // n_alpha

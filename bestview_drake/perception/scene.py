@@ -1,8 +1,10 @@
 """The scene cloud prepared for matching: cropped, voxelized, with normals, sampled for the pairs.
 
-Normals are estimated with Open3D (PCA of the neighbours within `normal_radius_rel` x d) and turned
-towards the viewpoint, the sensor's position: a depth sensor sees only surfaces that face it. Given
-normals are kept (normalized). Points with a non-finite coordinate or normal are dropped, as depth
+The cloud is voxelized at `scene_voxel_rel` x d (`voxel_down`, the voxel means, as Open3D's
+voxel_down_sample), then normals are estimated on the voxelized cloud (`estimate_normals`: PCA of
+the nearest 30 neighbours within `normal_radius_rel` x d, as Open3D's hybrid search, compiled with
+numba) and turned towards the viewpoint, the sensor's position: a depth sensor sees only surfaces
+that face it. Given normals are kept (averaged per voxel, normalized). Points with a non-finite coordinate or normal are dropped, as depth
 images and Drake's `DepthImageToPointCloud` give NaN for pixels without data.
 
 The optional region of interest (`Roi`) is for the offline planner: in simulation the nominal pose
@@ -13,15 +15,16 @@ voting; a general scan (`bestview match`) is matched without it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-import open3d as o3d
 from scipy.spatial import cKDTree
 
 from bestview_drake.errors import PointCloudError
 from bestview_drake.perception.config import MatcherConfig
+from bestview_drake.perception.grid import cell_grid, column_runs
 from bestview_drake.perception.sampling import thin_by_normals
 
 #: Fewer scene points than this cannot hold a match: the result is an empty match, score 0.
@@ -112,18 +115,136 @@ def prepare_scene(p_CQ: np.ndarray, n_CQ: np.ndarray | None, p_CV: np.ndarray, d
     p, n = check_cloud(p_CQ, n_CQ)
     if len(p) < MIN_SCENE_POINTS:
         return _empty(p_CV)
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
-    if n is not None:
-        cloud.normals = o3d.utility.Vector3dVector(n)
-    cloud = cloud.voxel_down_sample(config.scene_voxel_rel * diameter_m)
-    if len(cloud.points) < MIN_SCENE_POINTS:
+    p, n = voxel_down(p, n, config.scene_voxel_rel * diameter_m)
+    if len(p) < MIN_SCENE_POINTS:
         return _empty(p_CV)
     if n is None:
-        cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(config.normal_radius_rel * diameter_m, 30))
-        cloud.orient_normals_towards_camera_location(p_CV)
-    p_fine, n_fine = check_cloud(np.asarray(cloud.points), np.asarray(cloud.normals))
+        n = estimate_normals(p, config.normal_radius_rel * diameter_m, p_CV)
+    p_fine, n_fine = check_cloud(p, n)
     p_sampled, n_sampled = thin_by_normals(p_fine, n_fine, config.sampling_rel * diameter_m)
     return SceneCloud(p_fine, n_fine, p_sampled, n_sampled, p_CV, cKDTree(p_fine))
+
+
+def voxel_down(p: np.ndarray, n: np.ndarray | None, voxel_m: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """The mean point (and summed normal) of each occupied voxel, like Open3D's voxel_down_sample.
+
+    Args:
+        p: (N, 3) finite points, metres, N >= 1; n: (N, 3) normals or None.
+        voxel_m: voxel edge; the grid starts half a voxel below the smallest coordinates.
+
+    Returns:
+        (M, 3) points in voxel order and (M, 3) normals (not normalized) or None.
+    """
+    cell = np.floor((p - (p.min(axis=0) - 0.5 * voxel_m)) / voxel_m).astype(np.int64)
+    extent = cell.max(axis=0) + 1
+    _, voxel, count = np.unique((cell[:, 0] * extent[1] + cell[:, 1]) * extent[2] + cell[:, 2],
+                                return_inverse=True, return_counts=True)
+    mean = np.stack([np.bincount(voxel, p[:, k], len(count)) for k in range(3)], axis=1) / count[:, None]
+    if n is None:
+        return mean, None
+    return mean, np.stack([np.bincount(voxel, n[:, k], len(count)) for k in range(3)], axis=1)
+
+
+def estimate_normals(p: np.ndarray, radius_m: float, p_CV: np.ndarray, max_neighbours: int = 30) -> np.ndarray:
+    """Normals by PCA of the neighbours, turned towards the viewpoint (as Open3D's hybrid search).
+
+    Args:
+        p: (N, 3) points, metres, N >= 1.
+        radius_m: neighbourhood radius.
+        p_CV: (3,) the viewpoint.
+        max_neighbours: the nearest this many within the radius (the point itself included).
+
+    Returns:
+        (N, 3) unit normals with n . (p_CV - p) >= 0; (0, 0, 0) for a point with fewer than 3
+        neighbours (dropped by `check_cloud`).
+    """
+    grid = cell_grid(p, radius_m)
+    normals = np.empty((len(p), 3))
+    normals[grid.order] = _normals_kernel(p[grid.order], grid.arrays(), radius_m, np.asarray(p_CV, dtype=float),
+                                          max_neighbours)
+    return normals
+
+
+@numba.njit(cache=True, nogil=True)
+def _normals_kernel(p, grid, radius_m, p_CV, max_neighbours):
+    """The PCA normals of the points p (N, 3), sorted by the cells of `grid` (edge radius_m).
+
+    The normal is the eigenvector of the smallest eigenvalue of the neighbours' covariance, from
+    the closed-form eigenvalues of a symmetric 3 x 3 matrix (Smith, "Eigenvalues of a symmetric
+    3 x 3 matrix", CACM 1961) and the largest cross product of two rows of (C - lambda I), the
+    method of Open3D's FastEigen3x3.
+    """
+    normals = np.zeros((len(p), 3))
+    runs = np.empty((9, 2), np.int64)
+    gap = np.empty(len(p))
+    index = np.empty(len(p), np.int64)
+    r2 = radius_m * radius_m
+    cell = grid[0]
+    n_runs = 0
+    for i in range(len(p)):
+        if i == 0 or cell[i, 0] != cell[i - 1, 0] or cell[i, 1] != cell[i - 1, 1] or cell[i, 2] != cell[i - 1, 2]:
+            n_runs = column_runs(grid, i, runs)  # the same for all the points of a cell
+        found = 0
+        for run in range(n_runs):
+            for j in range(runs[run, 0], runs[run, 1]):
+                dd = (p[j, 0] - p[i, 0]) ** 2 + (p[j, 1] - p[i, 1]) ** 2 + (p[j, 2] - p[i, 2]) ** 2
+                if dd <= r2:
+                    gap[found], index[found] = dd, j
+                    found += 1
+        if found < 3:
+            continue
+        if found > max_neighbours:
+            index[:max_neighbours] = index[:found][np.argsort(gap[:found])[:max_neighbours]]
+            found = max_neighbours
+        m0 = m1 = m2 = 0.0
+        for k in range(found):
+            j = index[k]
+            m0 += p[j, 0]
+            m1 += p[j, 1]
+            m2 += p[j, 2]
+        m0, m1, m2 = m0 / found, m1 / found, m2 / found
+        c00 = c01 = c02 = c11 = c12 = c22 = 0.0
+        for k in range(found):
+            j = index[k]
+            d0, d1, d2 = p[j, 0] - m0, p[j, 1] - m1, p[j, 2] - m2
+            c00 += d0 * d0
+            c01 += d0 * d1
+            c02 += d0 * d2
+            c11 += d1 * d1
+            c12 += d1 * d2
+            c22 += d2 * d2
+        scale = max(abs(c00), abs(c01), abs(c02), abs(c11), abs(c12), abs(c22))
+        if scale <= 0.0:
+            continue
+        c00, c01, c02, c11, c12, c22 = c00 / scale, c01 / scale, c02 / scale, c11 / scale, c12 / scale, c22 / scale
+        off = c01 * c01 + c02 * c02 + c12 * c12
+        q = (c00 + c11 + c22) / 3.0
+        if off <= 0.0:
+            smallest = min(c00, c11, c22)
+        else:
+            spread = math.sqrt(((c00 - q) ** 2 + (c11 - q) ** 2 + (c22 - q) ** 2 + 2.0 * off) / 6.0)
+            b00, b11, b22 = (c00 - q) / spread, (c11 - q) / spread, (c22 - q) / spread
+            b01, b02, b12 = c01 / spread, c02 / spread, c12 / spread
+            half_det = 0.5 * (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
+                              + b02 * (b01 * b12 - b11 * b02))
+            phi = math.acos(min(max(half_det, -1.0), 1.0)) / 3.0
+            smallest = q + 2.0 * spread * math.cos(phi + 2.0 * math.pi / 3.0)
+        # Rows of C - smallest I; the normal is along the largest cross product of two of them.
+        a00, a11, a22 = c00 - smallest, c11 - smallest, c22 - smallest
+        best, n0, n1, n2 = -1.0, 0.0, 0.0, 0.0
+        for u0, u1, u2, v0, v1, v2 in ((a00, c01, c02, c01, a11, c12), (a00, c01, c02, c02, c12, a22),
+                                       (c01, a11, c12, c02, c12, a22)):
+            x0, x1, x2 = u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0
+            length = x0 * x0 + x1 * x1 + x2 * x2
+            if length > best:
+                best, n0, n1, n2 = length, x0, x1, x2
+        if best <= 0.0:
+            continue
+        length = math.sqrt(best)
+        if n0 * (p_CV[0] - p[i, 0]) + n1 * (p_CV[1] - p[i, 1]) + n2 * (p_CV[2] - p[i, 2]) < 0:
+            length = -length
+        normals[i, 0], normals[i, 1], normals[i, 2] = n0 / length, n1 / length, n2 / length
+    return normals
 
 
 def _empty(p_CV: np.ndarray) -> SceneCloud:
