@@ -1,6 +1,6 @@
 """Benchmark of the surface matcher against OpenCV's PPF on simulated D415 scans.
 
-    /tmp/venv/bin/python bench/matching/run.py --out bench/matching
+    .venv/bin/python bench/matching/run.py --out bench/matching
 
 For each part (the demo part in the demo cell, and the two shapes of parts.py mounted at the same
 spot) every reachable view of an n x n grid on the view sphere (table 6.1) is scanned by the
@@ -10,6 +10,11 @@ matches the world-frame cloud cropped to the region of interest around the nomin
 offline planner's use); ours also matches the whole 1280 x 720 cloud of every `--full-every`-th
 view. Writes results.md (the tables, with the command), score_surface.png (score over the demo's
 phi/theta grid, like the thesis's figure 6.8) and views.csv (one row per view and backend).
+
+A quicker recall check matches only the views of an earlier views.csv that see enough of the part
+(no figure then):
+
+    .venv/bin/python bench/matching/run.py --backends ppf --only-views bench/matching/views.csv --min-visible 0.1 --out OUT
 """
 
 from __future__ import annotations
@@ -62,6 +67,9 @@ def main() -> int:
     parser.add_argument("--backends", default="ppf,opencv,fpfh,ppf@1.0",
                         help="comma-separated backends, NAME or NAME@ROI_RADIUS_REL (default ppf,opencv,fpfh,ppf@1.0)")
     parser.add_argument("--full-every", type=int, default=10, help="match the whole cloud of every k-th view (ours)")
+    parser.add_argument("--only-views", type=Path, default=None,
+                        help="match only the views of this views.csv that see >= --min-visible of the part (no figure)")
+    parser.add_argument("--min-visible", type=float, default=0.3, help="with --only-views (default 0.3)")
     parser.add_argument("--from-csv", type=Path, default=None,
                         help="redo the report and the figure from a folder's views.csv and training.csv")
     args = parser.parse_args()
@@ -75,13 +83,14 @@ def main() -> int:
         scenarios = {"demo_part": SCENES_DIR / "demo.yaml", **write_scenarios(args.work)}
         for part, path in scenarios.items():
             grid_n = args.grid if part == "demo_part" else args.other_grid
-            part_rows, part_training = _run_part(part, path, grid_n, backends, args.full_every)
+            part_rows, part_training = _run_part(part, path, grid_n, backends, args.full_every,
+                                                 _selected(args.only_views, args.min_visible, part))
             rows += part_rows
             training += part_training
         for t in training:
             t.update(command=_command(), load=os.getloadavg()[0])
     demo = [r for r in rows if r["part"] == "demo_part"]
-    surfaces = _surfaces(demo, int(round(math.sqrt(len({r["view"] for r in demo})))), backends)
+    surfaces = None if args.only_views else _surfaces(demo, int(round(math.sqrt(len({r["view"] for r in demo})))), backends)
     text = _report(rows, training, backends, args)
     print(text)
     if args.out:
@@ -89,11 +98,21 @@ def main() -> int:
         (args.out / "results.md").write_text(text)
         _write_csv(args.out / "views.csv", rows)
         _write_csv(args.out / "training.csv", training)
-        _plot(surfaces, args.out / "score_surface.png")
+        if surfaces:
+            _plot(surfaces, args.out / "score_surface.png")
     return 0
 
 
-def _run_part(part: str, path: Path, grid_n: int, backends: list[str], full_every: int):
+def _selected(views_csv: Path | None, min_visible: float, part: str) -> set[int] | None:
+    """The view indices of `part` in an earlier views.csv that see >= min_visible; None = all views."""
+    if views_csv is None:
+        return None
+    with views_csv.open() as f:
+        return {int(r["view"]) for r in csv.DictReader(f) if r["part"] == part and r["backend"] == "ppf"
+                and float(r["visible"]) >= min_visible}
+
+
+def _run_part(part: str, path: Path, grid_n: int, backends: list[str], full_every: int, only: set[int] | None):
     scenario = load_scenario(path)
     mesh = load_mesh(Path(scenario.part.file), units=scenario.part.units, field="part.file", source=path)
     X_WP = pose(scenario.part.X_WP).GetAsMatrix4()
@@ -122,6 +141,8 @@ def _run_part(part: str, path: Path, grid_n: int, backends: list[str], full_ever
     grid = sphere_grid(sphere.limits, grid_n, grid_n)
     reachable = 0
     for index, (phi, theta) in enumerate(grid):
+        if only is not None and index not in only:
+            continue
         X_WS = sphere.sensor_pose(phi, theta)
         reach = checker.check(X_WS)
         base = {"part": part, "view": index, "phi_deg": math.degrees(phi), "theta_deg": math.degrees(theta),
@@ -171,7 +192,7 @@ def _median(values) -> str:
 
 
 def _command() -> str:
-    return "/tmp/venv/bin/python bench/matching/run.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    return ".venv/bin/python bench/matching/run.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
 def _report(rows, training, backends, args) -> str:

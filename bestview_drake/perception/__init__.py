@@ -6,7 +6,8 @@ The pipeline, one job per module:
                    table trained and cached on disk (keyed by mesh content and settings)
     sampling.py    normal-aware subsampling (Vidal et al. 2018)
     scene.py       the scan cropped (optional region of interest), voxelized, normals estimated
-    ppf.py         point pair features and voting (Drost et al. 2010, Vidal et al. 2018)
+    grid.py        points binned in cubic cells: the radius searches of the compiled loops
+    ppf.py         point pair features and voting (Drost et al. 2010, Vidal et al. 2018; numba)
     poses.py       pose clustering
     refine.py      point-to-plane ICP (Open3D)
     score.py       the normalized score, like HALCON's: the share of the model on the scene

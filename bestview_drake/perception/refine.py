@@ -26,11 +26,11 @@ from bestview_drake.perception.scene import SceneCloud
 #: The correspondence distances of the coarse stages, x d.
 COARSE_STAGES_REL = (0.1, 0.04)
 #: Scene points used by the coarse stages (a stride subsample); the fine stage uses all.
-_COARSE_POINTS = 3000
+COARSE_POINTS = 3000
 
 
 def refine_pose(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, config: MatcherConfig,
-                target: o3d.geometry.PointCloud, *, fine: bool) -> np.ndarray:
+                target: o3d.geometry.PointCloud, *, fine: bool, coarse_points: int = COARSE_POINTS) -> np.ndarray:
     """Refines a pose of the part in the scene.
 
     Args:
@@ -41,6 +41,7 @@ def refine_pose(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, config
         target: the model's dense cloud as an Open3D cloud with normals (`icp_target`).
         fine: run the fine stage (all scene points, the score tolerance) instead of the coarse
             ones (COARSE_STAGES_REL, a subsample).
+        coarse_points: about how many scene points the coarse stages use.
 
     Returns:
         (4, 4) the refined X_CP; X_CP itself when too few points correspond.
@@ -52,7 +53,7 @@ def refine_pose(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, config
     centre = apply(X_CP, model.p_PO[None])[0]
     near = np.linalg.norm(scene.p_CQ - centre, axis=1) < 0.5 * d + stages[0]
     p_CQ, n_CQ = scene.p_CQ[near], scene.n_CQ[near]
-    stride = 1 if fine else max(1, len(p_CQ) // _COARSE_POINTS)
+    stride = 1 if fine else max(1, len(p_CQ) // coarse_points)
     p_CQ, n_CQ = p_CQ[::stride], n_CQ[::stride]
     for distance in stages:
         p_PQ = apply(X_PC, p_CQ)
@@ -73,8 +74,8 @@ def refine_pose(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, config
     return invert(X_PC)
 
 
-def icp_target(model: SurfaceModel) -> o3d.geometry.PointCloud:
-    """The model's dense points with their mesh normals, the fixed cloud of the ICP."""
-    target = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(model.p_PD))
-    target.normals = o3d.utility.Vector3dVector(model.n_PD)
+def icp_target(model: SurfaceModel, every: int = 1) -> o3d.geometry.PointCloud:
+    """The model's dense points (every `every`-th) with their mesh normals, the fixed cloud of the ICP."""
+    target = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(model.p_PD[::every]))
+    target.normals = o3d.utility.Vector3dVector(model.n_PD[::every])
     return target

@@ -16,6 +16,8 @@ voting; a general scan (`bestview match`) is matched without it.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numba
@@ -159,30 +161,37 @@ def estimate_normals(p: np.ndarray, radius_m: float, p_CV: np.ndarray, max_neigh
         neighbours (dropped by `check_cloud`).
     """
     grid = cell_grid(p, radius_m)
+    p_sorted, p_CV = p[grid.order], np.asarray(p_CV, dtype=float)
+    sorted_normals = np.zeros((len(p), 3))
+    # The kernel releases the GIL: ranges of points run in threads, each writing its own rows.
+    workers = max(1, min(os.cpu_count() or 1, len(p) // 4096))
+    edges = np.linspace(0, len(p), workers + 1).astype(np.int64)
+    with ThreadPoolExecutor(workers) as pool:
+        list(pool.map(lambda k: _normals_kernel(edges[k], edges[k + 1], p_sorted, grid.arrays(), radius_m, p_CV,
+                                                max_neighbours, sorted_normals), range(workers)))
     normals = np.empty((len(p), 3))
-    normals[grid.order] = _normals_kernel(p[grid.order], grid.arrays(), radius_m, np.asarray(p_CV, dtype=float),
-                                          max_neighbours)
+    normals[grid.order] = sorted_normals
     return normals
 
 
 @numba.njit(cache=True, nogil=True)
-def _normals_kernel(p, grid, radius_m, p_CV, max_neighbours):
-    """The PCA normals of the points p (N, 3), sorted by the cells of `grid` (edge radius_m).
+def _normals_kernel(lo, hi, p, grid, radius_m, p_CV, max_neighbours, normals):
+    """The PCA normals of the points lo:hi of p (N, 3), sorted by the cells of `grid` (edge
+    radius_m), written to normals (N, 3) (left as they are for fewer than 3 neighbours).
 
     The normal is the eigenvector of the smallest eigenvalue of the neighbours' covariance, from
     the closed-form eigenvalues of a symmetric 3 x 3 matrix (Smith, "Eigenvalues of a symmetric
     3 x 3 matrix", CACM 1961) and the largest cross product of two rows of (C - lambda I), the
     method of Open3D's FastEigen3x3.
     """
-    normals = np.zeros((len(p), 3))
     runs = np.empty((9, 2), np.int64)
     gap = np.empty(len(p))
     index = np.empty(len(p), np.int64)
     r2 = radius_m * radius_m
     cell = grid[0]
     n_runs = 0
-    for i in range(len(p)):
-        if i == 0 or cell[i, 0] != cell[i - 1, 0] or cell[i, 1] != cell[i - 1, 1] or cell[i, 2] != cell[i - 1, 2]:
+    for i in range(lo, hi):
+        if i == lo or cell[i, 0] != cell[i - 1, 0] or cell[i, 1] != cell[i - 1, 1] or cell[i, 2] != cell[i - 1, 2]:
             n_runs = column_runs(grid, i, runs)  # the same for all the points of a cell
         found = 0
         for run in range(n_runs):
@@ -244,7 +253,6 @@ def _normals_kernel(p, grid, radius_m, p_CV, max_neighbours):
         if n0 * (p_CV[0] - p[i, 0]) + n1 * (p_CV[1] - p[i, 1]) + n2 * (p_CV[2] - p[i, 2]) < 0:
             length = -length
         normals[i, 0], normals[i, 1], normals[i, 2] = n0 / length, n1 / length, n2 / length
-    return normals
 
 
 def _empty(p_CV: np.ndarray) -> SceneCloud:

@@ -13,6 +13,12 @@ from bestview_drake.perception.poses import cluster_poses
 from bestview_drake.perception.ppf import poses_from_votes, vote
 from bestview_drake.perception.refine import icp_target, refine_pose
 from bestview_drake.perception.scene import SceneCloud
+
+#: The coarse ICP stages of every hypothesis use every 3rd dense model point and about 1000 scene
+#: points (the fine stage all of both): they only bring a PPF pose into the fine stage's reach, and
+#: Open3D's ICP spends most of its time building the target's KD-tree and the first correspondences.
+COARSE_TARGET_EVERY = 3
+COARSE_POINTS = 1000
 from bestview_drake.perception.score import surface_matches
 
 
@@ -29,6 +35,7 @@ class PpfBackend:
     def __init__(self, model: SurfaceModel, config: MatcherConfig):
         self._model, self._config = model, config
         self._target = icp_target(model)
+        self._coarse_target = icp_target(model, COARSE_TARGET_EVERY)
 
     def hypotheses(self, scene: SceneCloud) -> list[Hypothesis]:
         """The refine_top heaviest pose clusters, refined; [] for an empty scene.
@@ -45,7 +52,8 @@ class PpfBackend:
         X = poses_from_votes(votes, model.p_PM, model.n_PM, scene.p_CS, scene.n_CS)
         clusters, weights, _ = cluster_poses(X, votes.votes, config.cluster_distance_rel * model.diameter_m,
                                              math.radians(config.cluster_angle_deg), config.refine_top)
-        refined = [refine_pose(X_CP, model, scene, config, self._target, fine=False) for X_CP in clusters]
+        refined = [refine_pose(X_CP, model, scene, config, self._coarse_target, fine=False,
+                               coarse_points=COARSE_POINTS) for X_CP in clusters]
         fits = [surface_matches(X_CP, model, scene, scene.tree_Q, config.score_distance_rel * model.diameter_m,
                                 config.score_normal_deg).sum() for X_CP in refined]
         best = int(np.argmax(fits))
