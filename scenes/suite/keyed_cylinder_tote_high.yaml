@@ -1,0 +1,30 @@
+# Suite scene keyed_cylinder_tote_high: keyed_cylinder in a tote, placement high, 0 occluder(s), seed 107.
+# Fixture parameters: clearance 0.018, wall_height 2.052, front_wall 0.894.
+# Made by `python -m bestview_drake.suite scenes/suite` from suite.yaml: regenerate, do not edit.
+# Lengths in metres, angles in degrees.
+scene:
+  file: meshes/keyed_cylinder_tote_high_assembly.obj
+  collision_file: meshes/keyed_cylinder_tote_high_assembly_collision.obj   # 6 convex pieces
+  units: m
+  X_WA: {translation: [0.5000, -0.0670, 0.2500], rotation: !Rpy {deg: [0.0, 0.0, -5.00]}}
+part:
+  file: meshes/part_keyed_cylinder.obj
+  units: m
+  X_WP: {translation: [0.5000, -0.0670, 0.2705], rotation: !Rpy {deg: [0.0, 0.0, 48.00]}}
+view_sphere:
+  radius: 0.5
+  phi_deg: [5.0, 90.0]
+  theta_deg: [-150.0, 150.0]
+sensor:
+  preset: D415
+  X_ES: {translation: [-0.02, 0.0, 0.05285]}
+  noise: {enabled: true, sigma_disparity_px: 0.08}
+robot:
+  X_WB: {translation: [0.0, 0.0, 0.0]}
+  q_home: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]
+reachability:
+  position_tolerance_m: 0.001
+  orientation_tolerance_deg: 0.5
+  min_distance_m: 0.01
+  restarts: 3
+seed: 0
