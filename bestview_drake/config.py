@@ -83,6 +83,10 @@ class ViewSphereConfig:
         phi_deg: [min, max] polar angle from the world z axis, degrees.
         theta_deg: [min, max] azimuth from the world x axis, degrees.
         roll_deg: rotation of the sensor about its optical axis, degrees.
+        roll_range_deg: [min, max]: roll becomes a dimension of the search (BO, random), within
+            these limits, degrees; empty = fixed at roll_deg. The grid stays at roll_deg.
+        radius_range: [min, max]: the radius becomes a dimension of the search, metres, within
+            the sensor's depth range; empty = fixed at radius. The grid stays at radius.
     """
 
     center: list[float] = field(default_factory=list)
@@ -90,6 +94,8 @@ class ViewSphereConfig:
     phi_deg: list[float] = field(default_factory=lambda: [5.0, 90.0])
     theta_deg: list[float] = field(default_factory=lambda: [-150.0, 150.0])
     roll_deg: float = 0.0
+    roll_range_deg: list[float] = field(default_factory=list)
+    radius_range: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -309,7 +315,25 @@ def validate(scenario: Scenario, path: Path) -> None:
             fail(name, f"limits out of order: expected min < max, got {limits}")
         if limits[0] < low or limits[1] > high:
             fail(name, f"expected limits within [{low}, {high}] degrees, got {limits}")
+    if sphere.roll_range_deg:
+        roll = sphere.roll_range_deg
+        if len(roll) != 2 or not all(math.isfinite(x) for x in roll):
+            fail("view_sphere.roll_range_deg", f"expected [min, max] in degrees or [], got {roll}")
+        if not roll[0] < roll[1]:
+            fail("view_sphere.roll_range_deg", f"limits out of order: expected min < max, got {roll}")
+        if roll[0] < -180.0 or roll[1] > 180.0:
+            fail("view_sphere.roll_range_deg", f"expected limits within [-180, 180] degrees, got {roll}")
     sensor = scenario.sensor
+    if sphere.radius_range:
+        radius = sphere.radius_range
+        if len(radius) != 2 or not all(math.isfinite(x) for x in radius):
+            fail("view_sphere.radius_range", f"expected [min, max] in metres or [], got {radius}")
+        if not radius[0] < radius[1]:
+            fail("view_sphere.radius_range", f"limits out of order: expected min < max, got {radius}")
+        near, far = sensor.resolved("depth_min_m"), sensor.resolved("depth_max_m")
+        if radius[0] < near or radius[1] > far:
+            fail("view_sphere.radius_range", f"expected a range within the sensor's depth range "
+                 f"[{near}, {far}] m, got {radius}")
     if sensor.preset not in PRESETS:
         fail("sensor.preset", f"expected one of {sorted(PRESETS)}, got {sensor.preset!r}")
     for name in ("width", "height", "hfov_deg", "vfov_deg", "baseline_m", "depth_min_m", "depth_max_m"):

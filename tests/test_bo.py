@@ -170,3 +170,20 @@ def test_cost_functions_reproduce_hand_computed_values():
     assert cost(0.0, 0.3, CostConfig(function="J1")) == pytest.approx(-3500.0)
     with pytest.raises(ValueError):
         cost(0.0, 0.3, CostConfig(function="J3"))
+
+
+def test_the_4d_candidates_fill_the_roll_and_radius_box():
+    two = candidate_views(LIMITS, 2000)
+    four = candidate_views(LIMITS, 2000, (-np.pi / 2, np.pi / 2), (0.35, 0.6), per_direction=4)
+    assert len(four.d) == 4 * len(two.d) and four.Z.shape == (len(four.d), 6)
+    assert four.roll.min() >= -np.pi / 2 and four.roll.max() <= np.pi / 2
+    assert four.rho.min() >= 0.35 and four.rho.max() <= 0.6
+    # Low discrepancy: every quarter of the (roll, radius) box holds about a quarter of the views.
+    quarter = (four.roll > 0) & (four.rho > 0.475)
+    assert quarter.mean() == pytest.approx(0.25, abs=0.02)
+    # The GP's input carries roll and radius; the 2-D set is unchanged (no embedding).
+    assert two.Z is None and two.X.shape[1] == 3 and four.X.shape[1] == 6
+    # The skip rule's unit: the median distance to the nearest other candidate in the embedding.
+    from scipy.spatial import cKDTree
+
+    assert four.spacing == pytest.approx(np.median(cKDTree(four.Z).query(four.Z, k=2)[0][:, 1]))

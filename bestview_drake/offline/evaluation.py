@@ -88,5 +88,6 @@ def view_record(view: View, outcome: Outcome | None, iteration: int, method: str
         correct=int(bool(outcome and outcome.correct)),
         match_time_s=outcome.match_time_s if outcome else nan,
         found=int(bool(outcome and outcome.found)),
+        roll_deg=math.degrees(view.roll), radius_m=float(view.rho),
     )
     return record, value

@@ -37,6 +37,8 @@ class View:
     theta: float
     X_WS: RigidTransform
     reach: Reachability | None
+    roll: float = 0.0
+    rho: float = 0.0
 
 
 class ViewSpace:
@@ -53,10 +55,13 @@ class ViewSpace:
     """
 
     def __init__(self, sphere: ViewSphere, phi: np.ndarray, theta: np.ndarray,
-                 check: Callable[[RigidTransform], Reachability], cache: ReachabilityCache | None = None):
+                 check: Callable[[RigidTransform], Reachability], cache: ReachabilityCache | None = None,
+                 roll: np.ndarray | None = None, rho: np.ndarray | None = None):
         self.sphere = sphere
         self.phi = np.asarray(phi, dtype=float)
         self.theta = np.asarray(theta, dtype=float)
+        self.roll = np.full(len(self.phi), sphere.roll) if roll is None else np.asarray(roll, dtype=float)
+        self.rho = np.full(len(self.phi), sphere.rho) if rho is None else np.asarray(rho, dtype=float)
         self._check = check
         self._cache = cache
         self._answers: dict[int, Reachability] = {}
@@ -68,7 +73,7 @@ class ViewSpace:
 
     def pose(self, index: int) -> RigidTransform:
         """X_WS of the candidate `index`."""
-        return self.sphere.sensor_pose(self.phi[index], self.theta[index])
+        return self.sphere.sensor_pose(self.phi[index], self.theta[index], self.roll[index], self.rho[index])
 
     def known(self, index: int) -> View:
         """The view `index` with its reachability if it is known (memo or cache), else None."""
@@ -80,7 +85,8 @@ class ViewSpace:
                 self._answers[index] = answer
                 self.checks += 1
                 self.cached += 1
-        return View(index, float(self.phi[index]), float(self.theta[index]), X_WS, answer)
+        return View(index, float(self.phi[index]), float(self.theta[index]), X_WS, answer,
+                    float(self.roll[index]), float(self.rho[index]))
 
     def view(self, index: int) -> View:
         """The view `index`, its reachability checked (once)."""
@@ -149,12 +155,15 @@ def grid_policy(sphere: ViewSphere, check, n_phi: int = 20, n_theta: int = 20, c
 
 
 def random_policy(sphere: ViewSphere, check, count: int, seed: int, cache=None) -> ListPolicy:
-    """`count` views drawn uniformly by area inside the limits (uniform in cos phi and theta)."""
+    """`count` views drawn uniformly by area inside the limits (uniform in cos phi and theta), and
+    uniformly in roll and radius where they are dimensions of the search (the 4-D reference)."""
     rng = np.random.default_rng(seed)
     limits = sphere.limits
     cos_phi = rng.uniform(np.cos(limits.phi_max), np.cos(limits.phi_min), count)
     theta = rng.uniform(limits.theta_min, limits.theta_max, count)
-    return ListPolicy(ViewSpace(sphere, np.arccos(cos_phi), theta, check, cache), "random")
+    roll = rng.uniform(*sphere.roll_range, count) if sphere.roll_range else None
+    rho = rng.uniform(*sphere.rho_range, count) if sphere.rho_range else None
+    return ListPolicy(ViewSpace(sphere, np.arccos(cos_phi), theta, check, cache, roll, rho), "random")
 
 
 class BoPolicy:
@@ -162,16 +171,24 @@ class BoPolicy:
 
     With reachability as a known constraint (default) unreachable candidates are checked, skipped
     and never enter the GP; in thesis mode they are evaluated without rendering and enter the GP
-    with the cost of reach = -1, score = 0.
+    with the cost of reach = -1, score = 0. `forecast(candidates) -> (n,)` gives each candidate's
+    forecast score (offline/proxy.py), or None for none.
     """
 
     name = "bo"
 
-    def __init__(self, sphere: ViewSphere, check, config: bo.BoConfig, seed: int, cache=None):
+    def __init__(self, sphere: ViewSphere, check, config: bo.BoConfig, seed: int, cache=None, forecast=None):
         self.config = config
         self.seed = seed
-        self.candidates = bo.candidate_views(sphere.limits, config.candidates)
-        self.space = ViewSpace(sphere, self.candidates.phi, self.candidates.theta, check, cache)
+        self.candidates = bo.candidate_views(sphere.limits, config.candidates, sphere.roll_range, sphere.rho_range,
+                                             roll=sphere.roll, rho=sphere.rho,
+                                             per_direction=config.samples_per_direction)
+        if forecast is not None:
+            values = np.asarray(forecast(self.candidates), dtype=float)
+            top = float(values.max())
+            self.candidates = replace(self.candidates, forecast=values / top if top > 0 else values)
+        self.space = ViewSpace(sphere, self.candidates.phi, self.candidates.theta, check, cache,
+                               self.candidates.roll, self.candidates.rho)
         self.memory = bo.FeasibilityMemory(self.candidates, config)
         self.gp_time_s = 0.0
 

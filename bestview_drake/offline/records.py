@@ -50,12 +50,14 @@ class ViewRecord:
     correct: int = 0
     match_time_s: float = math.nan
     found: int = -1
+    roll_deg: float = 0.0
+    radius_m: float = math.nan
 
 
 COLUMNS = [f.name for f in fields(ViewRecord)]
 _TYPES = {f.name: f.type for f in fields(ViewRecord)}
 # Columns added after the first files were written: a file without them loads with the default.
-_OPTIONAL = {"found": -1}
+_OPTIONAL = {"found": -1, "roll_deg": 0.0, "radius_m": math.nan}
 
 # A correct match scoring less than this is "low": the online inspection's default `min_score`
 # (online/config.py), under which it asks for the next view.

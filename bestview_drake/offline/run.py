@@ -21,6 +21,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
@@ -31,6 +32,7 @@ from bestview_drake.offline.config import METHODS
 from bestview_drake.offline.evaluation import judge, view_record
 from bestview_drake.offline.evaluator import STAGES, add_view_pipeline, part_model, peak_rss_mb, stage_models
 from bestview_drake.offline.policies import BoPolicy, grid_policy, random_policy
+from bestview_drake.offline.proxy import candidate_forecast
 from bestview_drake.offline.records import ViewRecord, load_views_csv, ranked, save_views_csv
 from bestview_drake.offline.report import FIGURES, write_report
 from bestview_drake.offline.workers import LocalPool, check_workers
@@ -53,12 +55,21 @@ class PlanResult:
     report: Path
 
 
-def make_policy(scenario: Scenario, method: str, check, seed: int, cache=None):
-    """The policy of a method ("bo", "grid", "random") for the scenario's sphere."""
+def make_policy(scenario: Scenario, method: str, check, seed: int, cache=None, model=None):
+    """The policy of a method ("bo", "grid", "random") for the scenario's sphere.
+
+    BO with `planner.bo.forecast` gets each candidate's seen-fraction forecast (needs `model`).
+    """
     sphere = view_sphere(scenario)
     planner = scenario.planner
     if method == "bo":
-        return BoPolicy(sphere, check, planner.bo, seed, cache)
+        forecast = None
+        if planner.bo.forecast and model is not None:
+            def forecast(candidates):
+                p_WC = np.array([sphere.sensor_pose(a, b, r, rho).translation() for a, b, r, rho
+                                 in zip(candidates.phi, candidates.theta, candidates.roll, candidates.rho)])
+                return candidate_forecast(scenario, model, p_WC, sphere.p_WC)
+        return BoPolicy(sphere, check, planner.bo, seed, cache, forecast)
     if method == "grid":
         return grid_policy(sphere, check, planner.grid_n_phi, planner.grid_n_theta, cache)
     if method == "random":
@@ -116,9 +127,11 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
         cache = None
         if reachability_cache:
             cache = cache_for(scenario, None if reachability_cache is True else Path(reachability_cache))
-        policy = make_policy(scenario, method, checker.check, scenario.seed, cache)
-        budget = budget_of(scenario, method)
         model = part_model(scenario)
+        tic_forecast = time.perf_counter()
+        policy = make_policy(scenario, method, checker.check, scenario.seed, cache, model)
+        timings["forecast"] = time.perf_counter() - tic_forecast
+        budget = budget_of(scenario, method)
         X_WP_true = pose(scenario.part.X_WP).GetAsMatrix4()
 
         def record(view, match, iteration, elapsed):
@@ -166,6 +179,8 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
     stage_times.pop("check", None)
     if isinstance(policy, BoPolicy):
         stage_times["gp"] = policy.gp_time_s
+        if policy.candidates.forecast is not None:
+            stage_times["forecast"] = timings["forecast"]
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = save_views_csv(out_dir / "views.csv", records)
     tic = time.perf_counter()

@@ -76,6 +76,12 @@ class BoConfig:
             every candidate the walk reaches (the behaviour before the skip).
         skip_radius: the neighbourhood radius in candidate spacings (sqrt(4 pi / candidates)).
         batch_size: views proposed per round (evaluated in parallel); 0 = one per worker.
+        forecast: use the seen-fraction forecast of each candidate (offline/proxy.py, ray casting,
+            no render) as the GP's second input and to aim the initial design.
+        design_forecast: the initial design is spread over the candidates forecast to see at
+            least this fraction of the best forecast (0: over all candidates).
+        samples_per_direction: in the 4-D view space, (roll, radius) samples per candidate
+            direction.
     """
 
     initial_views: int = 10
@@ -90,6 +96,9 @@ class BoConfig:
     skip_neighbours: int = 2
     skip_radius: float = 4.0
     batch_size: int = 0
+    forecast: bool = True
+    design_forecast: float = 0.5
+    samples_per_direction: int = 4
 
 
 def fibonacci_sphere(n: int) -> np.ndarray:
@@ -116,33 +125,84 @@ def angles(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class Candidates:
-    """The candidate views: phi, theta (n,) in radians and unit directions d (n, 3).
+    """The candidate views: phi, theta (n,) in radians, unit directions d (n, 3), and roll (n,,
+    radians) and rho (n,, metres).
 
-    `spacing` is the mean distance between neighbouring Fibonacci points (chordal, radians for
-    small angles): sqrt(4 pi / n_sphere).
+    `Z` (n, 3 to 6) embeds a view for distances: the direction, then (cos roll, sin roll) x 0.5
+    and the radius scaled to [0, 0.5] where they are dimensions of the search (`dims`: "roll",
+    "rho"). `spacing` is the median distance in Z to the nearest other candidate. `forecast`
+    (n,) is an optional cheap forecast of each view's score in [0, 1] (the part's seen fraction,
+    offline/proxy.py, scaled by its maximum): a GP input and the initial design's aim.
     """
 
     phi: np.ndarray
     theta: np.ndarray
     d: np.ndarray
     spacing: float = 0.05
+    forecast: np.ndarray | None = None
+    roll: np.ndarray | None = None
+    rho: np.ndarray | None = None
+    Z: np.ndarray | None = None
+
+    @property
+    def X(self) -> np.ndarray:
+        """The GP's inputs: Z, and the forecast if there is one."""
+        Z = self.d if self.Z is None else self.Z
+        if self.forecast is None:
+            return Z
+        return np.column_stack([Z, self.forecast])
 
     def neighbours(self, radius: float) -> list[np.ndarray]:
-        """For each candidate, the indices of the others within `radius` (chordal)."""
+        """For each candidate, the indices of the others within `radius` in Z."""
         from scipy.spatial import cKDTree
 
-        lists = cKDTree(self.d).query_ball_point(self.d, radius)
+        Z = self.d if self.Z is None else self.Z
+        lists = cKDTree(Z).query_ball_point(Z, radius)
         return [np.array([j for j in row if j != i], dtype=int) for i, row in enumerate(lists)]
 
 
-def candidate_views(limits: SphereLimits, n_sphere: int) -> Candidates:
-    """The Fibonacci points of an n_sphere-point sphere that lie inside the limits."""
+#: Weights of roll's (cos, sin) and of the scaled radius in the embedding Z (the direction's
+#: chordal distance is the unit): a quarter turn of roll is about 20 degrees of direction.
+ROLL_WEIGHT, RHO_WEIGHT = 0.5, 0.5
+
+
+def candidate_views(limits: SphereLimits, n_sphere: int, roll_range=None, rho_range=None, *,
+                    roll: float = 0.0, rho: float = 0.5, per_direction: int = 4) -> Candidates:
+    """The Fibonacci points of an n_sphere-point sphere that lie inside the limits.
+
+    With a roll and/or radius range (the 4-D view space), each direction appears `per_direction`
+    times with (roll, radius) from the additive recurrence of the plastic number (Roberts' R2
+    sequence): low-discrepancy in the (roll, radius) box, the same for every run.
+    """
     d = fibonacci_sphere(n_sphere)
     phi, theta = angles(d)
     inside = (phi >= limits.phi_min) & (phi <= limits.phi_max) & (theta >= limits.theta_min) & (theta <= limits.theta_max)
     if not inside.any():
         raise ValueError("no candidate view lies inside the phi/theta limits: widen them or add candidates")
-    return Candidates(phi[inside], theta[inside], d[inside], float(np.sqrt(4 * np.pi / n_sphere)))
+    phi, theta, d = phi[inside], theta[inside], d[inside]
+    n = len(d)
+    if roll_range is None and rho_range is None:
+        return Candidates(phi, theta, d, float(np.sqrt(4 * np.pi / n_sphere)), roll=np.full(n, roll),
+                          rho=np.full(n, rho))
+    k = max(1, per_direction)
+    phi, theta, d = np.repeat(phi, k), np.repeat(theta, k), np.repeat(d, k, axis=0)
+    plastic = 1.324717957244746
+    i = np.arange(len(d)) + 1
+    u = np.mod(0.5 + i / plastic, 1.0)
+    v = np.mod(0.5 + i / plastic**2, 1.0)
+    columns = [d]
+    roll_values, rho_values = np.full(len(d), roll), np.full(len(d), rho)
+    if roll_range is not None:
+        roll_values = roll_range[0] + u * (roll_range[1] - roll_range[0])
+        columns.append(ROLL_WEIGHT * np.column_stack([np.cos(roll_values), np.sin(roll_values)]))
+    if rho_range is not None:
+        rho_values = rho_range[0] + v * (rho_range[1] - rho_range[0])
+        columns.append(RHO_WEIGHT * ((rho_values - rho_range[0]) / (rho_range[1] - rho_range[0]))[:, None])
+    Z = np.column_stack(columns)
+    from scipy.spatial import cKDTree
+
+    nearest = cKDTree(Z).query(Z, k=2)[0][:, 1]
+    return Candidates(phi, theta, d, float(np.median(nearest)), roll=roll_values, rho=rho_values, Z=Z)
 
 
 def farthest_point_design(d: np.ndarray, k: int, rng: np.random.Generator, exclude=()) -> list[int]:
@@ -181,8 +241,11 @@ def fit_gp(X: np.ndarray, y: np.ndarray, seed: int, restarts: int, theta0=()):
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
+    # The direction's three coordinates share a length scale by symmetry, but sklearn ties none:
+    # with a forecast input the kernel is anisotropic (one scale per input).
+    length = 0.5 if X.shape[1] == 3 else np.full(X.shape[1], 0.5)
     kernel = (
-        ConstantKernel(1.0, (1e-2, 1e2)) * Matern(length_scale=0.5, length_scale_bounds=(0.05, 5.0), nu=2.5)
+        ConstantKernel(1.0, (1e-2, 1e2)) * Matern(length_scale=length, length_scale_bounds=(0.05, 5.0), nu=2.5)
         + WhiteKernel(1e-2, (1e-6, 1.0))
     )
     if len(theta0):
@@ -241,9 +304,19 @@ class BoState:
 
 
 def initial_state(candidates: Candidates, config: BoConfig, seed: int) -> BoState:
-    """The state before the first view: the space-filling design drawn."""
+    """The state before the first view: the space-filling design drawn.
+
+    With a forecast, the design is spread over the candidates forecast to see at least
+    `design_forecast` of the best forecast (all of them when fewer than the design's size).
+    """
     rng = np.random.default_rng(seed)
-    return BoState(design=tuple(farthest_point_design(candidates.d, config.initial_views, rng)))
+    exclude = ()
+    if candidates.forecast is not None and config.design_forecast > 0:
+        low = np.flatnonzero(candidates.forecast < config.design_forecast * np.max(candidates.forecast))
+        if len(candidates.d) - len(low) >= config.initial_views:
+            exclude = low
+    Z = candidates.d if candidates.Z is None else candidates.Z
+    return BoState(design=tuple(farthest_point_design(Z, config.initial_views, rng, exclude)))
 
 
 def budget_spent(state: BoState, config: BoConfig) -> bool:
@@ -396,7 +469,7 @@ def propose_batch(
 def _believed_cost(gp, candidates: Candidates, index: int, state: BoState) -> float:
     """The kriging believer's stand-in for a pending view: the GP mean, or the mean cost."""
     if gp is not None:
-        return float(gp.predict(candidates.d[[index]])[0])
+        return float(gp.predict(candidates.X[[index]])[0])
     return float(np.mean(state.costs)) if state.costs else 0.0
 
 
@@ -425,7 +498,7 @@ def _acquisition_order(state: BoState, candidates: Candidates, config: BoConfig,
     if len(observed) < 2:
         rng = np.random.default_rng([seed, len(observed), len(excluded)])
         return [int(i) for i in rng.permutation(remaining)], gp
-    X = candidates.d[observed]
+    X = candidates.X[observed]
     y = np.array(list(state.costs) + list(fantasies))
     # Tens of points: multithreaded BLAS only costs here (5x slower on a busy 2-core machine).
     with threadpool_limits(limits=1, user_api="blas"):
@@ -433,7 +506,7 @@ def _acquisition_order(state: BoState, candidates: Candidates, config: BoConfig,
             gp = fit_gp(X, y, seed, config.gp_restarts, state.theta)
         else:
             gp = refit_gp(gp, X, y)
-        values = acquisition(gp, candidates.d[remaining], y, config)
+        values = acquisition(gp, candidates.X[remaining], y, config)
     return [int(i) for i in remaining[np.argsort(-values, kind="stable")]], gp
 
 

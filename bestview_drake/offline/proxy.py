@@ -1,0 +1,65 @@
+"""The seen-fraction forecast (sensing/view_proxy.py) of every candidate view of a scenario.
+
+The cell's surfaces come from the files the station renders (the scene's render mesh, or the
+Poisson mesh of a point-cloud scene, via `drake_obj`; the part; the extra models given as mesh
+files), posed in the world; an extra model given as SDF/URDF is left out (logged). The part's
+samples are the matcher model's (`SurfaceModel.p_PM, n_PM`), posed at the nominal X_WP.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from bestview_drake.config import Scenario, pose
+from bestview_drake.perception.model import SurfaceModel
+from bestview_drake.sensing.view_proxy import seen_fraction
+from bestview_drake.station.builder import camera_model
+from bestview_drake.station.drake_meshes import drake_obj
+from bestview_drake.station.panda import default_cache_dir
+
+_log = logging.getLogger(__name__)
+
+_MESH_SUFFIXES = {".obj", ".stl", ".ply", ".glb", ".gltf", ".dae", ".off"}
+
+
+def cell_triangles(scenario: Scenario, cache_dir: Path | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(vertices (K, 3), faces (F, 3)) in the world frame of the scene, the part and the extra
+    models that are mesh files."""
+    cache_dir = Path(cache_dir or default_cache_dir())
+    source = Path(scenario.source) if scenario.source else None
+    bodies = [(scenario.scene.file, scenario.scene.units, scenario.scene.X_WA, "scene.file"),
+              (scenario.part.file, scenario.part.units, scenario.part.X_WP, "part.file")]
+    for i, extra in enumerate(scenario.extra_models):
+        if Path(extra.file).suffix.lower() in _MESH_SUFFIXES:
+            bodies.append((extra.file, extra.units, extra.X_WM, f"extra_models[{i}].file"))
+        else:
+            _log.debug("view forecast: extra model %s is not a mesh file; left out", extra.file)
+    triangles = []
+    for file, units, X, field in bodies:
+        obj = drake_obj(file, units=units, field=field, source=source, cache_dir=cache_dir)
+        mesh = trimesh.load(obj, force="mesh", process=False)
+        vertices = pose(X).multiply(np.asarray(mesh.vertices, dtype=float).T).T
+        triangles.append((vertices, np.asarray(mesh.faces)))
+    return triangles
+
+
+#: At most this many of the model's samples are cast (every k-th): the fraction's error is about
+#: 1/sqrt(256) = 6 % of itself, far below the differences between views that matter.
+MAX_SAMPLES = 256
+
+
+def candidate_forecast(scenario: Scenario, model: SurfaceModel, p_WC: np.ndarray, p_WT: np.ndarray) -> np.ndarray:
+    """The seen fraction (V,) of the part from camera positions p_WC (V, 3) looking at p_WT."""
+    X_WP = pose(scenario.part.X_WP)
+    step = max(1, int(np.ceil(len(model.p_PM) / MAX_SAMPLES)))
+    p_WM = X_WP.multiply(model.p_PM[::step].T).T
+    n_WM = (X_WP.rotation().matrix() @ model.n_PM[::step].T).T
+    camera = camera_model(scenario)
+    half_fov = min(np.arctan2(camera.width / 2, camera.K[0, 0]), np.arctan2(camera.height / 2, camera.K[1, 1]))
+    grazing = scenario.sensor.noise.grazing_start_deg if scenario.sensor.noise.enabled else 89.0
+    return seen_fraction(p_WM, n_WM, p_WC, p_WT, cell_triangles(scenario), half_fov,
+                         (camera.depth_min_m, camera.depth_max_m), max_incidence_deg=grazing)
