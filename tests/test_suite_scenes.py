@@ -107,3 +107,31 @@ def test_a_grid_view_is_reachable_and_sees_the_part(name):
     assert view.reachable, view
     assert view.part_pixels >= 500
     assert view.part_pixels == pytest.approx(int(row["part_pixels"]), rel=0.05)
+
+
+def test_a_suite_of_other_parts_and_placements(tmp_path):
+    # A part the library does not have (an STL in millimetres) in every fixture kind, at a placement
+    # the committed suite does not use: the generator sizes each fixture around it.
+    part = trimesh.creation.cylinder(radius=30.0, height=70.0, sections=24)
+    part.apply_translation((0.0, 0.0, 35.0))
+    part.export(tmp_path / "drum.stl")
+    scenes = "\n".join(
+        f"  - {{name: drum_{kind}, seed: {i}, part: drum.stl, units: mm, fixture: {kind}, placement: aside, occluders: 2}}"
+        for i, kind in enumerate(["u_bracket", "shelf", "tote", "clamp", "bolted_plate"]))
+    suite_file = tmp_path / "suite.yaml"
+    suite_file.write_text("placements:\n  aside: {position: [0.45, 0.25, 0.10], opening_deg: [-100.0, -80.0]}\n"
+                          f"scenes:\n{scenes}\n")
+    written = generate(suite_file, tmp_path / "out")
+    assert len(written) == 5
+    for path in written:
+        scenario = load_scenario(path)
+        assert scenario.part.file.endswith("part_drum.obj")
+        X_AP = pose(scenario.scene.X_WA).inverse() @ pose(scenario.part.X_WP)
+        p_AQ = trimesh.transform_points(trimesh.load(scenario.part.file, force="mesh").vertices, X_AP.GetAsMatrix4())
+        for piece in trimesh.load(scenario.scene.collision_file, force="mesh").split(only_watertight=False):
+            assert not np.any(piece.contains(p_AQ)), path.name
+        assert load_truth(path.with_name(path.stem + "_truth.yaml")).part_present
+    bad = suite_file.read_text().replace("units: mm", "units: inch", 1)
+    suite_file.write_text(bad)
+    with pytest.raises(SuiteError, match=r"scenes\[0\]\.units: expected 'm' or 'mm'"):
+        load_suite(suite_file)

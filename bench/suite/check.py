@@ -33,8 +33,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("bench/suite"))
     parser.add_argument("--n-phi", type=int, default=4)
     parser.add_argument("--n-theta", type=int, default=7)
-    parser.add_argument("--only", nargs="+", metavar="NAME")
+    parser.add_argument("--only", nargs="+", metavar="NAME", help="check only these scenes (with another --out)")
     args = parser.parse_args(argv)
+    if args.only and args.out.resolve() == (Path(__file__).parent).resolve():
+        parser.error("--only would replace the committed table with a part of it: give another --out")
     suite = load_suite(SUITE_FILE)
     rows, table, failed = [], [], []
     start = time.perf_counter()

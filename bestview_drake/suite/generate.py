@@ -1,7 +1,7 @@
 """The scene generator: a scene = part + fixture + placement + occluders, drawn from a seed.
 
 The suite file (scenes/suite/suite.yaml, `SuiteConfig`) names the placements and the scenes; each
-scene gives its part (`parts.PARTS`), fixture kind (`fixtures.KINDS`) with any fixed parameters,
+scene gives its part (`parts.PARTS`, or a mesh file), fixture kind (`fixtures.KINDS`) with any fixed parameters,
 placement, number of occluders, whether its truth has an obstacle, and a seed. From the seed, in
 this order: the part's yaw on the mounting spot, the fixture's missing parameters, the occluders,
 the placement's jitter and the direction of the fixture's open side, the truth's mounting error
@@ -71,7 +71,10 @@ class SceneEntry:
     Fields:
         name: the scene's file stem.
         seed: seeds everything the scene draws.
-        part: a name of `bestview_drake.suite.parts.PARTS`.
+        part: a name of `bestview_drake.suite.parts.PARTS`, or a mesh file (OBJ, STL, PLY, glTF;
+            relative to the suite file) of another part, in its frame P: origin at the centre of
+            the face it stands on, z up.
+        units: "m" or "mm", the units of the part's mesh file.
         fixture: a kind of `bestview_drake.suite.fixtures.KINDS`.
         fixture_params: fixed parameters of the fixture (the others are drawn).
         placement: a name of the suite's placements.
@@ -82,6 +85,7 @@ class SceneEntry:
     name: str = ""
     seed: int = 0
     part: str = ""
+    units: str = "m"
     fixture: str = ""
     fixture_params: dict[str, float] = field(default_factory=dict)
     placement: str = ""
@@ -106,8 +110,11 @@ def load_suite(path: Path = SUITE_FILE) -> SuiteConfig:
         if not scene.name or scene.name in names:
             raise SuiteError(f"{where}.name: expected a unique, non-empty name, got {scene.name!r}")
         names.add(scene.name)
-        for key, value, known in (("part", scene.part, PARTS), ("fixture", scene.fixture, KINDS),
-                                  ("placement", scene.placement, suite.placements)):
+        if scene.part not in PARTS and not (path.parent / scene.part).is_file():
+            raise SuiteError(f"{where}.part: expected one of {sorted(PARTS)} or a mesh file, got {scene.part!r}")
+        if scene.units not in ("m", "mm"):
+            raise SuiteError(f"{where}.units: expected 'm' or 'mm', got {scene.units!r}")
+        for key, value, known in (("fixture", scene.fixture, KINDS), ("placement", scene.placement, suite.placements)):
             if value not in known:
                 raise SuiteError(f"{where}.{key}: expected one of {sorted(known)}, got {value!r}")
         if scene.occluders < 0 or scene.seed < 0:
@@ -124,7 +131,8 @@ class Scene:
 
     Fields:
         entry: its line of the suite file.
-        part_mesh: the part in P.
+        part_name: the library's name of the part, or the stem of its mesh file.
+        part_mesh: the part in P, metres.
         render, collision: the assembly in A (unioned; convex pieces concatenated).
         X_WA: (x, y, z, yaw_deg) of A in W.
         X_WP: (x, y, z, yaw_deg) of the nominal part in W.
@@ -135,6 +143,7 @@ class Scene:
     """
 
     entry: SceneEntry
+    part_name: str
     part_mesh: trimesh.Trimesh
     render: trimesh.Trimesh
     collision: trimesh.Trimesh
@@ -158,10 +167,25 @@ def _signed(rng: np.random.Generator, low: float, high: float) -> float:
     return magnitude if rng.uniform() < 0.5 else -magnitude
 
 
-def make_scene(entry: SceneEntry, placement: PlacementConfig) -> Scene:
-    """Draws a scene from its seed (see the module docstring for the order)."""
+def _part(entry: SceneEntry, suite_file: Path, field: str) -> tuple[str, trimesh.Trimesh]:
+    """The scene's part: (name, mesh in P, metres), from the library or from a mesh file."""
+    if entry.part in PARTS:
+        return entry.part, PARTS[entry.part].build()
+    from bestview_drake.io.meshes import load_mesh  # only a suite with outside parts pays for it
+
+    path = Path(suite_file).parent / entry.part
+    return path.stem, load_mesh(path, units=entry.units, field=field, source=Path(suite_file))
+
+
+def make_scene(entry: SceneEntry, placement: PlacementConfig, suite_file: Path = SUITE_FILE, field: str = "part") -> Scene:
+    """Draws a scene from its seed (see the module docstring for the order).
+
+    Args:
+        suite_file: the suite file (a part's mesh file is relative to its folder).
+        field: the suite file's field that names the part, for messages.
+    """
     rng = np.random.default_rng(entry.seed)
-    part_mesh = PARTS[entry.part].build()
+    part_name, part_mesh = _part(entry, suite_file, field)
     size = PartSize.of(part_mesh)
     part_yaw = float(round(rng.uniform(-180.0, 180.0)))
     fixture = make_fixture(entry.fixture, size, dict(entry.fixture_params), rng)
@@ -187,7 +211,7 @@ def make_scene(entry: SceneEntry, placement: PlacementConfig) -> Scene:
         reach = rng.uniform(0.10, 0.20)
         obstacle = (*sides, round(x + reach * math.cos(a), 3), round(y + reach * math.sin(a), 3),
                     round(X_WP[2] + size.height + rng.uniform(0.33, 0.42), 3))
-    return Scene(entry, part_mesh, union(pieces), concatenate(pieces), X_WA, X_WP, truth_X_WP, obstacle,
+    return Scene(entry, part_name, part_mesh, union(pieces), concatenate(pieces), X_WA, X_WP, truth_X_WP, obstacle,
                  fixture.params, len(pieces))
 
 
@@ -204,7 +228,7 @@ def scenario_text(scene: Scene) -> str:
     """The scenario YAML of a scene (the demo's sensor, robot, sphere and reachability settings)."""
     e = scene.entry
     return f"""\
-# Suite scene {e.name}: {e.part} in a {e.fixture}, placement {e.placement}, {e.occluders} occluder(s), seed {e.seed}.
+# Suite scene {e.name}: {scene.part_name} in a {e.fixture}, placement {e.placement}, {e.occluders} occluder(s), seed {e.seed}.
 # Fixture parameters: {_params_text(scene.params)}.
 # Made by `python -m bestview_drake.suite scenes/suite` from suite.yaml: regenerate, do not edit.
 # Lengths in metres, angles in degrees.
@@ -214,7 +238,7 @@ scene:
   units: m
   X_WA: {_pose_yaml(scene.X_WA)}
 part:
-  file: meshes/part_{e.part}.obj
+  file: meshes/part_{scene.part_name}.obj
   units: m
   X_WP: {_pose_yaml(scene.X_WP)}
 view_sphere:
@@ -268,13 +292,14 @@ def write_scene(scene: Scene, out_dir: Path) -> dict[str, Path]:
     meshes = out_dir / "meshes"
     meshes.mkdir(parents=True, exist_ok=True)
     files = {
-        "part": meshes / f"part_{e.part}.obj",
+        "part": meshes / f"part_{scene.part_name}.obj",
         "render": meshes / f"{e.name}_assembly.obj",
         "collision": meshes / f"{e.name}_assembly_collision.obj",
         "scenario": out_dir / f"{e.name}.yaml",
         "truth": out_dir / f"{e.name}_truth.yaml",
     }
-    save_obj(scene.part_mesh, files["part"], comment=f"bestview_drake suite part {e.part}: {PARTS[e.part].description}, frame P")
+    description = PARTS[e.part].description if e.part in PARTS else f"from {Path(e.part).name}"
+    save_obj(scene.part_mesh, files["part"], comment=f"bestview_drake suite part {scene.part_name}: {description}, frame P")
     save_obj(scene.render, files["render"], comment=f"bestview_drake suite {e.name}: {e.fixture} and occluders, frame A")
     save_obj(scene.collision, files["collision"], comment=f"bestview_drake suite {e.name}: convex pieces, frame A")
     files["scenario"].write_text(scenario_text(scene), encoding="ascii")
@@ -289,13 +314,13 @@ def generate(suite_file: Path, out_dir: Path, only: list[str] | None = None) -> 
         The scenario files written, in the suite's order.
     """
     suite = load_suite(suite_file)
-    entries = [e for e in suite.scenes if not only or e.name in only]
-    missing = set(only or []) - {e.name for e in entries}
+    entries = [(i, e) for i, e in enumerate(suite.scenes) if not only or e.name in only]
+    missing = set(only or []) - {e.name for _, e in entries}
     if missing:
         raise SuiteError(f"{suite_file}: no scene named {sorted(missing)}")
     written = []
-    for entry in entries:
-        scene = make_scene(entry, suite.placements[entry.placement])
+    for index, entry in entries:
+        scene = make_scene(entry, suite.placements[entry.placement], Path(suite_file), f"scenes[{index}].part")
         files = write_scene(scene, Path(out_dir))
         _log.info("%s: %d + %d faces", entry.name, len(scene.part_mesh.faces), len(scene.render.faces))
         written.append(files["scenario"])
