@@ -1,11 +1,11 @@
 """The scene generator: a scene = part + fixture + placement + occluders, drawn from a seed.
 
 The suite file (scenes/suite/suite.yaml, `SuiteConfig`) names the placements and the scenes; each
-scene gives its part (`parts.PARTS`, or a mesh file), fixture kind (`fixtures.KINDS`) with any fixed parameters,
-placement, number of occluders, whether its truth has an obstacle, and a seed. From the seed, in
-this order: the part's yaw on the mounting spot, the fixture's missing parameters, the occluders,
-the placement's jitter and the direction of the fixture's open side, the truth's mounting error
-and obstacle. A scene writes
+scene gives its part (`parts.PARTS`, or a mesh file), fixture kind (`fixtures.KINDS`) with any
+fixed parameters, placement, number of occluders, whether its truth has an obstacle, and a seed.
+From the seed, in this order: the part's yaw on the mounting spot, the fixture's missing
+parameters, the occluders, the placement's jitter and the direction of the fixture's open side,
+the truth's mounting error and obstacle. A scene writes
 
 - meshes/part_<part>.obj: the part in P (shared by the scenes that use it);
 - meshes/<scene>_assembly.obj: the fixture and occluders unioned (render), in A;
