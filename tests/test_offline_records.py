@@ -77,12 +77,16 @@ def test_views_file_without_the_found_column_still_loads(tmp_path):
     records = [_judged(0.4, 1), _judged(0.0, 0, found=0)]
     path = save_views_csv(tmp_path / "views.csv", records)
     assert [r.found for r in load_views_csv(path)] == [1, 0]
-    lines = [line.rsplit(",", 1)[0] for line in path.read_text().splitlines()]  # found is the last column
-    assert lines[0].endswith("match_time_s")
+    # A file written before the optional columns (found and the later ones) ends at match_time_s.
+    header = path.read_text().splitlines()[0].split(",")
+    keep = header.index("match_time_s") + 1
+    lines = [",".join(line.split(",")[:keep]) for line in path.read_text().splitlines()]
     (tmp_path / "old.csv").write_text("\n".join(lines) + "\n")
     old = load_views_csv(tmp_path / "old.csv")
     assert [r.found for r in old] == [-1, -1]
-    same = lambda rs: [dataclasses.replace(r, found=0) for r in rs]  # noqa: E731
+    optional = header[keep:]
+    assert set(optional) == {"found", "roll_deg", "radius_m", "margin", "objective"}
+    same = lambda rs: [dataclasses.replace(r, **{k: 0 for k in optional}) for r in rs]  # noqa: E731
     assert same(old) == same(load_views_csv(path))
 
 

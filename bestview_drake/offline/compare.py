@@ -11,12 +11,12 @@ import json
 from pathlib import Path
 
 from bestview_drake.errors import BestviewError
-from bestview_drake.offline.records import ViewRecord, load_views_csv
+from bestview_drake.offline.records import ViewRecord, load_views_csv, objective
 
 
 def best_correct(records: list[ViewRecord]) -> ViewRecord | None:
     correct = [r for r in records if r.reach == 1 and r.correct]
-    return max(correct, key=lambda r: r.score) if correct else None
+    return max(correct, key=objective) if correct else None
 
 
 def evaluations_to_reach(records: list[ViewRecord], target: float, thesis_mode: bool = False) -> int | None:
@@ -27,7 +27,7 @@ def evaluations_to_reach(records: list[ViewRecord], target: float, thesis_mode: 
     """
     evaluated = sorted((r for r in records if thesis_mode or r.reach == 1), key=lambda r: r.iteration)
     for count, r in enumerate(evaluated, start=1):
-        if r.correct and r.score >= target:
+        if r.correct and objective(r) >= target:
             return count
     return None
 
@@ -53,9 +53,9 @@ def compare_runs(runs: list[Path]) -> str:
         if best is None:
             cells += ["-", "-", "0"]
         else:
-            cells += [f"{best.phi_deg:.1f}", f"{best.theta_deg:.1f}", f"{best.score:.3f}"]
+            cells += [f"{best.phi_deg:.1f}", f"{best.theta_deg:.1f}", f"{objective(best):.3f}"]
         cells += [str(summary["evaluations"]), f"{summary['wall_time_s']:.1f}"]
-        score = best.score if best else 0.0
+        score = objective(best) if best else 0.0
         cells += [f"{score / ref_score:.3f}" if ref_score else "-", f"{summary['wall_time_s'] / ref_time:.3f}" if ref_time else "-"]
         for fraction in (0.95, 0.99):
             needed = evaluations_to_reach(records, fraction * ref_score, summary.get("thesis_mode", False)) if ref_score else None

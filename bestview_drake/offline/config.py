@@ -21,6 +21,10 @@ class PlannerConfig:
         correct_add_rel: a match is correct when its ADD is below this x the part's diameter.
         use_roi: crop each scan around the part's nominal pose before matching (the nominal
             pose is known offline); false matches the whole scan.
+        min_margin: a correct match counts fully only when its score beats the best pose far
+            from it (a flipped part) by this much; below, the objective is scaled by margin /
+            min_margin (a view that cannot tell the part from its twin is no inspection view).
+            0 turns it off.
     """
 
     method: str = "bo"
@@ -31,3 +35,4 @@ class PlannerConfig:
     random_views: int = 50
     correct_add_rel: float = 0.1
     use_roi: bool = True
+    min_margin: float = 0.02

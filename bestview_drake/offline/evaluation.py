@@ -32,6 +32,9 @@ class Outcome:
         match_time_s: the matcher's time.
         found: the matcher returned a pose (false: empty scan or no hypothesis; the pose is then
             the identity and the errors are against it).
+        margin: the matcher's score margin over the best pose far from its answer (`Match.margin`).
+        min_margin: the margin below which the view cannot tell the part from its twin (a
+            symmetry flip): the objective is scaled down by margin / min_margin (0: no scaling).
     """
 
     score: float
@@ -41,15 +44,24 @@ class Outcome:
     add_mm: float
     match_time_s: float
     found: bool = True
+    margin: float = math.nan
+    min_margin: float = 0.0
 
     @property
     def objective_score(self) -> float:
-        """The score that counts: the matcher's score if the match is correct, else 0."""
-        return self.score if self.correct else 0.0
+        """The score that counts: the matcher's score if the match is correct, else 0; scaled
+        down where the margin is under min_margin (a view that sees the part but cannot tell it
+        from a flipped one is not a good inspection view)."""
+        if not self.correct:
+            return 0.0
+        if self.min_margin > 0 and math.isfinite(self.margin):
+            return self.score * min(1.0, max(0.0, self.margin / self.min_margin))
+        return self.score
 
 
 def judge(X_WP_est: np.ndarray, score: float, match_time_s: float, X_WP_true: np.ndarray, p_PM: np.ndarray,
-          diameter_m: float, correct_add_rel: float, found: bool | None = None) -> Outcome:
+          diameter_m: float, correct_add_rel: float, found: bool | None = None, margin: float = math.nan,
+          min_margin: float = 0.0) -> Outcome:
     """Judges an estimated part pose (4x4) against the true one (4x4), with model points p_PM (N, 3).
 
     `found`: whether the matcher returned a pose (`Match.found`); None infers it from the pose,
@@ -66,6 +78,8 @@ def judge(X_WP_est: np.ndarray, score: float, match_time_s: float, X_WP_true: np
         add_mm=1000.0 * add_m,
         match_time_s=float(match_time_s),
         found=bool(found),
+        margin=float(margin),
+        min_margin=float(min_margin),
     )
 
 
@@ -89,5 +103,7 @@ def view_record(view: View, outcome: Outcome | None, iteration: int, method: str
         match_time_s=outcome.match_time_s if outcome else nan,
         found=int(bool(outcome and outcome.found)),
         roll_deg=math.degrees(view.roll), radius_m=float(view.rho),
+        margin=outcome.margin if outcome else nan,
+        objective=float(score),
     )
     return record, value

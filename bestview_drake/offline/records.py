@@ -10,7 +10,9 @@ score, best first; unreachable views have score 0 and empty errors. Files are wr
 
 `why` says in a few words why a view's objective score is what it is (the report's "why"
 column): unreachable, nothing found, a wrong pose, a pose the matched surface leaves
-unconstrained (the matcher zeroes its score, `perception.score`'s `min_constraint`), a low score.
+unconstrained (the matcher zeroes its score, `perception.score`'s `min_constraint`), a low score,
+a margin too small to tell the part from a flipped one. `margin` is the matcher's score margin
+over the best pose far from its answer; `objective` is what the planner optimizes (`objective`).
 """
 
 from __future__ import annotations
@@ -52,21 +54,32 @@ class ViewRecord:
     found: int = -1
     roll_deg: float = 0.0
     radius_m: float = math.nan
+    margin: float = math.nan
+    objective: float = math.nan
 
 
 COLUMNS = [f.name for f in fields(ViewRecord)]
 _TYPES = {f.name: f.type for f in fields(ViewRecord)}
 # Columns added after the first files were written: a file without them loads with the default.
-_OPTIONAL = {"found": -1, "roll_deg": 0.0, "radius_m": math.nan}
+_OPTIONAL = {"found": -1, "roll_deg": 0.0, "radius_m": math.nan, "margin": math.nan, "objective": math.nan}
 
 # A correct match scoring less than this is "low": the online inspection's default `min_score`
 # (online/config.py), under which it asks for the next view.
 LOW_SCORE = 0.2
 
 
+def objective(record: ViewRecord) -> float:
+    """The score the planner optimizes: the `objective` column (the score of a correct match,
+    scaled down when its margin over a flipped pose is small), or for a file written before the
+    column, the score of a correct match, else 0."""
+    if not math.isnan(record.objective):
+        return record.objective
+    return record.score if record.correct else 0.0
+
+
 def ranked(records: list[ViewRecord]) -> list[ViewRecord]:
-    """Best first: correct matches by score, then the rest by score, unreachable views last."""
-    return sorted(records, key=lambda r: (-r.reach, -r.correct, -r.score, r.iteration))
+    """Best first: correct matches by objective, then the rest by score, unreachable views last."""
+    return sorted(records, key=lambda r: (-r.reach, -r.correct, -objective(r), -r.score, r.iteration))
 
 
 def why(record: ViewRecord, low_score: float = LOW_SCORE) -> str:
@@ -88,6 +101,8 @@ def why(record: ViewRecord, low_score: float = LOW_SCORE) -> str:
         return "unconstrained: score zeroed"
     if record.score < low_score:
         return f"low score (< {low_score:g})"
+    if objective(record) < record.score - 1e-9:
+        return f"cannot tell it from a flipped part (margin {record.margin:.3f})"
     return "ok"
 
 

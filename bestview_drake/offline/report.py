@@ -30,7 +30,7 @@ from scipy.interpolate import LinearNDInterpolator  # noqa: E402
 from scipy.spatial import QhullError  # noqa: E402
 
 from bestview_drake.io.atomic import atomic_path, write_text_atomic  # noqa: E402
-from bestview_drake.offline.records import ViewRecord, ranked, why  # noqa: E402
+from bestview_drake.offline.records import objective, ViewRecord, ranked, why  # noqa: E402
 
 FIGURES = ("score_surface.png", "cost_surface.png", "iterations.png", "best_views.png")
 
@@ -71,7 +71,7 @@ class _Views:
 
     @staticmethod
     def of(records: list[ViewRecord]) -> _Views:
-        table = np.array([(r.phi_deg, r.theta_deg, r.reach, r.score if r.correct else 0.0, r.cost, r.iteration,
+        table = np.array([(r.phi_deg, r.theta_deg, r.reach, objective(r), r.cost, r.iteration,
                            r.x, r.y, r.z) for r in records], dtype=float).reshape(-1, 9)
         return _Views(table[:, 0], table[:, 1], table[:, 2] == 1, table[:, 3], table[:, 4], table[:, 5],
                       table[:, 6:9])

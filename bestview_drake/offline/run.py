@@ -33,7 +33,7 @@ from bestview_drake.offline.evaluation import judge, view_record
 from bestview_drake.offline.evaluator import STAGES, add_view_pipeline, part_model, peak_rss_mb, stage_models
 from bestview_drake.offline.policies import BoPolicy, grid_policy, random_policy
 from bestview_drake.offline.proxy import candidate_forecast
-from bestview_drake.offline.records import ViewRecord, load_views_csv, ranked, save_views_csv
+from bestview_drake.offline.records import ViewRecord, load_views_csv, objective, ranked, save_views_csv
 from bestview_drake.offline.report import FIGURES, write_report
 from bestview_drake.offline.workers import LocalPool, check_workers
 from bestview_drake.planning.reachability import reachability_checker
@@ -138,7 +138,8 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
             outcome = None
             if match is not None:
                 outcome = judge(match.X_CP, match.score, match.time_s, X_WP_true, model.p_PD,
-                                model.diameter_m, planner.correct_add_rel, found=match.found)
+                                model.diameter_m, planner.correct_add_rel, found=match.found,
+                                margin=match.margin, min_margin=planner.min_margin)
             return view_record(view, outcome, iteration, method, planner.cost)
 
         builder = DiagramBuilder()
@@ -227,7 +228,7 @@ def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord],
 
 
 def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluations: int, space, wall_s: float) -> dict:
-    best = next((r for r in records if r.reach == 1 and r.correct), None)
+    best = next((r for r in records if r.reach == 1 and r.correct), None)  # ranked: the best objective
     from pydrake.common.yaml import yaml_dump_typed
 
     return {
@@ -244,6 +245,8 @@ def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluat
         "correct_matches": sum(r.correct for r in records),
         "best_view": None if best is None else {
             "phi_deg": best.phi_deg, "theta_deg": best.theta_deg, "score": best.score,
+            "objective": objective(best), "margin": best.margin,
+            "roll_deg": best.roll_deg, "radius_m": best.radius_m,
             "pose": {k: getattr(best, k) for k in ("x", "y", "z", "qx", "qy", "qz", "qw")},
             "translation_error_mm": best.translation_error_mm, "rotation_error_deg": best.rotation_error_deg,
             "iteration": best.iteration,

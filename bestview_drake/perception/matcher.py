@@ -57,6 +57,10 @@ class Match:
         hypotheses: how many refined hypotheses were scored.
         time_s: wall time of the match (scene preparation included, model training not).
         backend: the backend's name.
+        margin: how much better the chosen pose scores than the best hypothesis far from it in
+            pose (`far_in_pose`: a symmetry flip, a backwards part), on the same score; the
+            chosen score when no other hypothesis is far from it; NaN when nothing was found.
+            A small margin means the view cannot tell the part from its twin.
     """
 
     X_CP: np.ndarray
@@ -66,6 +70,7 @@ class Match:
     hypotheses: int
     time_s: float
     backend: str
+    margin: float = float("nan")
 
     @property
     def found(self) -> bool:
@@ -86,8 +91,23 @@ def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config
     _log.debug("%s: %d hypotheses, scores %s", backend.name, len(hypotheses),
                ", ".join(f"{s.score:.3f}" for s in scores))
     chosen = score_pose(hypotheses[best].X_CP, model, scene, config)
+    rivals = [scores[i].score for i, h in enumerate(hypotheses)
+              if far_in_pose(h.X_CP, hypotheses[best].X_CP, model.diameter_m)]
+    margin = scores[best].score - max(rivals, default=0.0)
     return Match(hypotheses[best].X_CP, chosen.score, chosen.score_visible, float(hypotheses[best].votes),
-                 len(hypotheses), time.perf_counter() - start, backend.name)
+                 len(hypotheses), time.perf_counter() - start, backend.name, float(margin))
+
+
+#: Two poses are "far" apart when they differ by more than this rotation or this fraction of the
+#: part's diameter: far enough to be a different placement, not a refinement of the same one.
+FAR_ANGLE_DEG, FAR_DISTANCE_REL = 30.0, 0.1
+
+
+def far_in_pose(X_a: np.ndarray, X_b: np.ndarray, diameter_m: float) -> bool:
+    """Whether two part poses (4, 4) differ by more than FAR_ANGLE_DEG or FAR_DISTANCE_REL x d."""
+    cos_angle = (np.trace(X_a[:3, :3].T @ X_b[:3, :3]) - 1.0) / 2.0
+    angle = np.degrees(np.arccos(np.clip(cos_angle, -1.0, 1.0)))
+    return bool(angle > FAR_ANGLE_DEG or np.linalg.norm(X_a[:3, 3] - X_b[:3, 3]) > FAR_DISTANCE_REL * diameter_m)
 
 
 def match_surface(model: SurfaceModel, p_CQ: np.ndarray, n_CQ: np.ndarray | None = None,
@@ -120,7 +140,7 @@ def match_surface(model: SurfaceModel, p_CQ: np.ndarray, n_CQ: np.ndarray | None
     backend = backend or make_backend(model, config)
     result = match_scene(backend, model, scene, config)
     return Match(result.X_CP, result.score, result.score_visible, result.votes, result.hypotheses,
-                 time.perf_counter() - start, result.backend)
+                 time.perf_counter() - start, result.backend, result.margin)
 
 
 def nominal_roi(model: SurfaceModel, X_CP_nominal: np.ndarray, config: MatcherConfig) -> Roi:
