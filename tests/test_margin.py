@@ -23,11 +23,17 @@ def _margin(mesh, tmp_path):
 def test_a_box_cannot_be_told_from_its_flip_and_the_demo_part_can(tmp_path):
     from bestview_drake.paths import SCENES_DIR
 
-    box = trimesh.creation.box(extents=(0.06, 0.04, 0.02))
-    box.apply_translation((0, 0, 0.01))  # on the table
+    # A block with two bumps at opposite corners: the same after a half turn about z.
+    block = trimesh.creation.box(extents=(0.06, 0.04, 0.02))
+    block.apply_translation((0, 0, 0.01))  # on the table
+    bumps = [trimesh.creation.box(extents=(0.015, 0.015, 0.015),
+                                  transform=trimesh.transformations.translation_matrix((s * 0.02, s * 0.012, 0.0275)))
+             for s in (1, -1)]
+    twin = trimesh.util.concatenate([block, *bumps])
     demo = trimesh.load(SCENES_DIR / "meshes" / "demo_part.obj", force="mesh")
-    symmetric, asymmetric = _margin(box, tmp_path / "box"), _margin(demo, tmp_path / "demo")
-    assert symmetric.margin < 0.02 < asymmetric.margin
+    symmetric, asymmetric = _margin(twin, tmp_path / "twin"), _margin(demo, tmp_path / "demo")
+    assert symmetric.score > 0.2 and asymmetric.score > 0.2  # both found, and scored alike
+    assert symmetric.margin < 0.02 < 0.05 < asymmetric.margin
     assert asymmetric.margin <= asymmetric.score + 1e-9
 
 

@@ -24,6 +24,8 @@ from bestview_drake.perception.config import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.scene import Roi, SceneCloud, prepare_scene
 from bestview_drake.perception.score import score_pose
+from bestview_drake.perception.refine import icp_target, refine_pose
+from bestview_drake.perception.symmetry import near_symmetries
 
 _log = logging.getLogger(__name__)
 
@@ -57,9 +59,10 @@ class Match:
         hypotheses: how many refined hypotheses were scored.
         time_s: wall time of the match (scene preparation included, model training not).
         backend: the backend's name.
-        margin: how much better the chosen pose scores than the best hypothesis far from it in
-            pose (`far_in_pose`: a symmetry flip, a backwards part), on the same score; the
-            chosen score when no other hypothesis is far from it; NaN when nothing was found.
+        margin: how much more of the model the chosen pose lays on the scene than its best
+            rival does (fractions of the model's points): the hypotheses far from it in pose
+            (`far_in_pose`) and its twins under the part's near-symmetries (a backwards part);
+            0 when the chosen score is 0; NaN when nothing was found.
             A small margin means the view cannot tell the part from its twin.
     """
 
@@ -91,12 +94,36 @@ def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config
     _log.debug("%s: %d hypotheses, scores %s", backend.name, len(hypotheses),
                ", ".join(f"{s.score:.3f}" for s in scores))
     chosen = score_pose(hypotheses[best].X_CP, model, scene, config)
-    rivals = [scores[i].score for i, h in enumerate(hypotheses)
+    # The margin compares how much of the model each pose lays on the scene (matched / total,
+    # before the score's constraint test: a twin explains the data as well or it does not).
+    fit = lambda s: s.matched / s.total if s.total else 0.0  # noqa: E731
+    rivals = [fit(scores[i]) for i, h in enumerate(hypotheses)
               if far_in_pose(h.X_CP, hypotheses[best].X_CP, model.diameter_m)]
-    margin = scores[best].score - max(rivals, default=0.0)
+    # The chosen pose's twins under the part's near-symmetries, refined as a hypothesis is (the
+    # coarse ICP stages): what a backwards part would score.
+    X_best = hypotheses[best].X_CP
+    symmetries, target = symmetries_of(model, config)
+    rivals += [fit(score_pose(refine_pose(X_best @ S, model, scene, config, target, fine=False), model, scene,
+                              config, visibility=False)) for S in symmetries]
+    margin = fit(scores[best]) - max(rivals, default=0.0) if chosen.score > 0 else 0.0
     return Match(hypotheses[best].X_CP, chosen.score, chosen.score_visible, float(hypotheses[best].votes),
                  len(hypotheses), time.perf_counter() - start, backend.name, float(margin))
 
+
+def symmetries_of(model: SurfaceModel, config: MatcherConfig):
+    """The model's near-symmetries (perception/symmetry.py) and its ICP target, found once per model."""
+    key = (model.key, config.score_distance_rel, config.score_normal_deg)
+    if _SYMMETRIES.get("key") != key:
+        _SYMMETRIES.clear()
+        # The samples lie a sampling step apart: a moved sample is "on" the surface within one.
+        distance = max(config.score_distance_rel, config.sampling_rel) * model.diameter_m
+        found = near_symmetries(model.p_PM, model.n_PM, distance, config.score_normal_deg)
+        _SYMMETRIES.update(key=key, value=(found, icp_target(model) if found else None))
+    return _SYMMETRIES["value"]
+
+
+# The last model's symmetries (a run matches one part many times); a one-entry memo.
+_SYMMETRIES: dict = {}
 
 #: Two poses are "far" apart when they differ by more than this rotation or this fraction of the
 #: part's diameter: far enough to be a different placement, not a refinement of the same one.
