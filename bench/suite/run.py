@@ -1,0 +1,180 @@
+"""The planner on the scene suite (issue 11): BO against the 20 x 20 grid on every scene.
+
+    .venv/bin/python bench/suite/run.py --out bench/suite/results.md --seeds 10 [--four-d]
+
+For every scene of scenes/suite/ (`--only NAME...` for some): the 20 x 20 grid once and BO with
+`--seeds` seeds (default settings: 10 initial views + 40 iterations, the seen-fraction forecast,
+the margin objective), all through `plan_batch` (one process per plan, `--workers` at a time,
+each plan on one worker, so the wall-time ratio compares equal worker counts). With `--four-d`
+also BO in the 4-D view space (roll in [-90, 90] deg, radius in [0.35, 0.65] m, 20 + 80 views)
+and a random 4-D reference of `--reference` views. The plans go to --runs (reused when already
+there: an interrupted benchmark resumes). Each scene's "best" is its best objective (a correct
+match's score, scaled down where it cannot tell the part from its twin).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bestview_drake.offline.batch import PlanJob, plan_batch
+from bestview_drake.offline.compare import best_correct, evaluations_to_reach
+from bestview_drake.offline.records import load_views_csv, objective
+
+_log = logging.getLogger("bench.suite")
+ROOT = Path(__file__).resolve().parents[2]
+SUITE = ROOT / "scenes" / "suite"
+
+FOUR_D = """
+# bench/suite/run.py --four-d: the 4-D view space
+view_sphere:
+  roll_range_deg: [-90.0, 90.0]
+  radius_range: [0.35, 0.65]
+"""
+
+
+FOUR_D_BO = """
+planner:
+  bo: {initial_views: 20, iterations: 80}
+"""
+
+
+def _variant(scene: Path, kind: str, text: str) -> Path:
+    """A scenario file beside the scene's (its relative mesh paths hold) with `text` merged in."""
+    path = scene.parent / f".bench_{scene.stem}_{kind}.yaml"
+    path.write_text(_merge(scene.read_text(), text))
+    return path
+
+
+def _merge(source: str, extra: str) -> str:
+    """The scenario text with extra top-level sections merged in (view_sphere, planner)."""
+    import yaml
+
+    from bestview_drake.io.typed_yaml import DrakeTagLoader
+
+    base = yaml.load(source, Loader=DrakeTagLoader)
+    more = yaml.safe_load(extra)
+    lines = source.rstrip("\n").split("\n")
+    for section, values in more.items():
+        if section in base:  # append the keys under the existing section (indented two spaces)
+            at = next(i for i, line in enumerate(lines) if line.startswith(f"{section}:"))
+            if lines[at].rstrip().endswith("}") or ":" in lines[at][len(section) + 1:].strip():
+                raise SystemExit(f"bench: {section} in flow style is not supported")
+            for key, value in reversed(list(values.items())):
+                lines.insert(at + 1, f"  {key}: {json.dumps(value)}")
+        else:
+            lines.append(f"{section}:")
+            lines += [f"  {key}: {json.dumps(value)}" for key, value in values.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _row(folder: Path) -> dict:
+    records = load_views_csv(folder / "views.csv")
+    summary = json.loads((folder / "summary.json").read_text())
+    best = best_correct(records)
+    return {"records": records, "best": objective(best) if best else 0.0, "wall": summary["wall_time_s"],
+            "evaluations": summary["evaluations"], "thesis": summary.get("thesis_mode", False)}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True, help="the Markdown table")
+    parser.add_argument("--runs", type=Path, default=ROOT / "out" / "bench_suite", help="plans (reused)")
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--workers", type=int, default=2, help="plans at a time")
+    parser.add_argument("--only", nargs="*", default=None, help="scene names")
+    parser.add_argument("--four-d", action="store_true", help="also BO in the 4-D view space")
+    parser.add_argument("--reference", type=int, default=500, help="views of the random 4-D reference")
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    scenes = sorted(p for p in SUITE.glob("*.yaml") if not p.stem.endswith("_truth") and p.stem != "suite")
+    if args.only:
+        scenes = [p for p in scenes if p.stem in args.only]
+    variants = []
+    jobs = []
+    for scene in scenes:
+        folder = args.runs / scene.stem
+        jobs.append(PlanJob(scene, folder / "grid", "grid"))
+        jobs += [PlanJob(scene, folder / f"bo_{seed}", "bo", seed) for seed in range(args.seeds)]
+        if args.four_d:
+            bo4 = _variant(scene, "4d_bo", FOUR_D + FOUR_D_BO)
+            ref = _variant(scene, "4d_ref", FOUR_D + f"planner:\n  random_views: {args.reference}\n")
+            variants += [bo4, ref]
+            jobs += [PlanJob(bo4, folder / f"bo4d_{seed}", "bo", seed) for seed in range(args.seeds)]
+            jobs.append(PlanJob(ref, folder / "random4d", "random", 0))
+    todo = [job for job in jobs if not (job.out_dir / "summary.json").is_file()]
+    _log.info("%d plans, %d to run", len(jobs), len(todo))
+    start = time.perf_counter()
+    try:
+        if todo:
+            plan_batch(todo, args.runs / "_batch", workers=args.workers)
+    finally:
+        for path in variants:
+            path.unlink(missing_ok=True)
+    wall = time.perf_counter() - start
+
+    lines = ["# The planner on the scene suite (issue 11)", "",
+             f"Command: `.venv/bin/python {' '.join(['bench/suite/run.py', *sys.argv[1:]])}` "
+             f"({wall / 60:.0f} min for the plans not reused; {platform.machine()}, {os.cpu_count()} cores, "
+             f"load average at the end {os.getloadavg()[0]:.1f}).", "",
+             "BO: 10 initial views + 40 iterations, median over the seeds; % of the grid's best correct objective; "
+             "evaluations until 95 % / 99 % of the grid's best (median over the seeds that got there); "
+             "wall time as % of the grid's (one worker each).", "",
+             "| scene | grid best | BO median | BO worst - best | median % | worst % | evals to 95 % | evals to 99 % | wall % |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    medians, worsts, walls = [], [], []
+    for scene in scenes:
+        folder = args.runs / scene.stem
+        grid = _row(folder / "grid")
+        runs = [_row(folder / f"bo_{seed}") for seed in range(args.seeds)]
+        scores = np.array([r["best"] for r in runs])
+        g = grid["best"]
+        pct = 100 * scores / g if g > 0 else np.full(len(scores), np.nan)
+        reach = []
+        for fraction in (0.95, 0.99):
+            needed = [evaluations_to_reach(r["records"], fraction * g, False) for r in runs] if g > 0 else []
+            got = [n for n in needed if n is not None]
+            reach.append(f"{np.median(got):.0f} ({len(got)}/{len(runs)})" if got else f"- (0/{len(runs)})")
+        wall_pct = 100 * np.median([r["wall"] for r in runs]) / grid["wall"]
+        medians.append(np.median(pct))
+        worsts.append(np.min(pct))
+        walls.append(wall_pct)
+        lines.append(f"| {scene.stem} | {g:.3f} | {np.median(scores):.3f} | {scores.min():.3f} - {scores.max():.3f} | "
+                     f"{np.median(pct):.1f} | {np.min(pct):.1f} | {reach[0]} | {reach[1]} | {wall_pct:.0f} |")
+    lines += ["", f"Over the {len(scenes)} scenes: median of the per-scene medians {np.nanmedian(medians):.1f} %, "
+              f"scenes with median >= 99 %: {sum(m >= 99 for m in medians)}/{len(scenes)}, "
+              f"with worst seed >= 90 %: {sum(w >= 90 for w in worsts)}/{len(scenes)}, "
+              f"wall <= 25 % of the grid's: {sum(w <= 25 for w in walls)}/{len(scenes)}."]
+    if args.four_d:
+        lines += ["", "## 4-D (roll in [-90, 90] deg, radius in [0.35, 0.65] m)", "",
+                  f"BO 20 + 80 views in 4-D, median over the seeds; the random 4-D reference: {args.reference} views "
+                  "(the issue asks for 2,000; fewer here for time).", "",
+                  "| scene | 2-D grid best | 4-D BO median | >= 2-D grid | 4-D random best | BO % of random |",
+                  "|---|---|---|---|---|---|"]
+        beats, of_random = 0, []
+        for scene in scenes:
+            folder = args.runs / scene.stem
+            g = _row(folder / "grid")["best"]
+            runs = np.array([_row(folder / f"bo4d_{seed}")["best"] for seed in range(args.seeds)])
+            ref = _row(folder / "random4d")["best"]
+            beats += np.median(runs) >= g
+            of_random.append(100 * np.median(runs) / ref if ref > 0 else np.nan)
+            lines.append(f"| {scene.stem} | {g:.3f} | {np.median(runs):.3f} | {'yes' if np.median(runs) >= g else 'no'} | "
+                         f"{ref:.3f} | {of_random[-1]:.1f} |")
+        lines += ["", f"4-D BO reaches the 2-D grid's best on {beats}/{len(scenes)} scenes; "
+                  f">= 98 % of the random reference on {sum(p >= 98 for p in of_random)}/{len(scenes)}."]
+    args.out.write_text("\n".join(lines) + "\n")
+    _log.info("wrote %s", args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
