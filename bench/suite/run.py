@@ -84,6 +84,28 @@ def _row(folder: Path) -> dict:
             "evaluations": summary["evaluations"], "thesis": summary.get("thesis_mode", False)}
 
 
+def _figure(path: Path, rows: list[tuple]) -> None:
+    """Per scene: the grid's best (bar), BO's median (dot) and range (line)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [r[0] for r in rows]
+    y = np.arange(len(rows))
+    fig, ax = plt.subplots(figsize=(7, 0.35 * len(rows) + 1.2))
+    ax.barh(y, [r[1] for r in rows], color="0.8", edgecolor="black", label="grid 20 x 20, best")
+    ax.hlines(y, [r[3] for r in rows], [r[4] for r in rows], color="tab:blue", lw=2, label="BO, range over seeds")
+    ax.plot([r[2] for r in rows], y, "o", color="tab:blue", label="BO, median")
+    ax.set_yticks(y, names, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("best correct objective")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="the Markdown table")
@@ -131,6 +153,7 @@ def main() -> int:
              "| scene | grid best | BO median | BO worst - best | median % | worst % | evals to 95 % | evals to 99 % | wall % |",
              "|---|---|---|---|---|---|---|---|---|"]
     medians, worsts, walls = [], [], []
+    figure_rows = []
     for scene in scenes:
         folder = args.runs / scene.stem
         grid = _row(folder / "grid")
@@ -146,6 +169,7 @@ def main() -> int:
         wall_pct = 100 * np.median([r["wall"] for r in runs]) / grid["wall"]
         medians.append(np.median(pct))
         worsts.append(np.min(pct))
+        figure_rows.append((scene.stem, g, np.median(scores), scores.min(), scores.max()))
         walls.append(wall_pct)
         lines.append(f"| {scene.stem} | {g:.3f} | {np.median(scores):.3f} | {scores.min():.3f} - {scores.max():.3f} | "
                      f"{np.median(pct):.1f} | {np.min(pct):.1f} | {reach[0]} | {reach[1]} | {wall_pct:.0f} |")
@@ -153,6 +177,11 @@ def main() -> int:
               f"scenes with median >= 99 %: {sum(m >= 99 for m in medians)}/{len(scenes)}, "
               f"with worst seed >= 90 %: {sum(w >= 90 for w in worsts)}/{len(scenes)}, "
               f"wall <= 25 % of the grid's: {sum(w <= 25 for w in walls)}/{len(scenes)}."]
+    figure = args.out.with_name(args.out.stem + "_scenes.png")
+    _figure(figure, figure_rows)
+    lines += ["", f"![grid best and BO per scene]({figure.name})", "",
+              f"*Figure: per scene, the 20 x 20 grid's best correct objective (black bar) and BO's median "
+              f"(blue dot) with its range over {args.seeds} seeds (blue line).*"]
     if args.four_d:
         lines += ["", "## 4-D (roll in [-90, 90] deg, radius in [0.35, 0.65] m)", "",
                   f"BO 20 + 80 views in 4-D, median over the seeds; the random 4-D reference: {args.reference} views "
