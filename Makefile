@@ -30,6 +30,8 @@ bench: venv
 	$(BIN)/python bench/speed/run.py --out bench/speed/results.md
 	$(BIN)/python bench/inspection/bench_inspection.py --trials 50 --out bench/inspection/results.md
 	$(BIN)/python bench/reconstruction/run.py --out bench/reconstruction/results.md
+	$(BIN)/python bench/suite/check.py --out bench/suite
+	$(BIN)/python bench/suite/run.py --out bench/suite/results.md --seeds 10
 	$(BIN)/python bench/matching/run.py --out bench/matching --other-grid 8
 	$(BIN)/python bench/matching/timing.py --views bench/matching/views.csv --out bench/matching/timing.md --opencv --max-views 12
 	$(BIN)/python bench/thesis_experiments/run.py --out bench/thesis_experiments/results.md --seeds 10 --sensitivity-seeds 3
