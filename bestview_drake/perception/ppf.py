@@ -200,8 +200,8 @@ def vote(table: PpfTable, n_model: int, p_CS: np.ndarray, n_CS: np.ndarray, refe
         references: (R,) indices of the reference points.
         max_distance_m: scene pairs farther apart than this (the model diameter) are skipped.
         cap: the most model pairs a scene pair votes for (0 = all).
-        spread_margin: fraction of a bin; values this close to an edge also vote across it, and
-            alpha votes spread to the neighbouring bins (0 = neither).
+        spread_margin: fraction of a bin in [0, 0.5); values this close to an edge also vote
+            across it, and alpha votes spread to the neighbouring bins (0 = neither).
     """
     references = np.asarray(references, dtype=np.int64)
     if len(references) == 0 or len(p_CS) == 0:
