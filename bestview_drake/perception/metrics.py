@@ -54,3 +54,24 @@ def mssd(X_est: np.ndarray, X_gt: np.ndarray, p_PM: np.ndarray, symmetries: list
     p_est = _apply(X_est, p_PM)
     symmetries = symmetries if symmetries is not None else [np.eye(4)]
     return float(min(np.max(np.linalg.norm(p_est - _apply(X_gt @ S, p_PM), axis=1)) for S in symmetries))
+
+
+def add_or_adi(X_est: np.ndarray, X_gt: np.ndarray, p_PM: np.ndarray, symmetric: bool) -> float:
+    """BOP's ADD/ADI error (Hinterstoisser et al. 2012): ADI for a symmetric part, else ADD, metres.
+
+    Args:
+        X_est, X_gt: (4, 4) poses.
+        p_PM: (n, 3) model points (BOP uses the mesh vertices).
+        symmetric: whether the part has symmetries (BOP: models_info lists some).
+    """
+    return adi(X_est, X_gt, p_PM) if symmetric else add(X_est, X_gt, p_PM)
+
+
+def add_adi_correct(X_est: np.ndarray, X_gt: np.ndarray, p_PM: np.ndarray, diameter_m: float,
+                    symmetric: bool, threshold_rel: float = 0.1) -> bool:
+    """Whether a pose counts as correct by the ADD/ADI rule: `add_or_adi` < threshold_rel x d.
+
+    Hinterstoisser et al. 2012 (and BOP's recall on LM/LM-O): threshold 0.1 d, d the model diameter
+    in metres. Recall is the share of the ground-truth instances with a correct estimate.
+    """
+    return bool(add_or_adi(X_est, X_gt, p_PM, symmetric) < threshold_rel * diameter_m)
