@@ -25,7 +25,6 @@ from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.scene import Roi, SceneCloud, prepare_scene
 from bestview_drake.perception.score import score_pose
 from bestview_drake.perception.refine import icp_target, refine_pose
-from bestview_drake.perception.symmetry import near_symmetries
 
 _log = logging.getLogger(__name__)
 
@@ -102,28 +101,13 @@ def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config
     # The chosen pose's twins under the part's near-symmetries, refined as a hypothesis is (the
     # coarse ICP stages): what a backwards part would score.
     X_best = hypotheses[best].X_CP
-    symmetries, target = symmetries_of(model, config)
+    target = icp_target(model) if model.symmetries else None
     rivals += [fit(score_pose(refine_pose(X_best @ S, model, scene, config, target, fine=False), model, scene,
-                              config, visibility=False)) for S in symmetries]
+                              config, visibility=False)) for S in model.symmetries]
     margin = fit(scores[best]) - max(rivals, default=0.0) if chosen.score > 0 else 0.0
     return Match(hypotheses[best].X_CP, chosen.score, chosen.score_visible, float(hypotheses[best].votes),
                  len(hypotheses), time.perf_counter() - start, backend.name, float(margin))
 
-
-def symmetries_of(model: SurfaceModel, config: MatcherConfig):
-    """The model's near-symmetries (perception/symmetry.py) and its ICP target, found once per model."""
-    key = (model.key, config.score_distance_rel, config.score_normal_deg)
-    if _SYMMETRIES.get("key") != key:
-        _SYMMETRIES.clear()
-        # The samples lie a sampling step apart: a moved sample is "on" the surface within one.
-        distance = max(config.score_distance_rel, config.sampling_rel) * model.diameter_m
-        found = near_symmetries(model.p_PM, model.n_PM, distance, config.score_normal_deg)
-        _SYMMETRIES.update(key=key, value=(found, icp_target(model) if found else None))
-    return _SYMMETRIES["value"]
-
-
-# The last model's symmetries (a run matches one part many times); a one-entry memo.
-_SYMMETRIES: dict = {}
 
 #: Two poses are "far" apart when they differ by more than this rotation or this fraction of the
 #: part's diameter: far enough to be a different placement, not a refinement of the same one.

@@ -10,6 +10,8 @@ and faces (in metres) and the settings that shape the model.
 
 from __future__ import annotations
 
+import dataclasses
+
 import hashlib
 import json
 import logging
@@ -27,6 +29,7 @@ from scipy.spatial import ConvexHull, cKDTree
 from bestview_drake.errors import MeshError
 from bestview_drake.io.atomic import atomic_path
 from bestview_drake.perception.config import MatcherConfig
+from bestview_drake.perception.symmetry import near_symmetries
 from bestview_drake.perception.ppf import PpfTable, train_ppf
 from bestview_drake.perception.sampling import sample_oriented
 from bestview_drake.sensing.hpr import sample_surface_uniform
@@ -51,6 +54,8 @@ class SurfaceModel:
         key: the cache key (mesh content and settings).
         train_time_s: seconds the sampling and training took when the model was built.
         tree_D: KD-tree of p_PD.
+        symmetries: the part's near-symmetries S (4, 4) in P (perception/symmetry.py), found
+            when the model is loaded (not cached: they depend on the score's criteria too).
     """
 
     diameter_m: float
@@ -63,6 +68,7 @@ class SurfaceModel:
     key: str
     train_time_s: float
     tree_D: cKDTree = field(repr=False, compare=False)
+    symmetries: tuple = field(default=(), repr=False, compare=False)
 
 
 def model_diameter(mesh: trimesh.Trimesh) -> float:
@@ -125,14 +131,24 @@ def load_model(mesh: trimesh.Trimesh, config: MatcherConfig, cache_dir: Path | N
     _check_mesh(mesh)
     folder = Path(cache_dir or config.cache_dir or default_model_cache())
     path = folder / f"model_{model_key(mesh, config)}.npz"
+    model = None
     if path.is_file():
         try:
-            return _read(path)
+            model = _read(path)
         except (OSError, KeyError, ValueError, zipfile.BadZipFile) as e:
             _log.warning("ignoring the unreadable model cache %s (%s)", path, e)
-    model = build_model(mesh, config)
-    _write(path, model)
-    return model
+    if model is None:
+        model = build_model(mesh, config)
+        _write(path, model)
+    return with_symmetries(model, config)
+
+
+def with_symmetries(model: SurfaceModel, config: MatcherConfig) -> SurfaceModel:
+    """The model with its near-symmetries found under the score's criteria (a sample is on the
+    surface within a sampling step: the samples lie that far apart)."""
+    distance = max(config.score_distance_rel, config.sampling_rel) * model.diameter_m
+    found = near_symmetries(model.p_PM, model.n_PM, distance, config.score_normal_deg)
+    return dataclasses.replace(model, symmetries=tuple(found))
 
 
 def default_model_cache() -> Path:
