@@ -113,7 +113,7 @@ def plan_runs(out: Path, seeds: list[int], tree: Path | None, cache: Path) -> di
     return rows
 
 
-def batch_runs(out: Path, cache: Path) -> dict:
+def batch_runs(out: Path, cache: Path, repeats: int) -> dict:
     """plan-batch of 8 scenarios on 1 and 2 workers (warm caches: the second run of each)."""
     scenarios = []
     folder = out / "batch_scenarios"
@@ -127,7 +127,7 @@ def batch_runs(out: Path, cache: Path) -> dict:
     env = {"BESTVIEW_CACHE": str(cache)}
     try:
         walls = {}
-        for workers in (1, 2, 1, 2):  # alternate, so that a change of load hits both
+        for workers in (1, 2) * repeats:  # alternate, so that a change of load hits both
             wall = _bestview(["plan-batch", *map(str, scenarios), "--method", "bo", "--workers", str(workers),
                               "--out", str(out / f"batch_{workers}")], None, env)
             walls.setdefault(workers, []).append(wall)
@@ -150,6 +150,7 @@ def main() -> int:
     parser.add_argument("--views", type=int, default=30, help="views of the per-view row (default 30)")
     parser.add_argument("--before-tree", type=Path, default=None, help="a checkout of the code before issue 10")
     parser.add_argument("--skip-batch", action="store_true", help="leave out the plan-batch rows")
+    parser.add_argument("--batch-repeats", type=int, default=2, help="plan-batch runs per worker count (default 2)")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     runs = args.runs or Path(tempfile.mkdtemp(prefix="bench_speed_"))
@@ -168,7 +169,7 @@ def main() -> int:
         _log.info("plans, the code before")
         before = plan_runs(runs / "before", seeds, args.before_tree.resolve(), runs / "cache_before")
         loads.append(os.getloadavg()[0])
-    batch = {} if args.skip_batch else batch_runs(runs, cache)
+    batch = {} if args.skip_batch else batch_runs(runs, cache, args.batch_repeats)
     loads.append(os.getloadavg()[0])
 
     command = "`.venv/bin/python " + " ".join(["bench/speed/run.py", *sys.argv[1:]]) + "`"
