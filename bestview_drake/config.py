@@ -305,35 +305,23 @@ def validate(scenario: Scenario, path: Path) -> None:
         fail("view_sphere.radius", f"expected a radius > 0 m, got {sphere.radius}")
     if sphere.center and len(sphere.center) != 3:
         fail("view_sphere.center", f"expected [x, y, z] in metres or [], got {sphere.center}")
-    for name, limits, low, high in (
-        ("view_sphere.phi_deg", sphere.phi_deg, 0.0, 180.0),
-        ("view_sphere.theta_deg", sphere.theta_deg, -360.0, 360.0),
-    ):
-        if len(limits) != 2:
-            fail(name, f"expected [min, max] in degrees, got {limits}")
+
+    def check_range(name: str, limits: list[float], low: float, high: float, unit: str, where: str) -> None:
+        if len(limits) != 2 or not all(math.isfinite(x) for x in limits):
+            fail(name, f"expected [min, max] in {unit}, got {limits}")
         if not limits[0] < limits[1]:
             fail(name, f"limits out of order: expected min < max, got {limits}")
         if limits[0] < low or limits[1] > high:
-            fail(name, f"expected limits within [{low}, {high}] degrees, got {limits}")
-    if sphere.roll_range_deg:
-        roll = sphere.roll_range_deg
-        if len(roll) != 2 or not all(math.isfinite(x) for x in roll):
-            fail("view_sphere.roll_range_deg", f"expected [min, max] in degrees or [], got {roll}")
-        if not roll[0] < roll[1]:
-            fail("view_sphere.roll_range_deg", f"limits out of order: expected min < max, got {roll}")
-        if roll[0] < -180.0 or roll[1] > 180.0:
-            fail("view_sphere.roll_range_deg", f"expected limits within [-180, 180] degrees, got {roll}")
+            fail(name, f"expected limits within {where + ' ' if where else ''}[{low}, {high}] {unit}, got {limits}")
+
+    check_range("view_sphere.phi_deg", sphere.phi_deg, 0.0, 180.0, "degrees", "")
+    check_range("view_sphere.theta_deg", sphere.theta_deg, -360.0, 360.0, "degrees", "")
+    if sphere.roll_range_deg:  # [] = roll fixed at roll_deg
+        check_range("view_sphere.roll_range_deg", sphere.roll_range_deg, -180.0, 180.0, "degrees", "")
     sensor = scenario.sensor
-    if sphere.radius_range:
-        radius = sphere.radius_range
-        if len(radius) != 2 or not all(math.isfinite(x) for x in radius):
-            fail("view_sphere.radius_range", f"expected [min, max] in metres or [], got {radius}")
-        if not radius[0] < radius[1]:
-            fail("view_sphere.radius_range", f"limits out of order: expected min < max, got {radius}")
-        near, far = sensor.resolved("depth_min_m"), sensor.resolved("depth_max_m")
-        if radius[0] < near or radius[1] > far:
-            fail("view_sphere.radius_range", f"expected a range within the sensor's depth range "
-                 f"[{near}, {far}] m, got {radius}")
+    if sphere.radius_range:  # [] = radius fixed
+        check_range("view_sphere.radius_range", sphere.radius_range, sensor.resolved("depth_min_m"),
+                    sensor.resolved("depth_max_m"), "m", "the sensor's depth range")
     if sensor.preset not in PRESETS:
         fail("sensor.preset", f"expected one of {sorted(PRESETS)}, got {sensor.preset!r}")
     for name in ("width", "height", "hfov_deg", "vfov_deg", "baseline_m", "depth_min_m", "depth_max_m"):

@@ -55,7 +55,7 @@ def test_preset_override_and_round_trip(box_scenario, tmp_path):
         ("robot: {q_home: [0, 0, 0]}\n", ["robot.q_home", "7 joint angles"]),
         ("reachability: {restarts: -1}\n", ["reachability.restarts"]),
         ("view_sphere: {roll_range_deg: [90, -90]}\n", ["view_sphere.roll_range_deg", "out of order"]),
-        ("view_sphere: {roll_range_deg: [-200, 0]}\n", ["view_sphere.roll_range_deg", "[-180, 180]"]),
+        ("view_sphere: {roll_range_deg: [-200, 0]}\n", ["view_sphere.roll_range_deg", "[-180.0, 180.0]"]),
         ("view_sphere: {radius_range: [0.6, 0.4]}\n", ["view_sphere.radius_range", "out of order"]),
         ("view_sphere: {radius_range: [0.1, 0.5]}\n", ["view_sphere.radius_range", "depth range"]),
     ],
