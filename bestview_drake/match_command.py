@@ -2,6 +2,7 @@
 
     bestview match --model PART_MESH --scene SCAN.ply [--model-units mm] [--scene-units m] [--json]
     bestview match --model PART_MESH --depth depth.png --intrinsics K.json [--depth-scale 0.001]
+    bestview match --bop BOP_DIR --frame SCENE/IM --obj ID          (a BOP dataset's frame and model)
 
 Prints the pose X_CP of the part frame P (the mesh's frame) in the scan's frame C as a 4 x 4
 matrix (translation in the scene's units; metres for a depth image), the score in [0, 1], the
@@ -11,7 +12,9 @@ towards --viewpoint (default: the origin, the camera of a camera-frame scan). A 
 with its intrinsics in the BOP layout: a 16-bit PNG whose values times --depth-scale are metres
 along the optical axis, and a JSON with fx, fy, cx, cy (BOP's camera.json), cam_K (a row of
 scene_camera.json: a list of 9) or K (3 x 3). Exit status: 0 when a pose was found, 1 when not,
-2 for an input error.
+2 for an input error. With --bop the frame's depth image, its K and the object's model (mm) come from
+the BOP folder (`io/bop.py`), and the pose is also compared with the ground truth (ADD, or ADI for a
+symmetric object, against 0.1 d).
 """
 
 from __future__ import annotations
@@ -35,11 +38,16 @@ def add_match_parser(subparsers) -> argparse.ArgumentParser:
     """Adds `match` to the CLI's subparsers; returns its parser."""
     parser = subparsers.add_parser("match", help="find a part in a scan: its pose, score and the time",
                                    description=__doc__.split("\n\n")[0])
-    parser.add_argument("--model", type=Path, required=True, help="the part's mesh (OBJ, STL, PLY, glTF)")
+    parser.add_argument("--model", type=Path, help="the part's mesh (OBJ, STL, PLY, glTF); with --bop: the BOP model")
     parser.add_argument("--model-units", choices=tuple(_UNITS), default="m", help="units of the mesh (default m)")
     scan = parser.add_mutually_exclusive_group(required=True)
     scan.add_argument("--scene", type=Path, help="the scan as a PLY point cloud")
     scan.add_argument("--depth", type=Path, help="the scan as a depth image (16-bit PNG, BOP layout)")
+    scan.add_argument("--bop", type=Path, help="a BOP dataset folder: the scan is --frame's depth, the model --obj's")
+    parser.add_argument("--frame", type=_frame_id, default=None, metavar="SCENE/IM",
+                        help="with --bop: the scene and image ids (default: the folder's only frame)")
+    parser.add_argument("--obj", type=int, default=None, help="with --bop: the object id")
+    parser.add_argument("--split", default="test", help="with --bop: the split folder (default test)")
     parser.add_argument("--scene-units", choices=tuple(_UNITS), default="m", help="units of the PLY (default m)")
     parser.add_argument("--intrinsics", type=Path, help="JSON intrinsics of --depth: fx fy cx cy, cam_K or K")
     parser.add_argument("--depth-scale", type=float, default=0.001,
@@ -61,6 +69,10 @@ def run_match(args: argparse.Namespace) -> int:
     from bestview_drake.perception.model import load_model
 
     config = dataclasses.replace(MatcherConfig(), backend=args.backend)
+    if args.bop is not None:
+        return _run_bop_match(args, config)
+    if args.model is None:
+        raise MatchingError("--model: required (the part's mesh), unless --bop gives the model")
     mesh = load_mesh(args.model, units=args.model_units, field="--model", source=None)
     if args.scene is not None:
         p_CQ, n_CQ = _read_ply(args.scene)
@@ -90,6 +102,60 @@ def run_match(args: argparse.Namespace) -> int:
               f"(backend {match.backend}; model loaded or trained in {setup_s:.2f} s)")
         if not match.found:
             print("no pose found: the scan is empty or holds nothing like the part")
+    return 0 if match.found else 1
+
+
+def _frame_id(text: str) -> tuple[int, int]:
+    try:
+        scene, image = text.split("/")
+        return int(scene), int(image)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected SCENE/IM (two integers, e.g. 2/3), got {text!r}") from None
+
+
+def _run_bop_match(args: argparse.Namespace, config: MatcherConfig) -> int:
+    """`bestview match --bop`: one object in one BOP frame, the pose compared with the ground truth."""
+    from bestview_drake.io import bop
+    from bestview_drake.io.meshes import load_mesh
+    from bestview_drake.perception import metrics
+    from bestview_drake.perception.backends import make_backend
+    from bestview_drake.perception.matcher import match_surface
+    from bestview_drake.perception.model import load_model
+
+    if args.obj is None:
+        raise MatchingError("--obj: required with --bop (the object id, as in models/models_info.json)")
+    frame_id = args.frame
+    if frame_id is None:
+        frames = bop.list_frames(args.bop, args.split)
+        if len(frames) != 1:
+            raise MatchingError(f"--frame: required, {args.bop / args.split} holds {len(frames)} frames")
+        frame_id = frames[0]
+    frame = bop.load_frame(args.bop, *frame_id, args.split)
+    truth = frame.instances(args.obj)[0]
+    model_bop = bop.load_model(args.bop, args.obj)
+    mesh = model_bop.mesh if args.model is None else load_mesh(args.model, units=args.model_units, field="--model",
+                                                                source=None)
+    start = time.perf_counter()
+    model = load_model(mesh, config)
+    backend = make_backend(model, config)
+    setup_s = time.perf_counter() - start
+    match = match_surface(model, depth_to_points(frame.depth_m, frame.K), None, None, config, None, backend)
+    error = metrics.add_or_adi(match.X_CP, truth.X_CP, np.asarray(model_bop.mesh.vertices), model_bop.symmetric)
+    correct = match.found and error < 0.1 * model_bop.diameter_m
+    record = {"X_CP": match.X_CP.tolist(), "units": "m", "found": match.found, "score": match.score,
+              "score_visible": match.score_visible, "votes": match.votes, "hypotheses": match.hypotheses,
+              "time_s": match.time_s, "setup_time_s": setup_s, "backend": match.backend,
+              "frame": list(frame_id), "obj_id": args.obj, "error_mm": 1000 * error,
+              "metric": "ADI" if model_bop.symmetric else "ADD", "correct": bool(correct)}
+    if args.json:
+        print(json.dumps(record))
+    else:
+        print(f"pose of object {args.obj} in the camera frame of {frame_id[0]}/{frame_id[1]} (X_CP, metres):")
+        print(np.array2string(match.X_CP, precision=6, suppress_small=True))
+        print(f"score {match.score:.3f} (visible fraction {match.score_visible:.3f}), {match.hypotheses} hypotheses, "
+              f"match {match.time_s:.2f} s (backend {match.backend}); against the ground truth: "
+              f"{record['metric']} {1000 * error:.1f} mm, {'correct' if correct else 'wrong'} "
+              f"(< 0.1 d = {100 * model_bop.diameter_m:.1f} mm)")
     return 0 if match.found else 1
 
 

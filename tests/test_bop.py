@@ -197,3 +197,20 @@ def test_depth_scale_zero_in_camera_json(dataset):
     (dataset / "camera.json").write_text(json.dumps(camera))
     with pytest.raises(BestviewError, match="camera.json: depth_scale"):
         bop.load_frame(dataset, SCENE, IMAGE)
+
+
+def test_match_command_reads_a_bop_frame(dataset, tmp_path, capsys, monkeypatch):
+    from bestview_drake.cli import main
+
+    monkeypatch.setenv("BESTVIEW_CACHE", str(tmp_path / "cache"))
+    code = main(["match", "--bop", str(dataset), "--obj", str(OBJ), "--json"])
+    record = json.loads(capsys.readouterr().out)
+    assert code == (0 if record["found"] else 1)
+    assert record["frame"] == [SCENE, IMAGE] and record["metric"] == "ADI" and np.array(record["X_CP"]).shape == (4, 4)
+    assert record["error_mm"] >= 0 and isinstance(record["correct"], bool)
+    assert main(["match", "--bop", str(dataset)]) == 2
+    assert "--obj" in capsys.readouterr().err
+    assert main(["match", "--bop", str(dataset), "--frame", f"{SCENE}/{IMAGE}", "--obj", "2"]) == 2
+    assert "scene_gt.json: image 7 has no object 2" in capsys.readouterr().err
+    assert main(["match", "--scene", str(tmp_path / "x.ply")]) == 2
+    assert "--model" in capsys.readouterr().err
