@@ -273,13 +273,14 @@ def report(trials: list[Trial], info: dict, args: argparse.Namespace, command: s
                 lines.append(f"| {b} | {mode} | {len(rows)} | {accepted} ({100 * accepted / len(rows):.0f} %) "
                              f"| {max(t.score for t in rows):.3f} | {statistics.median([t.time_s for t in rows]):.2f} |")
     lines += ["", "## Per object", "",
-              "Error: ADD or ADI (*) of the returned pose, mm (0.1 d in brackets). Score: the matcher's score "
+              "Error: ADD or ADI (*) of the returned pose, mm; correct below 0.1 d. Score: the matcher's score "
               "(its visible-fraction variant `score_visible` in brackets). True pose: the score of the ground-truth "
-              "pose itself in the cropped scan (same settings), the most a correct match can expect. Scores of the "
+              "pose itself in the cropped scan (same settings; a correct match, fitted to the data by ICP, may score "
+              "higher). Scores of the "
               "negative trials in the last columns (other: the model asked for in brackets).", "",
-              "| frame | object | visible | true pose: score (visible) | backend | prior: correct, error mm, score "
+              "| frame | object | visible | 0.1 d mm | true pose: score (visible) | backend | prior: correct, error mm, score "
               "(visible), s | whole: correct, error mm, score (visible), s | removed: score | other: score (model) |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|"]
     keys = sorted({(t.scene_id, t.im_id, t.obj_id) for t in trials})
     for scene_id, im_id, obj_id in keys:
         for b in backends:
@@ -299,8 +300,8 @@ def report(trials: list[Trial], info: dict, args: argparse.Namespace, command: s
             other = by_mode.get("other")
             true, true_visible = info["truth_score"][(scene_id, im_id, obj_id)]
             lines.append(
-                f"| {scene_id}/{im_id} | {name(obj_id)} | {any_t.visib_fract:.2f} | {true:.3f} ({true_visible:.3f}) | {b} "
-                f"| {cell('prior')} ({100 * models[obj_id].diameter_m:.1f}) | {cell('whole')} "
+                f"| {scene_id}/{im_id} | {name(obj_id)} | {any_t.visib_fract:.2f} | {100 * models[obj_id].diameter_m:.1f} "
+                f"| {true:.3f} ({true_visible:.3f}) | {b} | {cell('prior')} | {cell('whole')} "
                 f"| {removed.score:.3f} | " + (f"{other.score:.3f} ({other.model_id}) |" if other else "|"))
     lines += ["", "BOP19 results (the poses of the positive trials, one file per backend and mode): "
               + ", ".join(f"`{p}`" for p in csvs), ""]
