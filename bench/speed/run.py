@@ -139,7 +139,7 @@ def batch_runs(out: Path, cache: Path, repeats: int) -> dict:
 
 def _stats(values) -> str:
     values = np.asarray(values, dtype=float)
-    return f"{np.median(values):.2f} ({np.percentile(values, 10):.2f} - {np.percentile(values, 90):.2f})"
+    return f"{np.median(values):.3f} ({np.percentile(values, 10):.3f} - {np.percentile(values, 90):.3f})"
 
 
 def main() -> int:
