@@ -29,6 +29,7 @@ import socket
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import replace
 
 from bestview_drake.config import Scenario, dump_scenario, scenario_from_text
 from bestview_drake.errors import BestviewError
@@ -168,7 +169,9 @@ class LocalPool:
         if self._local is None:
             self._local = ViewWorker(self._scenario)
         with _one_thread_here(self.workers > 1):
-            local = [self._local.run(task) for i, task in enumerate(tasks) if i % self.workers == 0]
+            # This process's memory is summary.json's peak_rss_mb; worker_peak_rss_mb is the processes'.
+            local = [replace(self._local.run(task), peak_rss_mb=0.0) for i, task in enumerate(tasks)
+                     if i % self.workers == 0]
         if remote:
             self._check_started()
         by_index, lost = {}, []
