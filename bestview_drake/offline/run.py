@@ -63,13 +63,13 @@ def make_policy(scenario: Scenario, method: str, check, seed: int, cache=None, m
     sphere = view_sphere(scenario)
     planner = scenario.planner
     if method == "bo":
-        forecast = None
-        if planner.bo.forecast and model is not None:
-            def forecast(candidates):
-                p_WC = np.array([sphere.sensor_pose(a, b, r, rho).translation() for a, b, r, rho
-                                 in zip(candidates.phi, candidates.theta, candidates.roll, candidates.rho)])
-                return candidate_forecast(scenario, model, p_WC, sphere.p_WC)
-        return BoPolicy(sphere, check, planner.bo, seed, cache, forecast)
+        def forecast(candidates):
+            p_WC = np.array([sphere.sensor_pose(a, b, r, rho).translation() for a, b, r, rho
+                             in zip(candidates.phi, candidates.theta, candidates.roll, candidates.rho)])
+            return candidate_forecast(scenario, model, p_WC, sphere.p_WC)
+
+        use_forecast = planner.bo.forecast and model is not None
+        return BoPolicy(sphere, check, planner.bo, seed, cache, forecast if use_forecast else None)
     if method == "grid":
         return grid_policy(sphere, check, planner.grid_n_phi, planner.grid_n_theta, cache)
     if method == "random":

@@ -26,7 +26,6 @@ import logging
 import multiprocessing
 import os
 import socket
-import sys
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
@@ -65,18 +64,17 @@ def default_workers() -> int:
 
 
 def limit_threads() -> None:
-    """One BLAS/OpenMP/numba thread in this process (a worker).
+    """One BLAS/OpenMP thread in this process (a worker).
 
     The environment variables are set where unset (numba refuses a change of NUMBA_NUM_THREADS
-    once its threads run); libraries already loaded are limited through threadpoolctl and numba.
+    once its threads run); libraries already loaded are limited through threadpoolctl. (Our
+    numba kernels run single-threaded; the matcher's voting uses two Python threads of its own.)
     """
     for key, value in SINGLE_THREAD_ENV.items():
         os.environ.setdefault(key, value)
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
-    if "numba" in sys.modules:
-        sys.modules["numba"].set_num_threads(1)
 
 
 @contextlib.contextmanager
@@ -96,23 +94,15 @@ def single_thread_env():
 
 @contextlib.contextmanager
 def _one_thread_here(limit: bool):
-    """One BLAS/OpenMP/numba thread in this process meanwhile (its share of a batch runs beside
-    the worker processes), if `limit`."""
+    """One BLAS/OpenMP thread in this process meanwhile (its share of a batch runs beside the
+    worker processes), if `limit`."""
     if not limit:
         yield
         return
     from threadpoolctl import threadpool_limits
 
-    numba = sys.modules.get("numba")
-    threads = numba.get_num_threads() if numba else None
     with threadpool_limits(1):
-        if numba:
-            numba.set_num_threads(1)
-        try:
-            yield
-        finally:
-            if numba:
-                numba.set_num_threads(threads)
+        yield
 
 
 def _start_worker(text: str, source: str) -> None:

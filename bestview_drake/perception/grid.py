@@ -8,10 +8,20 @@ walk in the loops, and the points of a cell lie together in memory.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numba
 import numpy as np
+
+
+def kernel_threads() -> int:
+    """Threads for the compiled loops: OMP_NUM_THREADS when set (a planner worker process sets 1,
+    so N workers use N cores), else the cores this process may use. Results do not depend on it."""
+    value = os.environ.get("OMP_NUM_THREADS", "")
+    if value.isdigit() and int(value) > 0:
+        return int(value)
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
 
 
 @dataclass(frozen=True)

@@ -35,14 +35,13 @@ p_CS (S, 3), normals n_CS (S, 3) in the cloud frame C.
 from __future__ import annotations
 
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
-from bestview_drake.perception.grid import cell_grid, column_runs
+from bestview_drake.perception.grid import cell_grid, column_runs, kernel_threads
 
 
 @dataclass(frozen=True)
@@ -227,7 +226,7 @@ def vote(table: PpfTable, n_model: int, p_CS: np.ndarray, n_CS: np.ndarray, refe
 
     # The kernel releases the GIL: blocks of reference points run in threads, each writing its
     # own rows, so the result does not depend on the number of threads.
-    workers = max(1, min(os.cpu_count() or 1, len(references) // 64))
+    workers = max(1, min(kernel_threads(), len(references) // 64))
     edges = np.linspace(0, len(references), 4 * workers + 1).astype(np.int64)
     with ThreadPoolExecutor(workers) as pool:
         list(pool.map(run, zip(edges[:-1], edges[1:])))

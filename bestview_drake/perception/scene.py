@@ -16,7 +16,6 @@ voting; a general scan (`bestview match`) is matched without it.
 from __future__ import annotations
 
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -26,7 +25,7 @@ from scipy.spatial import cKDTree
 
 from bestview_drake.errors import PointCloudError
 from bestview_drake.perception.config import MatcherConfig
-from bestview_drake.perception.grid import cell_grid, column_runs
+from bestview_drake.perception.grid import cell_grid, column_runs, kernel_threads
 from bestview_drake.perception.sampling import thin_by_normals
 
 #: Fewer scene points than this cannot hold a match: the result is an empty match, score 0.
@@ -164,7 +163,7 @@ def estimate_normals(p: np.ndarray, radius_m: float, p_CV: np.ndarray, max_neigh
     p_sorted, p_CV = p[grid.order], np.asarray(p_CV, dtype=float)
     sorted_normals = np.zeros((len(p), 3))
     # The kernel releases the GIL: ranges of points run in threads, each writing its own rows.
-    workers = max(1, min(os.cpu_count() or 1, len(p) // 4096))
+    workers = max(1, min(kernel_threads(), len(p) // 4096))
     edges = np.linspace(0, len(p), workers + 1).astype(np.int64)
     with ThreadPoolExecutor(workers) as pool:
         list(pool.map(lambda k: _normals_kernel(edges[k], edges[k + 1], p_sorted, grid.arrays(), radius_m, p_CV,
