@@ -307,7 +307,11 @@ def convex_pieces(
             "coacd": dataclasses.asdict(settings), "pieces": names,
         }
         (tmp / _MANIFEST).write_text(json.dumps(manifest, indent=1))
-        if entry.exists():  # a stale or broken entry: replace it
+        written = _read_cache(entry)
+        if written is not None:  # another process (a planner worker) wrote it meanwhile: use that one,
+            shutil.rmtree(tmp, ignore_errors=True)  # never delete an entry another process reads
+            return written
+        if entry.exists():  # a broken entry: replace it
             shutil.rmtree(entry, ignore_errors=True)
         try:
             os.rename(tmp, entry)
