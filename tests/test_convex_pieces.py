@@ -147,3 +147,26 @@ def test_flat_components_are_left_out(tmp_path):
     sheet.export(tmp_path / "sheet.obj")
     with pytest.raises(MeshError, match="sheet.obj' has no component with a volume"):
         cp.convex_pieces(tmp_path / "sheet.obj", tmp_path / "cache")
+
+
+def test_an_entry_written_meanwhile_by_another_process_is_used_not_deleted(tmp_path, monkeypatch):
+    # Two planner processes on a cold cache: both miss, both decompose; the second to finish must
+    # keep the first one's entry (the first is reading its files), not replace it.
+    boxes = trimesh.util.concatenate([trimesh.creation.box(extents=(0.1, 0.1, 0.1)),
+                                      trimesh.creation.box(extents=(0.1, 0.1, 0.1),
+                                                           transform=trimesh.transformations.translation_matrix((0.3, 0, 0)))])
+    mesh_file = tmp_path / "two_boxes.obj"
+    boxes.export(mesh_file)
+    first = cp.convex_pieces(mesh_file, tmp_path / "cache")
+    stamps = [p.stat().st_mtime_ns for p in first]
+    real = cp._read_cache
+    calls = []
+
+    def miss_once(entry):  # the second process's first look finds nothing yet
+        calls.append(entry)
+        return None if len(calls) == 1 else real(entry)
+
+    monkeypatch.setattr(cp, "_read_cache", miss_once)
+    second = cp.convex_pieces(mesh_file, tmp_path / "cache")
+    assert second == first and [p.stat().st_mtime_ns for p in first] == stamps
+    assert not [p for p in (tmp_path / "cache").iterdir() if p.name.startswith(".")]  # no temporary left
