@@ -138,5 +138,17 @@ class ViewWorker:
 
 
 def peak_rss_mb() -> float:
-    """This process's peak resident memory, MB (Linux reports ru_maxrss in kB)."""
+    """This process's peak resident memory, MB.
+
+    Linux's VmHWM (/proc/self/status) belongs to the process's own address space; getrusage's
+    ru_maxrss carries the parent's peak over fork and exec, so a worker spawned by a big process
+    (pytest) would report the parent's figure. ru_maxrss (kB) only where /proc is missing.
+    """
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
