@@ -197,13 +197,12 @@ def main() -> int:
             computed = [s.get("reachability_computed", s.get("reachability_checks")) for s in summaries]
             rss = [s.get("worker_peak_rss_mb") for s in summaries if s.get("worker_peak_rss_mb")]
             label_before = "bo" if (code == "before" and label.startswith("bo")) else label
+            # Rate and worker memory exist only for runs with worker processes.
+            rate_cell, rss_cell = (f"{np.median(rate):.2f}", f"{max(rss):.0f}") if rate and rss else ("-", "-")
             lines.append(
                 f"| {label_before} | {code} | {np.median(walls):.1f} ({walls.min():.1f} - {walls.max():.1f}) | {len(entries)} | "
-                f"{np.median(rate):.2f} | {np.median(computed):.0f} | {np.median(best):.3f} ({min(best):.3f} - {max(best):.3f}) | "
-                f"{max(rss):.0f} | {targets.get(label, '') if code == 'after' else ''} |" if rate and rss else
-                f"| {label_before} | {code} | {np.median(walls):.1f} ({walls.min():.1f} - {walls.max():.1f}) | {len(entries)} | "
-                f"- | {np.median(computed):.0f} | {np.median(best):.3f} ({min(best):.3f} - {max(best):.3f}) | - | "
-                f"{targets.get(label, '') if code == 'after' else ''} |")
+                f"{rate_cell} | {np.median(computed):.0f} | {np.median(best):.3f} ({min(best):.3f} - {max(best):.3f}) | "
+                f"{rss_cell} | {targets.get(label, '') if code == 'after' else ''} |")
     lines += ["", "Where the time of the BO runs goes (after; seconds, summed over the workers; median over the runs):", "",
               "| run | " + " | ".join(("reachability", "render", "effects", "cloud", "match", "gp", "report")) + " | loop | setup |",
               "|---" * 10 + "|"]

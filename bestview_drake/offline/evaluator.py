@@ -70,7 +70,7 @@ def add_view_pipeline(builder: DiagramBuilder, scenario: Scenario, model: Surfac
     return station, matcher
 
 
-def evaluate_stages(diagram, context, station, matcher) -> tuple[Match, dict[str, float]]:
+def evaluate_stages(context, station, matcher) -> tuple[Match, dict[str, float]]:
     """Pulls the pipeline's stages in order; returns the match and each stage's wall time (s)."""
     times = {}
     station_context = station.GetMyContextFromRoot(context)
@@ -132,7 +132,7 @@ class ViewWorker:
         match = None
         if reach.reachable:
             self._q.FixValue(self._context, reach.q)
-            match, times = evaluate_stages(self._diagram, self._context, self._station, self._matcher)
+            match, times = evaluate_stages(self._context, self._station, self._matcher)
             stages.update(times)
         return ViewResult(task.index, reach, match, stages, peak_rss_mb())
 

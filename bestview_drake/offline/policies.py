@@ -50,8 +50,8 @@ class ViewSpace:
         check: the reachability check of a sensor pose (ReachabilityChecker.check).
         cache: answers kept across runs (None: this run's memo only).
 
-    Counters: `checks` (answers asked for), `computed` (exact checks run here), `cached` (answers
-    found in the cache), `check_time_s` (time of the exact checks run here).
+    Counters: `checks` (answers asked for), `computed` (exact checks run, here or by a worker),
+    `cached` (answers found in the cache), `check_time_s` (the time of the exact checks).
     """
 
     def __init__(self, sphere: ViewSphere, phi: np.ndarray, theta: np.ndarray,
@@ -93,11 +93,11 @@ class ViewSpace:
         view = self.known(index)
         if view.reach is None:
             view = replace(view, reach=self._check(view.X_WS))
-            self.learn(view, computed_here=True)
+            self.learn(view)
         return view
 
-    def learn(self, view: View, computed_here: bool = False) -> None:
-        """Stores the reachability answer of a view checked elsewhere (a worker) or here."""
+    def learn(self, view: View) -> None:
+        """Stores the reachability answer of a view checked here or by a worker."""
         self._answers[view.index] = view.reach
         self.checks += 1
         self.computed += 1

@@ -134,7 +134,7 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
         budget = budget_of(scenario, method)
         X_WP_true = pose(scenario.part.X_WP).GetAsMatrix4()
 
-        def record(view, match, iteration, elapsed):
+        def record(view, match, iteration):
             outcome = None
             if match is not None:
                 outcome = judge(match.X_CP, match.score, match.time_s, X_WP_true, model.p_PD,
@@ -174,8 +174,8 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
     policy.space.save_cache()
     records = ranked(list(run.records))
     stage_times = dict(run.stage_time_s)
-    # Reachability checks run in this process (the BO walk, lists without workers) plus the
-    # workers' checks (in stage_times["check"]).
+    # Every exact check, here or by a worker, is in the view space's check time; the workers'
+    # own "check" stage counts the same checks again.
     stage_times["reachability"] = policy.space.check_time_s
     stage_times.pop("check", None)
     if isinstance(policy, BoPolicy):

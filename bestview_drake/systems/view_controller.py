@@ -59,7 +59,7 @@ class ViewController(LeafSystem):
     Args:
         policy: a BoPolicy or ListPolicy (offline/policies.py).
         q_home: the arm's joint angles (7,) while no view is commanded.
-        record: `record(view, outcome, iteration, elapsed_s) -> (ViewRecord, cost)`: the row and
+        record: `record(view, outcome, iteration) -> (ViewRecord, cost)`: the row and
             cost of a view; outcome is the matcher's Match, None for a view that was not
             rendered (unreachable); iteration is the number of views evaluated before it.
         budget: the most views to render (the policy may stop earlier).
@@ -154,9 +154,9 @@ class _Step:
             self.stage_time_s[name] = self.stage_time_s.get(name, 0.0) + seconds
         self.peak_rss_mb = max(self.peak_rss_mb, rss_mb)
         if not view.reach.reachable and not _enters_policy(c._policy, view):
-            self.records.append(c._record(view, None, self.evaluations, 0.0)[0])
+            self.records.append(c._record(view, None, self.evaluations)[0])
             return
-        record, cost = c._record(view, outcome if view.reach.reachable else None, self.evaluations, 0.0)
+        record, cost = c._record(view, outcome if view.reach.reachable else None, self.evaluations)
         self.records.append(record)
         self.policy_state = c._policy.observe(self.policy_state, view, cost)
         self.evaluations += 1
@@ -171,7 +171,7 @@ class _Step:
             return []
         views, self.policy_state, skipped = c._policy.next_batch(self.policy_state, size, unchecked=unchecked)
         for unreachable in skipped:
-            self.records.append(c._record(unreachable, None, self.evaluations, 0.0)[0])
+            self.records.append(c._record(unreachable, None, self.evaluations)[0])
         return views
 
     def state(self, current) -> RunState:
