@@ -80,8 +80,11 @@ def _row(folder: Path) -> dict:
     records = load_views_csv(folder / "views.csv")
     summary = json.loads((folder / "summary.json").read_text())
     best = best_correct(records)
+    stages = summary.get("stage_time_s", {})
+    rendered = sum(stages.get(k, 0.0) for k in ("render", "effects", "cloud", "match"))
     return {"records": records, "best": objective(best) if best else 0.0, "wall": summary["wall_time_s"],
-            "evaluations": summary["evaluations"], "thesis": summary.get("thesis_mode", False)}
+            "evaluations": summary["evaluations"], "thesis": summary.get("thesis_mode", False),
+            "per_view": rendered / summary["evaluations"] if summary["evaluations"] else float("nan")}
 
 
 def _figure(path: Path, rows: list[tuple]) -> None:
@@ -149,10 +152,14 @@ def main() -> int:
              f"load average at the end {os.getloadavg()[0]:.1f}).", "",
              "BO: 10 initial views + 40 iterations, median over the seeds; % of the grid's best correct objective; "
              "evaluations until 95 % / 99 % of the grid's best (median over the seeds that got there); "
-             "wall time as % of the grid's (one worker each).", "",
-             "| scene | grid best | BO median | BO worst - best | median % | worst % | evals to 95 % | evals to 99 % | wall % |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    medians, worsts, walls = [], [], []
+             "wall time as % of the grid's (one worker each), and both in seconds (BO: median over the seeds); "
+             "a rendered view's render + effects + cloud + match, median over the grid's views. The plans run "
+             f"{args.workers} at a time, so the seconds include that sharing of the cores (and the load of other "
+             "work on the machine when they ran).", "",
+             "| scene | grid best | BO median | BO worst - best | median % | worst % | evals to 95 % | evals to 99 % | wall % "
+             "| grid wall s | BO wall s (min - max) | s per view |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    medians, worsts, walls, per_views = [], [], [], []
     figure_rows = []
     for scene in scenes:
         folder = args.runs / scene.stem
@@ -166,17 +173,23 @@ def main() -> int:
             needed = [evaluations_to_reach(r["records"], fraction * g, False) for r in runs] if g > 0 else []
             got = [n for n in needed if n is not None]
             reach.append(f"{np.median(got):.0f} ({len(got)}/{len(runs)})" if got else f"- (0/{len(runs)})")
-        wall_pct = 100 * np.median([r["wall"] for r in runs]) / grid["wall"]
+        bo_walls = np.array([r["wall"] for r in runs])
+        wall_pct = 100 * np.median(bo_walls) / grid["wall"]
+        per_views.append(grid["per_view"])
         medians.append(np.median(pct))
         worsts.append(np.min(pct))
         figure_rows.append((scene.stem, g, np.median(scores), scores.min(), scores.max()))
         walls.append(wall_pct)
         lines.append(f"| {scene.stem} | {g:.3f} | {np.median(scores):.3f} | {scores.min():.3f} - {scores.max():.3f} | "
-                     f"{np.median(pct):.1f} | {np.min(pct):.1f} | {reach[0]} | {reach[1]} | {wall_pct:.0f} |")
+                     f"{np.median(pct):.1f} | {np.min(pct):.1f} | {reach[0]} | {reach[1]} | {wall_pct:.0f} | "
+                     f"{grid['wall']:.1f} | {np.median(bo_walls):.1f} ({bo_walls.min():.1f} - {bo_walls.max():.1f}) | "
+                     f"{grid['per_view']:.3f} |")
     lines += ["", f"Over the {len(scenes)} scenes: median of the per-scene medians {np.nanmedian(medians):.1f} %, "
               f"scenes with median >= 99 %: {sum(m >= 99 for m in medians)}/{len(scenes)}, "
               f"with worst seed >= 90 %: {sum(w >= 90 for w in worsts)}/{len(scenes)}, "
-              f"wall <= 25 % of the grid's: {sum(w <= 25 for w in walls)}/{len(scenes)}."]
+              f"wall <= 25 % of the grid's: {sum(w <= 25 for w in walls)}/{len(scenes)}; "
+              f"seconds per rendered view over the scenes: median {np.median(per_views):.3f}, "
+              f"range {np.min(per_views):.3f} - {np.max(per_views):.3f}."]
     figure = args.out.with_name(args.out.stem + "_scenes.png")
     _figure(figure, figure_rows)
     lines += ["", f"![grid best and BO per scene]({figure.name})", "",
