@@ -153,7 +153,7 @@ def main() -> int:
              "BO: 10 initial views + 40 iterations, median over the seeds; % of the grid's best correct objective; "
              "evaluations until 95 % / 99 % of the grid's best (median over the seeds that got there); "
              "wall time as % of the grid's (one worker each), and both in seconds (BO: median over the seeds); "
-             "a rendered view's render + effects + cloud + match, median over the grid's views. The plans run "
+             "a rendered view's render + effects + cloud + match, the mean over the grid's rendered views. The plans run "
              f"{args.workers} at a time, so the seconds include that sharing of the cores (and the load of other "
              "work on the machine when they ran).", "",
              "| scene | grid best | BO median | BO worst - best | median % | worst % | evals to 95 % | evals to 99 % | wall % "
