@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bestview_drake.io import bop  # noqa: E402
-from bestview_drake.match_command import depth_to_points  # noqa: E402
+from bestview_drake.cli.match import depth_to_points  # noqa: E402
 from bestview_drake.perception import metrics  # noqa: E402
 from bestview_drake.perception.backends import make_backend  # noqa: E402
 from bestview_drake.perception.config import MatcherConfig  # noqa: E402

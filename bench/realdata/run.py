@@ -58,7 +58,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from bestview_drake.io import bop
-from bestview_drake.match_command import depth_to_points
+from bestview_drake.cli.match import depth_to_points
 from bestview_drake.perception import metrics
 from bestview_drake.perception.backends import make_backend
 from bestview_drake.perception.config import BACKENDS, MatcherConfig

@@ -1,4 +1,7 @@
-"""`bestview plan` (the offline planner) and `bestview compare` (table 6.3 of two runs)."""
+"""`bestview plan`: the offline planner (BO, grid or random): ranked views (views.csv), summary.json, the report.
+
+Exit status: 0 planned, 1 no view reachable (one line: the reasons counted), 2 for an input error.
+"""
 
 from __future__ import annotations
 
@@ -7,8 +10,11 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from bestview_drake.cli.args import add_parallel_options, workers
 
-def add_plan_parsers(commands) -> None:
+
+def add_plan_parser(commands) -> argparse.ArgumentParser:
+    """Adds `plan` to the CLI's subparsers; returns its parser."""
     plan = commands.add_parser("plan", help="search the best views offline (BO, grid or random)")
     plan.add_argument("scenario", type=Path, help="scenario YAML file")
     plan.add_argument("--method", choices=("bo", "grid", "random"), default=None,
@@ -21,41 +27,12 @@ def add_plan_parsers(commands) -> None:
     plan.add_argument("--alpha", type=float, default=None, help="the thesis's UCB alpha (default: the scenario's)")
     plan.add_argument("--surface-from", type=Path, default=None,
                       help="a grid run's folder to draw the report's score surface from")
-    _add_parallel_options(plan)
+    add_parallel_options(plan)
     plan.add_argument("--no-reach-cache", dest="reach_cache", action="store_false",
                       help="check every view's reachability anew (default: answers are kept in the cache folder "
                            "by the scenario's content and reused)")
     plan.set_defaults(run=run_plan)
-
-    batch = commands.add_parser("plan-batch", help="many offline plans: a local process pool or a Ray cluster")
-    batch.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
-    batch.add_argument("--out", type=Path, required=True, help="output folder (one sub-folder per scenario, batch.csv)")
-    batch.add_argument("--method", choices=("bo", "grid", "random"), default=None,
-                       help="search method (default: each scenario's planner.method)")
-    batch.add_argument("--seed", type=int, default=None, help="seed (default: each scenario's)")
-    _add_parallel_options(batch)
-    batch.set_defaults(run=run_plan_batch)
-
-    compare = commands.add_parser("compare", help="compare offline runs (table 6.3)")
-    compare.add_argument("runs", type=Path, nargs="+", help="output folders of `bestview plan`")
-    compare.set_defaults(run=run_compare)
-
-
-def _add_parallel_options(parser) -> None:
-    parser.add_argument("--workers", type=int, default=None,
-                        help="worker processes (default: the number of cores); with --ray: Ray workers "
-                             "(default: the cluster's CPUs)")
-    parser.add_argument("--ray", metavar="ADDRESS", default=None,
-                        help="run on a Ray cluster: HOST:PORT, 'auto' (the running cluster) or 'local' "
-                             "(start one here); needs pip install 'bestview_drake[ray]'")
-
-
-def _workers(args: argparse.Namespace) -> int | None:
-    from bestview_drake.offline.workers import check_workers, default_workers
-
-    if args.workers is not None:
-        return check_workers(args.workers)
-    return None if args.ray else default_workers()
+    return plan
 
 
 def run_plan(args: argparse.Namespace) -> int:
@@ -70,12 +47,12 @@ def run_plan(args: argparse.Namespace) -> int:
     cost = dataclasses.replace(planner.cost, function=args.cost or planner.cost.function)
     planner = dataclasses.replace(planner, bo=bo, cost=cost, method=args.method or planner.method)
     scenario = dataclasses.replace(scenario, planner=planner, seed=scenario.seed if args.seed is None else args.seed)
-    workers = _workers(args)
+    count = workers(args)
     pool = None
     if args.ray:
-        pool = RayPool(scenario, workers, connect_ray(args.ray))
+        pool = RayPool(scenario, count, connect_ray(args.ray))
     try:
-        result = plan(scenario, planner.method, args.out, surface_from=args.surface_from, workers=workers or 1,
+        result = plan(scenario, planner.method, args.out, surface_from=args.surface_from, workers=count or 1,
                       pool=pool, reachability_cache=args.reach_cache)
     finally:
         if pool is not None:
@@ -104,24 +81,3 @@ def _reasons(records) -> str:
 
     counts = Counter(record.reason or "unreachable" for record in records)
     return f"{len(records)} views: " + ", ".join(f"{n} {reason}" for reason, n in counts.most_common())
-
-
-def run_plan_batch(args: argparse.Namespace) -> int:
-    from bestview_drake.offline.batch import jobs_for, plan_batch
-    from bestview_drake.offline.workers import connect_ray
-
-    workers = _workers(args)
-    jobs = jobs_for(args.scenarios, args.out, args.method, args.seed)
-    ray = connect_ray(args.ray) if args.ray else None
-    rows = plan_batch(jobs, args.out, workers=workers or 1, ray=ray)
-    found = sum(1 for row in rows if row["best_score"] != "")
-    print(f"{len(rows)} plans, {found} with a correct match: {args.out / 'batch.csv'}")
-    return 0
-
-
-def run_compare(args: argparse.Namespace) -> int:
-    from bestview_drake.offline.compare import compare_runs
-
-    print(compare_runs(args.runs))
-    return 0
-

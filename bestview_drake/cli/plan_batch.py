@@ -1,0 +1,34 @@
+"""`bestview plan-batch`: many offline plans on a local process pool or a Ray cluster; OUT/batch.csv."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bestview_drake.cli.args import add_parallel_options, workers
+
+
+def add_plan_batch_parser(commands) -> argparse.ArgumentParser:
+    """Adds `plan-batch` to the CLI's subparsers; returns its parser."""
+    batch = commands.add_parser("plan-batch", help="many offline plans: a local process pool or a Ray cluster")
+    batch.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
+    batch.add_argument("--out", type=Path, required=True, help="output folder (one sub-folder per scenario, batch.csv)")
+    batch.add_argument("--method", choices=("bo", "grid", "random"), default=None,
+                       help="search method (default: each scenario's planner.method)")
+    batch.add_argument("--seed", type=int, default=None, help="seed (default: each scenario's)")
+    add_parallel_options(batch)
+    batch.set_defaults(run=run_plan_batch)
+    return batch
+
+
+def run_plan_batch(args: argparse.Namespace) -> int:
+    from bestview_drake.offline.batch import jobs_for, plan_batch
+    from bestview_drake.offline.workers import connect_ray
+
+    count = workers(args)
+    jobs = jobs_for(args.scenarios, args.out, args.method, args.seed)
+    ray = connect_ray(args.ray) if args.ray else None
+    rows = plan_batch(jobs, args.out, workers=count or 1, ray=ray)
+    found = sum(1 for row in rows if row["best_score"] != "")
+    print(f"{len(rows)} plans, {found} with a correct match: {args.out / 'batch.csv'}")
+    return 0
