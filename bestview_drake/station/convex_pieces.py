@@ -9,12 +9,16 @@ out the flat ones (no volume), keeps the bodies that are already convex, decompo
 CoACD (Wei et al., "Approximate Convex Decomposition for 3D Meshes with Collision-Aware Concavity
 and Tree Search", SIGGRAPH 2022; pip package ``coacd``; an open or non-manifold body is made
 manifold by CoACD's own preprocessing), and caches the pieces as OBJ files, keyed by the file's
-content and the settings: a mesh is decomposed once, whatever the number of stations built.
+content and the settings: a mesh is decomposed once, whatever the number of stations built. Processes
+that miss the same entry at once (a plan's worker processes on a cold cache) take turns on a lock
+file: the first decomposes, the others wait and read its entry.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import fcntl
 import hashlib
 import json
 import logging
@@ -24,6 +28,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import trimesh
@@ -280,7 +285,31 @@ def convex_pieces(
     if cached is not None:
         _log.debug("%s: %d convex pieces from the cache %s", name, len(cached), entry)
         return cached
+    with _entry_lock(cache_dir, key):
+        cached = _read_cache(entry)  # written by another process while this one waited
+        if cached is not None:
+            _log.debug("%s: %d convex pieces from the cache %s (written meanwhile)", name, len(cached), entry)
+            return cached
+        return _decompose_into(entry, mesh_file, scale=scale, decompose=decompose, threshold=threshold,
+                               settings=settings, name=name)
 
+
+@contextlib.contextmanager
+def _entry_lock(cache_dir: Path, key: str) -> Iterator[None]:
+    """Holds the cache entry's lock (an exclusive flock on ``cache_dir/<key>.lock``) for the block."""
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    with open(cache_dir / f"{key}.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _decompose_into(entry: Path, mesh_file: Path, *, scale: float, decompose: bool, threshold: float,
+                    settings: CoacdSettings, name: str) -> list[Path]:
+    """Reads and decomposes the mesh, writes the cache entry; returns its pieces' files."""
+    cache_dir, key = entry.parent, entry.name
     try:
         mesh = read_mesh(mesh_file)
     except MeshError as exc:  # name the user's file, not a converted copy
