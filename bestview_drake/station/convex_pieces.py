@@ -296,13 +296,20 @@ def convex_pieces(
 
 @contextlib.contextmanager
 def _entry_lock(cache_dir: Path, key: str) -> Iterator[None]:
-    """Holds the cache entry's lock (an exclusive flock on ``cache_dir/<key>.lock``) for the block."""
+    """Holds the cache entry's lock (an exclusive flock on ``cache_dir/<key>.lock``) for the block.
+
+    The holder removes the lock file before it lets go: the processes waiting on it then find the
+    entry written, and none is left in the cache folder.
+    """
     cache_dir.mkdir(parents=True, exist_ok=True)
-    with open(cache_dir / f"{key}.lock", "a") as lock:
+    path = cache_dir / f"{key}.lock"
+    with open(path, "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
             yield
         finally:
+            with contextlib.suppress(OSError):
+                path.unlink()
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
