@@ -12,7 +12,7 @@ from bestview_drake.calibration.detection import detect_corners, project
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.io import load_calibrated_X_ES, load_recorded, save_recorded
 from bestview_drake.calibration.poses import PlannedPose
-from bestview_drake.calibration.simulation import observe, twin_cell
+from bestview_drake.calibration.simulation import observe, twin
 from bestview_drake.calibration.solve import METHODS, REFINED, pose_error, rotation_diversity_deg
 from bestview_drake.calibration.target import tag_corners
 from bestview_drake.calibration.workflow import calibrate_observations, simulate_observations
@@ -84,7 +84,8 @@ def test_poses_are_spread_in_rotation(simulated):
 
 
 def test_image_without_the_tag_is_skipped_with_a_warning(scenario, simulated, result, caplog):
-    (away,) = observe(twin_cell(scenario, CONFIG), [PlannedPose("home", None, np.array(scenario.robot.q_home))])
+    cell = twin(scenario, CONFIG)
+    (away,), _ = observe(cell.robot, cell.camera, [PlannedPose("home", None, np.array(scenario.robot.q_home))])
     observations = [*simulated.observations[:7], away, *simulated.observations[7:]]
     with caplog.at_level(logging.WARNING):
         with_away = calibrate_observations(observations, simulated.intrinsics, CONFIG, pose(CONFIG.X_SC))

@@ -10,7 +10,7 @@ from bestview_drake.calibration.config import CalibrationConfig, with_overrides
 from bestview_drake.calibration.detection import detect_tag, rng_for_image
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.simulation import twin_cell
-from bestview_drake.calibration.solve import pose_error
+from bestview_drake.calibration.solve import HandEyeSample, calibrate, pose_error
 from bestview_drake.calibration.workflow import calibrate_observations, simulate_observations
 from bestview_drake.config import load_scenario, pose
 from bestview_drake.station.builder import make_station
@@ -72,9 +72,16 @@ def test_captures_give_the_workflows_calibration(simulated, caplog):
         calibrator.ExecuteForcedEvents(context)
     image_port.FixValue(context, _rgba(np.full_like(simulated.observations[0].image, 128)))  # no tag
     calibrator.ExecuteForcedEvents(context)
-    assert "not visible in capture_006: skipped" in caplog.text
+    assert "not visible in image capture_006: skipped" in caplog.text
     result = calibration.Eval(context)
-    expected = calibrate_observations(simulated.observations, simulated.intrinsics, CONFIG, pose(CONFIG.X_SC))
+    # The pure cores: each image's detection with its X_BE, then the solve.
+    samples = []
+    for observation in simulated.observations:
+        found = detect_tag(observation.image, simulated.intrinsics, CONFIG.target.tag_id, CONFIG.target.size_m,
+                           CONFIG.detection.pixel_noise_px, rng_for_image(CONFIG.seed, observation.image))
+        samples.append(HandEyeSample(observation.name, observation.X_BE, found.X_CT, found.corners_px))
+    expected = calibrate(samples, simulated.intrinsics, CONFIG.target.size_m, pose(CONFIG.X_SC),
+                         min_poses=CONFIG.solve.min_poses, min_rotation_deg=CONFIG.solve.min_rotation_deg)
     assert len(result.used) == 6 and result.skipped == ("capture_006",)
     np.testing.assert_allclose(result.X_ES.GetAsMatrix4(), expected.X_ES.GetAsMatrix4(), atol=1e-12)
 

@@ -24,29 +24,9 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.calibration.target import aruco_dictionary, tag_corners
+from bestview_drake.hardware.interfaces import CameraIntrinsics  # the camera's, shared with the hardware seam
 
 _log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class CameraIntrinsics:
-    """A pinhole camera with OpenCV's distortion model.
-
-    Fields:
-        width, height: image size, pixels.
-        K: (3, 3) camera matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], pixels.
-        distortion: (5,) OpenCV coefficients (k1, k2, p1, p2, k3); zeros for none.
-    """
-
-    width: int
-    height: int
-    K: np.ndarray
-    distortion: np.ndarray
-
-    @staticmethod
-    def pinhole(width: int, height: int, K: np.ndarray) -> "CameraIntrinsics":
-        """An undistorted camera."""
-        return CameraIntrinsics(int(width), int(height), np.asarray(K, dtype=float), np.zeros(5))
 
 
 @dataclass(frozen=True)

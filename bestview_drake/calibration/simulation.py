@@ -9,11 +9,13 @@ Two cells are built from one scenario, both with the tag board welded at X_WT
 - the twin (`twin_cell`, a `twin.cell.RealCell`): the same cell with the camera at the true
   mounting, X_ES_true X_SC, the colour camera's pose (equation 5.4 and 5.3), and the errors of
   an optional truth (joint offsets, the arm's kinematic errors; the truth's mounting offset is
-  applied to config.X_ES_true). The twin renders the colour images with its links at the
-  planned joint angles plus the joint offsets, and the robot reports X_BE by forward kinematics
-  of its model at the planned angles.
+  applied to config.X_ES_true). As a Robot and a Camera (`twin`, a `twin.sim.SimCell`), its arm
+  is placed at each pose's planned joint angles (its links at those plus the joint offsets), the
+  camera renders the colour image, and the robot reports X_BE by forward kinematics of its model.
 
-The calibration then sees only what a real one would: the images, X_BE and the intrinsics.
+`observe` takes the images through the Robot and Camera interfaces (`hardware.interfaces`): the
+twin's, a replay of a recorded folder, or a driver's. The calibration then sees only what a real
+one would: the images, X_BE and the intrinsics.
 """
 
 from __future__ import annotations
@@ -23,21 +25,27 @@ import logging
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.framework import Diagram
 
 from bestview_drake.calibration.config import CalibrationConfig
 from bestview_drake.calibration.detection import CameraIntrinsics
+from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.observation import Observation
 from bestview_drake.calibration.poses import PlannedPose
 from bestview_drake.calibration.target import board_sdf
 from bestview_drake.config import FixedModelConfig, Scenario, pose
+from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.station.builder import camera_model
 from bestview_drake.station.panda import default_cache_dir
 from bestview_drake.twin.cell import RealCell, real_cell
+from bestview_drake.twin.sim import SimCell
 
 _log = logging.getLogger(__name__)
 
 BOARD_NAME = "calibration_board"
+#: The twin's path resolution and speed: `move_to` places the arm at each pose (no motion is
+#: planned between them), so they only set the simulated time step.
+PLACE_RESOLUTION_RAD = 0.02
+PLACE_SPEED_RAD_S = 1.0
 
 
 def planning_scenario(scenario: Scenario, config: CalibrationConfig, cache_dir: Path | None = None) -> Scenario:
@@ -72,25 +80,36 @@ def intrinsics_of(scenario: Scenario) -> CameraIntrinsics:
     return CameraIntrinsics.pinhole(camera.width, camera.height, np.array(camera.K, dtype=float))
 
 
-def observe(cell: RealCell, poses: list[PlannedPose], station: Diagram | None = None) -> list[Observation]:
-    """Renders the twin's colour image and reads the reported X_BE at each pose's joint angles.
+def twin(scenario: Scenario, config: CalibrationConfig, cache_dir: Path | None = None, truth=None) -> SimCell:
+    """The twin of the calibration as a Robot and a Camera (`twin.sim.SimCell`, colour on): its
+    station is `twin_cell`'s, built once."""
+    return SimCell(twin_cell(scenario, config, cache_dir, truth), PLACE_RESOLUTION_RAD, PLACE_SPEED_RAD_S, color=True)
+
+
+def observe(robot: Robot, camera: Camera, poses: list[PlannedPose]) -> tuple[list[Observation], CameraIntrinsics | None]:
+    """Moves to each pose's joint angles, captures the colour image and reads the X_BE the robot
+    reports: (the observations, the colour camera's intrinsics, None without any).
+
+    A pose where the robot stops (a protective stop) is left out with a warning.
 
     Args:
-        cell: the twin (`twin_cell`).
-        poses: the planned poses (their q: the joints the robot reports).
-        station: the cell's station, if already built (`cell.station()`).
+        robot, camera: the cell (`twin`, a replay, a driver).
+        poses: the planned poses (their q: the joints commanded).
+
+    Raises:
+        CalibrationError: the camera gives no colour image.
     """
-    twin = station if station is not None else cell.station()
-    arm = cell.arm_model()
-    plant = twin.GetSubsystemByName("plant")
-    context = twin.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    panda = plant.GetModelInstanceByName("panda")
-    color = twin.GetOutputPort("camera.color_image")
-    observations = []
+    observations, intrinsics = [], None
     for planned in poses:
-        plant.SetPositions(plant_context, panda, cell.link_positions(planned.q))
-        image = np.array(color.Eval(context).data[:, :, :3])
-        observations.append(Observation(planned.name, image, arm.X_BE(planned.q)))
-    _log.info("rendered %d calibration images", len(observations))
-    return observations
+        execution = robot.move_to(planned.q)
+        if not execution.completed:
+            _log.warning("%s: the robot stopped (%s); left out", planned.name, execution.reason)
+            continue
+        capture = camera.capture()
+        if capture.color is None:
+            raise CalibrationError(f"{planned.name}: the camera gave no colour image; the calibration needs one "
+                                   "(the AprilTag is detected in colour)")
+        intrinsics = intrinsics or capture.color_intrinsics
+        observations.append(Observation(planned.name, capture.color, robot.X_BE()))
+    _log.info("captured %d calibration images", len(observations))
+    return observations, intrinsics

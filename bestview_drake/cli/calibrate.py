@@ -5,7 +5,10 @@
         (true mounting: equation 5.4), calibrates, and writes out/calib/calibration.yaml with the
         errors against the truth, plus the data in out/calib/recorded/ (the recorded-files layout);
     bestview calibrate --images DIR --robot-poses poses.csv --intrinsics cam.yaml --tag-size 0.06 --out out/calib
-        calibrates from recorded files (see calibration/io.py for their layout).
+        calibrates from recorded files (see calibration/io.py for their layout);
+    bestview calibrate SCENARIO --replay DIR [--pixel-noise 0.3] --out out/calib
+        plans the same poses and takes them from a recorded cell (`--simulate --record DIR` writes
+        one; hardware/record.py gives its format) instead of the twin.
 
 Either way calibration.yaml holds X_ES (translation, quaternion x y z w) and the residuals of
 every method; a scenario uses it with `sensor: {calibration_file: out/calib/calibration.yaml}`.
@@ -35,6 +38,10 @@ def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--simulate", action="store_true", help="calibrate the scenario's digital twin")
     source.add_argument("--images", type=Path, help="folder of recorded colour images")
+    source.add_argument("--replay", type=Path, metavar="DIR",
+                        help="take the planned poses from a recorded cell (a folder of --record) instead of the twin")
+    parser.add_argument("--record", type=Path, metavar="DIR",
+                        help="with --simulate: record the twin's moves and images into DIR (for --replay)")
     parser.add_argument("--robot-poses", type=Path, help="CSV: image,x,y,z,qx,qy,qz,qw (X_BE per image)")
     parser.add_argument("--intrinsics", type=Path, help="YAML: width, height, fx, fy, cx, cy, distortion, X_SC")
     parser.add_argument("--config", type=Path, help="calibration settings YAML (calibration/config.py)")
@@ -60,7 +67,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from bestview_drake.calibration.config import (
         CalibrationConfig, load_calibration_config, validate_calibration_config, with_overrides)
     from bestview_drake.calibration.io import calibration_file, load_recorded, save_calibration, save_recorded
-    from bestview_drake.calibration.workflow import calibrate_observations, simulate_observations
+    from bestview_drake.calibration.workflow import acquire, calibrate_observations
     from bestview_drake.config import load_scenario, pose
 
     config = load_calibration_config(args.config) if args.config else CalibrationConfig()
@@ -81,16 +88,37 @@ def run_calibrate(args: argparse.Namespace) -> int:
     validate_calibration_config(config, "command line" if not args.config else str(args.config))
 
     X_ES_true = None
-    if args.simulate:
+    if args.record is not None and not args.simulate:
+        raise CalibrationError("calibrate --record: records the twin; give --simulate too")
+    if args.simulate or args.replay is not None:
+        form = "--simulate" if args.simulate else "--replay DIR"
         if args.scenario is None:
-            raise CalibrationError("calibrate --simulate: give the scenario YAML file (bestview calibrate SCENARIO --simulate)")
+            raise CalibrationError(f"calibrate {form}: give the scenario YAML file (bestview calibrate SCENARIO {form})")
         for name in ("robot_poses", "intrinsics"):
             if getattr(args, name) is not None:
-                raise CalibrationError(f"calibrate --simulate: --{name.replace('_', '-')} is for recorded data (--images); leave it out")
+                raise CalibrationError(f"calibrate {form}: --{name.replace('_', '-')} is for recorded data (--images); leave it out")
         scenario = load_scenario(args.scenario)
-        simulated = simulate_observations(scenario, config)
-        observations, intrinsics, X_SC = simulated.observations, simulated.intrinsics, pose(config.X_SC)
-        X_ES_true = simulated.X_ES_true
+        if args.simulate:
+            from bestview_drake.calibration.simulation import twin
+
+            cell = twin(scenario, config)
+            X_ES_true = cell.cell.X_ES_true
+        else:
+            from bestview_drake.hardware.replay import ReplayCell
+
+            cell = ReplayCell(args.replay)
+        robot, camera = cell.robot, cell.camera
+        if args.record is not None:
+            from bestview_drake.hardware.record import Recording
+
+            recording = Recording(args.record, robot, camera)
+            robot, camera = recording.robot, recording.camera
+        acquired = acquire(scenario, config, robot, camera)
+        if args.record is not None:
+            print(f"the twin's moves and images recorded into {recording.close().parent}")
+        if args.replay is not None:
+            cell.finish()
+        observations, intrinsics, X_SC = acquired.observations, acquired.intrinsics, pose(config.X_SC)
         recorded = save_recorded(args.out / RECORDED_DIR, observations, intrinsics, X_SC)
     else:
         missing = [f"--{n.replace('_', '-')}" for n in ("robot_poses", "intrinsics") if getattr(args, n) is None]
@@ -110,7 +138,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     path = save_calibration(args.out / CALIBRATION_FILE, record)
     print(_summary(record, len(observations)))
     print(f"calibration written to {path}")
-    if args.simulate:
+    if args.simulate or args.replay is not None:
         print(
             f"data written to {recorded}; the same calibration from the files:\n"
             f"  bestview calibrate --images {recorded / 'images'} --robot-poses {recorded / 'robot_poses.csv'} "

@@ -24,6 +24,7 @@ from typing import Callable
 
 import numpy as np
 
+from bestview_drake.hardware.interfaces import interpolate_path  # the robot's joint-space line, defined with it
 from bestview_drake.online.config import PLANNERS, MotionConfig
 
 _log = logging.getLogger(__name__)
@@ -66,19 +67,6 @@ def path_length(path: np.ndarray) -> float:
     """Sum of the Euclidean joint-space lengths of the segments of a (K, 7) path, radians."""
     path = np.asarray(path, dtype=float)
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) > 1 else 0.0
-
-
-def interpolate_path(path: np.ndarray, resolution_rad: float) -> np.ndarray:
-    """The configurations along a (K, 7) path, no two consecutive farther apart than resolution_rad.
-
-    Waypoints are kept; each segment is cut into ceil(length / resolution) equal steps.
-    """
-    path = np.asarray(path, dtype=float)
-    out = [path[0]]
-    for a, b in zip(path[:-1], path[1:]):
-        steps = max(int(np.ceil(np.linalg.norm(b - a) / resolution_rad - 1e-9)), 1)
-        out.extend(a + (b - a) * (k / steps) for k in range(1, steps + 1))
-    return np.array(out)
 
 
 def segment_valid(is_valid: Callable[[np.ndarray], bool], a: np.ndarray, b: np.ndarray, resolution_rad: float) -> bool:

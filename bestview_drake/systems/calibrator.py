@@ -63,7 +63,9 @@ class Calibrator(LeafSystem):
         seed: the noise's seed.
 
     Ports:
-        inputs: `color_image` (ImageRgba8U), `X_BE` (RigidTransform, end effector in the base).
+        inputs: `color_image` (ImageRgba8U), `X_BE` (RigidTransform, end effector in the base),
+            `name` (str, optional: the capture's name, e.g. its image file's stem; default
+            capture_NNN).
         outputs: `detections` (tuple of TagDetection in the current image; empty when the tag is
             not seen), `calibration` (CalibrationResult from the captures; evaluating it raises
             CalibrationError while they are too few or too similar).
@@ -83,6 +85,7 @@ class Calibrator(LeafSystem):
         self._image = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U(intrinsics.width, intrinsics.height)))
         self._X_BE = self.DeclareAbstractInputPort("X_BE", AbstractValue.Make(RigidTransform()))
+        self._name = self.DeclareAbstractInputPort("name", AbstractValue.Make(""))
         # State: (samples, skipped names), both tuples.
         self._captures = self.DeclareAbstractState(AbstractValue.Make(((), ())))
         self._detections = self.DeclareAbstractOutputPort(
@@ -100,13 +103,14 @@ class Calibrator(LeafSystem):
 
     def _capture(self, context, state) -> EventStatus:
         samples, skipped = context.get_abstract_state(self._captures).get_value()
-        name = f"capture_{len(samples) + len(skipped):03d}"
+        name = self._name.Eval(context) if self._name.HasValue(context) else ""
+        name = name or f"capture_{len(samples) + len(skipped):03d}"
         detections: tuple[TagDetection, ...] = self._detections.Eval(context)
         if detections:
             sample = HandEyeSample(name, self._X_BE.Eval(context), detections[0].X_CT, detections[0].corners_px)
             value = (samples + (sample,), skipped)
         else:
-            _log.warning("tag %d not visible in %s: skipped", self._tag_id, name)
+            _log.warning("tag %d not visible in image %s: skipped", self._tag_id, name)
             value = (samples, skipped + (name,))
         state.get_mutable_abstract_state(self._captures).set_value(value)
         return EventStatus.Succeeded()

@@ -9,7 +9,8 @@ kinematic errors (a URDF) and the drawn errors. The three workflows use it alike
     its links are at             q + joint offsets               (`RealCell.link_positions`)
     on the true arm              FK_true                         (`RealCell.robot_urdf`)
     the camera is at             X_WB FK_true(q + offsets) X_ES_true   (the station renders there)
-    the sensor gives             p_SQ with the depth scale and bias   (`RealCell.sensor_cloud`)
+    the sensor gives             p_SQ with the depth scale and bias   (`RealCell.sensor_cloud`,
+                                 on a depth image `RealCell.sensor_depth`)
 
 so that a back end that turns the sensor's cloud into the world with the reported pose
 (X_WB FK_model(q) X_ES, the scenario's X_ES) sees the part move in the base frame as in a real cell.
@@ -91,6 +92,18 @@ class RealCell:
         X_SW = X_WS.inverse().GetAsMatrix4()
         p_SQ = np.asarray(p_WQ, dtype=float) @ X_SW[:3, :3].T + X_SW[:3, 3]
         return measured_depth(p_SQ, self.errors.depth_scale, self.errors.depth_bias_m)
+
+    def sensor_depth(self, depth: np.ndarray) -> np.ndarray:
+        """The depth image the sensor gives, (H, W) float32 metres: the rendered depth (H, W) with
+        the depth scale and bias, z' = (1 + scale) z + bias where there is a return (z > 0,
+        finite), as `sensor_cloud` moves each point along its ray; elsewhere as it is."""
+        depth = np.array(depth, dtype=np.float32)
+        scale, bias = self.errors.depth_scale, self.errors.depth_bias_m
+        if scale == 0.0 and bias == 0.0:
+            return depth
+        ahead = np.isfinite(depth) & (depth > 0)
+        depth[ahead] = ((1.0 + scale) * depth[ahead].astype(float) + bias).astype(np.float32)
+        return depth
 
 
 def real_cell(scenario: Scenario, truth: TruthConfig | None = None, cache_dir: Path | None = None, *,
