@@ -9,6 +9,7 @@ merge them in different ways and measure the distance to the real cell's surface
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ from bestview_drake.reconstruction.acquisition import commanded_X_BE
 from bestview_drake.reconstruction.evaluation import surface_distances, surface_error, true_scene_mesh, scene_mesh_in_world
 from bestview_drake.reconstruction.merging import SensorScan, merge_scans
 from bestview_drake.reconstruction.scans_io import load_scans, save_scans
-from bestview_drake.reconstruction.workflow import acquire_on_twin, part_samples_in_base, scan_poses, twin_scanner
+from bestview_drake.reconstruction.workflow import part_samples_in_base, scan_cell, twin
 from bestview_drake.sensing.hpr import sample_surface_uniform
 
 
@@ -31,9 +32,8 @@ def cell():
     truth = load_truth(SCENES_DIR / "demo_truth.yaml")
     assert scenario.sensor.noise.enabled
     config = dataclasses.replace(scenario.reconstruction, voxel_size_m=0.003)
-    scanner = twin_scanner(scenario, truth, config)
-    poses = scan_poses(scenario, config, auto=True, scanner=scanner)
-    scans, executed, poses = acquire_on_twin(scanner, poses)
+    sim = twin(scenario, truth, config)
+    poses, scans, executed = scan_cell(scenario, config, sim.robot, sim.camera, auto=True)
     reference, _ = sample_surface_uniform(scene_mesh_in_world(scenario), 0.002, 0)
     return {
         "scenario": scenario, "truth": truth, "config": config, "poses": poses, "scans": scans, "executed": executed,
@@ -103,15 +103,22 @@ def test_recorded_scans_reproduce_the_twin_reconstruction(cell, tmp_path):
         assert a.name == b.name and np.allclose(a.p_SQ, b.p_SQ) and a.X_BE.IsNearlyEqualTo(b.X_BE, 1e-12)
 
 
-def test_a_scan_pose_blocked_by_an_unknown_obstacle_is_left_out(cell):
-    from bestview_drake.reconstruction.acquisition import TwinScanner
+def test_a_scan_pose_blocked_by_an_unknown_obstacle_is_left_out(cell, caplog):
+    from bestview_drake.planning.reachability import reachability_checker
+    from bestview_drake.reconstruction.acquisition import acquire, manual_poses
     from bestview_drake.twin.cell import real_cell
+    from bestview_drake.twin.sim import SimCell
     from bestview_drake.twin.truth import ObstacleConfig, TruthConfig
     from pydrake.common.schema import Transform
 
-    first = cell["poses"][0]
+    first, second = cell["poses"][:2]
     box = ObstacleConfig(name="crate", box=[0.1, 0.1, 0.1], X_WO=Transform(RigidTransform(first.X_WS.translation())))
-    scanner = TwinScanner(real_cell(cell["scenario"], TruthConfig(obstacles=[box])), 0.0, 0)
-    scan, q = scanner.scan(first, 0)
-    assert scan is None and "crate" in scanner.contact(q)
-    assert scanner.contact(cell["poses"][1].q) == ""
+    sim = SimCell(real_cell(cell["scenario"], TruthConfig(obstacles=[box])), 0.02, 1.0)
+    checker = reachability_checker(cell["scenario"])
+    with caplog.at_level(logging.WARNING):
+        poses, scans, _ = acquire(sim.robot, sim.camera, checker.check,
+                                  lambda check: manual_poses(check, [first.X_WS, second.X_WS]))
+    # The robot stopped on the crate at the first pose (a protective stop): left out, the second taken.
+    assert "sensor_poses[0]: unreachable (the robot stopped (protective stop" in caplog.text and "crate" in caplog.text
+    assert len(poses) == 1 and poses[0].X_WS.IsExactlyEqualTo(second.X_WS)
+    assert len(scans) == 1 and len(scans[0].p_SQ) > 1000

@@ -22,7 +22,7 @@ from bestview_drake.config import load_scenario, pose
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.online.twin import SimCell
 from bestview_drake.planning.reachability import reachability_checker
-from bestview_drake.reconstruction.acquisition import ScanPose, TwinScanner
+from bestview_drake.reconstruction.merging import SensorScan
 from bestview_drake.twin.cell import WORST_NOISE, real_cell
 from bestview_drake.twin.error_model import LEVELS, NUM_JOINTS, draw_level, measured_depth, pose_offset_size
 from bestview_drake.twin.kinematics import ArmModel, perturbed_arm_urdf
@@ -59,11 +59,14 @@ def _errors(**sections) -> TruthConfig:
 
 
 def _scan(box, truth):
-    """(the cell, the scan: sensor-frame cloud and reported X_BE) at the downward view's joints."""
+    """(the cell, the scan: sensor-frame cloud and reported X_BE) at the downward view's joints,
+    taken through the twin's Robot and Camera."""
     cell = real_cell(box["scenario"], truth)
-    scan, q = TwinScanner(cell, 0.0, 0).scan(ScanPose("down", X_WS_DOWN, box["q"]), 0)
-    np.testing.assert_array_equal(q, box["q"])  # no execution error: the robot reports the command
-    return cell, scan
+    sim = SimCell(cell, 0.05, 2.0)
+    execution = sim.robot.move_to(box["q"])
+    assert execution.completed
+    np.testing.assert_array_equal(execution.q, box["q"])  # no execution error: the robot reports the command
+    return cell, SensorScan("down.ply", sim.camera.capture().p_SQ, sim.robot.X_BE())
 
 
 def _in_world(p_SQ, X_WS: RigidTransform) -> np.ndarray:
@@ -216,7 +219,8 @@ def test_the_depth_scale_and_bias_act_along_the_rays(box):
     # The same pixels (the pose is exact), each point along its ray to (1 + scale) z + bias.
     assert scan.p_SQ.shape == exact.p_SQ.shape
     z = exact.p_SQ[:, 2]
-    np.testing.assert_allclose(scan.p_SQ[:, 2], (1 + scale) * z + bias, atol=1e-9)
+    # (the depth image is float32, as a sensor's: 0.4 m is resolved to 3e-8 m)
+    np.testing.assert_allclose(scan.p_SQ[:, 2], (1 + scale) * z + bias, atol=1e-7)
     np.testing.assert_allclose(np.cross(scan.p_SQ, exact.p_SQ), 0.0, atol=1e-9)
     # The block's top, about 0.4 m away, is measured about 5 mm off.
     top = np.abs(z - 0.4) < 0.01

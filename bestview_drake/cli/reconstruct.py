@@ -2,10 +2,13 @@
 
     bestview reconstruct SCENARIO --truth TRUTH --auto --scans 5 --out out/recon
     bestview reconstruct [SCENARIO] --scans-dir DIR --poses poses.csv --calibration calibration.yaml --out out/recon
+    bestview reconstruct SCENARIO --replay DIR --auto --scans 5 --out out/recon
 
 The first form scans the digital twin of the real cell (the scenario plus the truth file) along a
 spherical path around the part (--auto) or from the scenario's reconstruction.sensor_poses; the
-second reads recorded scans (PLY files in the sensor frame) and the poses the robot reported.
+second reads recorded scans (PLY files in the sensor frame) and the poses the robot reported; the
+third plans the first form's poses and takes them from a recorded cell (`--record DIR` of the
+first form writes one; hardware/record.py gives its format).
 Both merge the scans with X_BE X_ES into scene.ply (robot base frame). With a scenario, the part's
 nominal region is cut out and OUT/scenario.yaml is the scenario on the reconstructed scene, for
 `bestview plan`.
@@ -37,6 +40,11 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
     twin.add_argument("--scans", type=int, default=None, help="scans of the spherical path (default: reconstruction.path.scans)")
     twin.add_argument("--center", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
                       help="rough object position in the world, metres (default: the part's centre)")
+    twin.add_argument("--record", type=Path, default=None, metavar="DIR",
+                      help="record the twin's moves and scans into DIR (for --replay)")
+    twin.add_argument("--replay", type=Path, default=None, metavar="DIR",
+                      help="take the scans from a recorded cell (a folder of --record) instead of the twin; "
+                      "--truth then only measures the result")
     recorded = parser.add_argument_group("recorded scans")
     recorded.add_argument("--scans-dir", type=Path, default=None, help="folder of the scans (PLY, sensor frame)")
     recorded.add_argument("--poses", type=Path, default=None, help="CSV image,x,y,z,qx,qy,qz,qw of X_BE per scan")
@@ -56,7 +64,7 @@ def run_reconstruct(args: argparse.Namespace) -> int:
     from bestview_drake.calibration.io import load_calibrated_X_ES
     from bestview_drake.config import load_scenario
     from bestview_drake.reconstruction.config import ReconstructionConfig
-    from bestview_drake.reconstruction.workflow import reconstruct_recorded, reconstruct_twin
+    from bestview_drake.reconstruction.workflow import reconstruct_recorded, reconstruct_replay, reconstruct_twin
 
     scenario = load_scenario(args.scenario) if args.scenario is not None else None
     config = scenario.reconstruction if scenario is not None else ReconstructionConfig()
@@ -75,8 +83,9 @@ def run_reconstruct(args: argparse.Namespace) -> int:
     if args.scans_dir is not None:
         if args.poses is None:
             raise BestviewError("--scans-dir needs --poses: the robot's pose for every scan")
-        if args.truth is not None or args.auto:
-            raise BestviewError("--scans-dir reads recorded scans: --truth and --auto are for scanning the twin")
+        if args.truth is not None or args.auto or args.record is not None or args.replay is not None:
+            raise BestviewError("--scans-dir reads recorded scans: --truth, --auto, --record and --replay are for "
+                                "scanning a cell")
         if X_ES is None:
             if scenario is None:
                 raise BestviewError("recorded scans need --calibration (or a scenario whose sensor.X_ES to use)")
@@ -91,7 +100,14 @@ def run_reconstruct(args: argparse.Namespace) -> int:
         from bestview_drake.twin.truth import load_truth
 
         truth = load_truth(args.truth) if args.truth is not None else None
-        result = reconstruct_twin(scenario, truth, config, args.out, auto=args.auto, X_ES=X_ES, mesh=args.mesh)
+        if args.replay is not None:
+            if args.record is not None:
+                raise BestviewError("--replay reads a recording: --record is for scanning the twin")
+            result = reconstruct_replay(scenario, args.replay, config, args.out, auto=args.auto, X_ES=X_ES,
+                                        mesh=args.mesh, truth=truth)
+        else:
+            result = reconstruct_twin(scenario, truth, config, args.out, auto=args.auto, X_ES=X_ES, mesh=args.mesh,
+                                      record=args.record)
     summary = result.summary
     print(f"{len(result.scans)} scans, {summary['points_merged']} points merged into {summary['points']} "
           f"(voxel {1000 * config.voxel_size_m:g} mm, {summary['part_points_cut']} cut near the part, "

@@ -1,25 +1,27 @@
-"""The scans of a reconstruction: where to take them, and taking them on the digital twin (section 5.3).
+"""The scans of a reconstruction: where to take them, and taking them on a cell (section 5.3).
 
 The scan poses come either from a list (manual mode: the operator's sensor poses) or from a
 spherical path around a rough object position (automatic mode, `spherical_path`). Every pose is
 checked for reachability (`planning.reachability`) on what is known of the cell (the scenario);
 unreachable ones are replaced or left out, with a warning.
 
-The twin (`TwinScanner`) is a station of the real cell (`twin.cell.real_cell`: the scenario with
-the part's actual pose, the unknown obstacles and the truth's errors: the true sensor mounting,
-joint offsets, the arm's kinematic errors, the depth scale and bias). The robot is commanded the
-joint vector IK found; it lands a little off (`twin_joint_error_rad` per joint, seeded: the
-thesis's "some tenths of millimeter"), the robot reports the executed joints, its links are at
-those plus the joint offsets, and the scan is rendered from where the sensor actually is. The
-reconstruction uses the reported pose, forward kinematics of the reported joints on the robot's
-model (as the thesis asks the robot server), never the commanded one. The twin places
-the arm at each scan configuration and refuses one where the arm touches the real cell (an
-obstacle the scenario does not know: a protective stop); the motions between the scans are the
-online inspection's business (`online.motion`, `online.twin.SimCell`), not simulated here.
+`acquire` takes them through the Robot and Camera interfaces (`hardware.interfaces`): the robot
+is commanded the joint vector IK found (`move_to`); a protective stop there (the arm touched an
+obstacle the scenario does not know) counts as unreachable, so the path moves on to the next
+view of its slot. The reconstruction uses the pose the robot reports, forward kinematics of the
+joints it reports on its own model (as the thesis asks the robot server), never the commanded
+one. On the digital twin (`twin.sim.SimCell`, built by `workflow.twin`) the joints land
+`twin_joint_error_rad` off their commands (seeded per move: the thesis's "some tenths of
+millimeter"), the links are at those plus the truth's joint offsets, and the scan is rendered
+from where the sensor actually is, with the truth's depth scale and bias; the arm is placed at
+each scan configuration (the motions between the scans are the online inspection's business,
+`online.motion`). On a replay (`hardware.replay.ReplayCell`) the recorded joints and scans come
+back in order.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -28,8 +30,9 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from bestview_drake.geometry.viewpoints import sensor_pose, sphere_frame, wrap_angle
+from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.reconstruction.config import PathConfig, ReconstructionError
-from bestview_drake.reconstruction.merging import SensorScan
+from bestview_drake.reconstruction.merging import SensorScan, check_scan
 
 _log = logging.getLogger(__name__)
 
@@ -142,66 +145,45 @@ def manual_poses(check, sensor_poses: list[RigidTransform]) -> list[ScanPose]:
     return poses
 
 
-class TwinScanner:
-    """Scans on the digital twin (see the module docstring).
+def acquire(robot: Robot, camera: Camera, reach_check, plan) -> tuple[list[ScanPose], list[SensorScan], list[np.ndarray]]:
+    """Plans the scans and takes them on a cell: (the poses taken, their scans, the joints reported).
+
+    Each pose the plan checks is checked for reachability on the known cell (reach_check); a
+    reachable one is then taken: the robot moves there (`Robot.move_to`), and a protective stop
+    (it touched what the scenario does not know) makes it unreachable, so the plan moves on to
+    the next candidate; else the camera captures. The scan is the capture's cloud in the sensor
+    frame with the X_BE the robot reports at the joints it reports, never the commanded ones.
 
     Args:
-        cell: the real cell (`twin.cell.real_cell`).
-        joint_error_rad: standard deviation of each joint's execution error, radians.
-        seed: seeds the execution errors (one stream per scan index, so the order does not matter).
-        cache_dir: the station's cache folder (default: ~/.cache/bestview_drake).
+        robot, camera: the cell (the twin's, a replay's, a driver's).
+        reach_check: X_WS -> Reachability (`ReachabilityChecker.check`).
+        plan: check -> list[ScanPose] (`spherical_path` or `manual_poses`, their other arguments bound).
+
+    Raises:
+        ReconstructionError: a scan with no points; the plan's own errors (no pose reachable).
     """
+    taken = []
 
-    def __init__(self, cell, joint_error_rad: float, seed: int):
-        self._cell = cell
-        self._arm = cell.arm_model()
-        self._station = cell.station()
-        self._context = self._station.CreateDefaultContext()
-        self._plant = self._station.GetSubsystemByName("plant")
-        self._plant_context = self._plant.GetMyMutableContextFromRoot(self._context)
-        self._panda = self._plant.GetModelInstanceByName("panda")
-        self._lower = self._plant.GetPositionLowerLimits()
-        self._upper = self._plant.GetPositionUpperLimits()
-        self._joint_error = float(joint_error_rad)
-        self._seed = int(seed)
+    def check(X_WS):
+        reach = reach_check(X_WS)
+        if not reach.reachable:
+            return reach
+        execution = robot.move_to(reach.q)
+        if not execution.completed:
+            _log.info("the robot stopped there (%s)", execution.reason)
+            return dataclasses.replace(reach, reachable=False, reason=f"the robot stopped ({execution.reason})")
+        taken.append((camera.capture(), robot.X_BE(), execution.q))
+        return reach
 
-    def executed(self, q: np.ndarray, index: int) -> np.ndarray:
-        """Where the twin's joints land when commanded q (7,) for scan `index`, radians."""
-        rng = np.random.default_rng([self._seed, index])
-        return np.clip(np.asarray(q, dtype=float) + rng.normal(0.0, self._joint_error, 7), self._lower, self._upper)
-
-    def X_BE(self, q: np.ndarray) -> RigidTransform:
-        """The robot's reported end-effector pose at reported joints q: forward kinematics of its
-        model, E in the base B (panda_link0)."""
-        return self._arm.X_BE(q)
-
-    def contact(self, q: np.ndarray) -> str:
-        """The first pair of the real cell's geometries in contact when the robot reports q (7,), "" when none."""
-        self._plant.SetPositions(self._plant_context, self._panda, self._cell.link_positions(q))
-        query = self._station.GetOutputPort("scene_graph.query").Eval(self._context)
-        inspector = query.inspector()
-        for pair in query.ComputeSignedDistancePairwiseClosestPoints(max_distance=0.0):
-            if pair.distance < 0.0:
-                return f"{inspector.GetName(pair.id_A)} / {inspector.GetName(pair.id_B)}"
-        return ""
-
-    def scan(self, pose: ScanPose, index: int) -> tuple[SensorScan | None, np.ndarray]:
-        """Commands pose.q, scans; returns (the scan in the sensor frame with the reported X_BE, the executed q).
-
-        The scan is None when the arm would touch the real cell there (an obstacle the scenario
-        does not know): the robot would stop, nothing is scanned.
-        """
-        from bestview_drake.sensing.scan import take_scan
-
-        q = self.executed(pose.q, index)
-        touching = self.contact(q)
-        if touching:
-            _log.warning("%s: the arm would touch the real cell (%s); not scanned", pose.name, touching)
-            return None, q
-        scan = take_scan(self._station, self._context, self._cell.link_positions(q))
-        p_SQ = self._cell.sensor_cloud(scan.p_WQ, scan.X_WS)
-        _log.info("%s: %d points", pose.name, len(p_SQ))
-        return SensorScan(f"{pose.name}.ply", p_SQ, self.X_BE(q)), q
+    poses = plan(check)
+    scans = []
+    for planned, (capture, X_BE, _) in zip(poses, taken, strict=True):
+        label = planned.name if math.isnan(planned.phi_deg) else (
+            f"{planned.name} (phi {planned.phi_deg:.1f}, theta {planned.theta_deg:.1f} deg)")
+        check_scan(capture.p_SQ, label)
+        scans.append(SensorScan(f"{planned.name}.ply", capture.p_SQ, X_BE))
+        _log.info("%s: %d points", planned.name, len(capture.p_SQ))
+    return poses, scans, [q for _, _, q in taken]
 
 
 def commanded_X_BE(pose: ScanPose, X_WB: RigidTransform, X_ES: RigidTransform) -> RigidTransform:

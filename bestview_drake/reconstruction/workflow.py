@@ -33,10 +33,12 @@ from bestview_drake.geometry.viewpoints import pose_to_xyz_quat
 from bestview_drake.io.atomic import atomic_path, write_text_atomic
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.io.pointclouds import save_ply
-from bestview_drake.reconstruction.acquisition import ScanPose, TwinScanner, manual_poses, spherical_path
+from bestview_drake.hardware.interfaces import Camera, Robot
+from bestview_drake.reconstruction.acquisition import ScanPose, acquire, manual_poses, spherical_path
 from bestview_drake.reconstruction.config import ReconstructionConfig, ReconstructionError, check_reconstruction_config
 from bestview_drake.reconstruction.merging import MergedCloud, SensorScan, check_scan, merge_scans
 from bestview_drake.reconstruction.scans_io import POSES_CSV, save_scans
+from bestview_drake.twin.sim import SimCell
 
 _log = logging.getLogger(__name__)
 
@@ -44,6 +46,10 @@ SCENE_PLY = "scene.ply"
 SCANS_DIR = "scans"
 #: Spacing of the samples of the part's nominal surface that the part cut measures against, metres.
 PART_SAMPLE_SPACING_M = 0.001
+#: The twin's path resolution and speed: `move_to` places the arm at each scan pose (no motion
+#: is planned between them), so they only set the simulated time step.
+PLACE_RESOLUTION_RAD = 0.02
+PLACE_SPEED_RAD_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -84,60 +90,32 @@ def part_samples_in_base(scenario: Scenario) -> np.ndarray:
     return np.vstack([p, mesh.vertices])
 
 
-def twin_scanner(scenario: Scenario, truth, config: ReconstructionConfig, cache_dir=None) -> TwinScanner:
-    """The scanner of the real cell's twin: the scenario with the truth's part pose, obstacles and errors."""
+def twin(scenario: Scenario, truth, config: ReconstructionConfig, cache_dir=None) -> SimCell:
+    """The twin of the real cell as a Robot and a Camera (`twin.sim.SimCell`): the scenario with the
+    truth's part pose, obstacles and errors; the joints land config.twin_joint_error_rad off each
+    command (seeded by config.seed)."""
     from bestview_drake.twin.cell import real_cell
+    from bestview_drake.twin.sim import SimCell
 
-    return TwinScanner(real_cell(scenario, truth, cache_dir), config.twin_joint_error_rad, config.seed)
+    return SimCell(real_cell(scenario, truth, cache_dir), PLACE_RESOLUTION_RAD, PLACE_SPEED_RAD_S,
+                   execution_error_rad=config.twin_joint_error_rad, seed=config.seed)
 
 
-def scan_poses(scenario: Scenario, config: ReconstructionConfig, *, auto: bool, checker=None,
-               scanner: TwinScanner | None = None) -> list[ScanPose]:
-    """The scans to take: the spherical path (auto) or the manual list.
-
-    Each pose is checked for reachability on the scenario's cell (what is known). With a twin
-    scanner, a pose where the arm would touch the real cell (an obstacle of the truth) counts as
-    unreachable too, so the path moves on to the next view of its slot, as a robot would after a
-    protective stop.
-    """
+def scan_cell(scenario: Scenario, config: ReconstructionConfig, robot: Robot, camera: Camera, *, auto: bool,
+              checker=None) -> tuple[list[ScanPose], list[SensorScan], list[np.ndarray]]:
+    """The scans of a cell (its Robot and Camera): the spherical path (auto) or the manual list,
+    each pose checked for reachability on the scenario's cell (what is known) and taken
+    (`acquisition.acquire`: a protective stop there moves the path on to the next view of its
+    slot). Returns (the poses taken, their scans, the joints the robot reported)."""
     from bestview_drake.planning.reachability import reachability_checker
     from bestview_drake.views import part_center
 
     checker = checker or reachability_checker(scenario)
-
-    def check(X_WS):
-        reach = checker.check(X_WS)
-        if reach.reachable and scanner is not None:
-            touching = scanner.contact(reach.q)
-            if touching:
-                _log.info("the arm would touch the real cell there (%s)", touching)
-                return dataclasses.replace(reach, reachable=False, reason=f"touches the real cell ({touching})")
-        return reach
-
     if auto:
         p_WC = np.array(config.path.center, dtype=float) if config.path.center else part_center(scenario)
-        return spherical_path(check, p_WC, config.path)
-    return manual_poses(check, [t.GetDeterministicValue() for t in config.sensor_poses])
-
-
-def acquire_on_twin(scanner: TwinScanner, poses: list[ScanPose]
-                    ) -> tuple[list[SensorScan], list[np.ndarray], list[ScanPose]]:
-    """The scans of the twin at the planned poses: (scans, the executed joints, their poses).
-
-    A pose where the executed arm would touch the real cell is left out (logged).
-    """
-    scans, executed, taken = [], [], []
-    for index, planned in enumerate(poses):
-        scan, q = scanner.scan(planned, index)
-        if scan is None:
-            continue
-        check_scan(scan.p_SQ, f"{scan.name} (phi {planned.phi_deg:.1f}, theta {planned.theta_deg:.1f} deg)")
-        scans.append(scan)
-        executed.append(q)
-        taken.append(planned)
-    if not scans:
-        raise ReconstructionError("no scan could be taken: the arm would touch the real cell at every scan pose")
-    return scans, executed, taken
+        return acquire(robot, camera, checker.check, lambda check: spherical_path(check, p_WC, config.path))
+    sensor_poses = [t.GetDeterministicValue() for t in config.sensor_poses]
+    return acquire(robot, camera, checker.check, lambda check: manual_poses(check, sensor_poses))
 
 
 def reconstructed_scenario(scenario: Scenario, cloud: Path) -> Scenario:
@@ -201,42 +179,89 @@ def summary_of(cloud: MergedCloud, scans: list[SensorScan], config: Reconstructi
     }
 
 
-def reconstruct_twin(scenario: Scenario, truth, config: ReconstructionConfig, out_dir: Path, *, auto: bool,
-                     X_ES: RigidTransform | None = None, mesh: bool = True) -> Reconstruction:
-    """Scans the twin of the real cell and reconstructs its scene (the first form of the command).
+def reconstruct_cell(scenario: Scenario, config: ReconstructionConfig, robot: Robot, camera: Camera, out_dir: Path,
+                     *, auto: bool, X_ES: RigidTransform | None = None, mesh: bool = True, source: str = "twin",
+                     true_cell=None) -> Reconstruction:
+    """Scans a cell (its Robot and Camera) and reconstructs its scene (the first form of the command).
 
     Args:
         scenario: the cell as designed (reachability, the part's nominal pose, the sensor).
-        truth: the real cell (`twin.truth.load_truth`), or None for the cell as designed.
         config: the reconstruction settings.
+        robot, camera: the cell (the twin's, a replay's, a driver's).
         out_dir: the output folder.
         auto: the spherical path (else config.sensor_poses).
         X_ES: the mounting to merge with (default: the scenario's sensor.X_ES, which is the
             calibrated one when the scenario names a calibration file).
         mesh: also write scene_mesh.obj.
+        source: what the cell is, for the summary ("twin", "replay of DIR").
+        true_cell: the real cell's truth (`twin.truth.TruthConfig`) to measure the result against
+            (the twin's: its surface without the part); None: not measured.
     """
-    from bestview_drake.reconstruction.evaluation import surface_error, true_scene_mesh, scene_mesh_in_world
-    from bestview_drake.sensing.hpr import sample_surface_uniform
-
-    check_reconstruction_config(config, f"{scenario.source}: reconstruction" if scenario.source else "reconstruction")
+    where = f"{scenario.source}: reconstruction" if scenario.source else "reconstruction"
+    check_reconstruction_config(config, where)
     X_ES = X_ES if X_ES is not None else pose(scenario.sensor.X_ES)
-    scanner = twin_scanner(scenario, truth, config)
-    poses = scan_poses(scenario, config, auto=auto, scanner=scanner)
-    scans, _, poses = acquire_on_twin(scanner, poses)
+    poses, scans, _ = scan_cell(scenario, config, robot, camera, auto=auto)
     part = part_samples_in_base(scenario) if config.crop_part else None
     cloud = merge_scans(scans, X_ES, config, part)
-    summary = summary_of(cloud, scans, config, X_ES, "twin, automatic path" if auto else "twin, manual poses", poses)
-    if truth is not None:
-        summary["truth"] = truth.source
-    # The error against the real cell's surface (without the part), in the world.
-    X_WB = robot_base(scenario).GetAsMatrix4()
-    p_WQ = cloud.p_BQ @ X_WB[:3, :3].T + X_WB[:3, 3]
-    reference, _ = sample_surface_uniform(scene_mesh_in_world(scenario), 0.002, scenario.seed)
-    from bestview_drake.twin.truth import TruthConfig
+    summary = summary_of(cloud, scans, config, X_ES, f"{source}, {'automatic path' if auto else 'manual poses'}", poses)
+    if true_cell is not None:
+        from bestview_drake.reconstruction.evaluation import surface_error, true_scene_mesh, scene_mesh_in_world
+        from bestview_drake.sensing.hpr import sample_surface_uniform
 
-    summary["error_vs_true_surface"] = surface_error(p_WQ, true_scene_mesh(scenario, truth or TruthConfig()), reference).as_dict()
+        if true_cell.source:
+            summary["truth"] = true_cell.source
+        # The error against the real cell's surface (without the part), in the world.
+        X_WB = robot_base(scenario).GetAsMatrix4()
+        p_WQ = cloud.p_BQ @ X_WB[:3, :3].T + X_WB[:3, 3]
+        reference, _ = sample_surface_uniform(scene_mesh_in_world(scenario), 0.002, scenario.seed)
+        summary["error_vs_true_surface"] = surface_error(p_WQ, true_scene_mesh(scenario, true_cell), reference).as_dict()
     files = write_reconstruction(out_dir, cloud, scans, summary, scenario, mesh=mesh)
     return Reconstruction(cloud, scans, poses, X_ES, summary, files)
+
+
+def reconstruct_twin(scenario: Scenario, truth, config: ReconstructionConfig, out_dir: Path, *, auto: bool,
+                     X_ES: RigidTransform | None = None, mesh: bool = True, record: Path | None = None) -> Reconstruction:
+    """Scans the twin of the real cell (`twin`) and reconstructs its scene, measured against the
+    truth's surface (`reconstruct_cell`).
+
+    Args:
+        truth: the real cell (`twin.truth.load_truth`), or None for the cell as designed.
+        record: a folder to record the twin's moves and scans into (`hardware.record`), for a replay.
+    """
+    from bestview_drake.twin.truth import TruthConfig
+
+    check_reconstruction_config(config, f"{scenario.source}: reconstruction" if scenario.source else "reconstruction")
+    cell = twin(scenario, truth, config)
+    robot, camera = cell.robot, cell.camera
+    recording = None
+    if record is not None:
+        from bestview_drake.hardware.record import Recording
+
+        recording = Recording(record, robot, camera)
+        robot, camera = recording.robot, recording.camera
+    result = reconstruct_cell(scenario, config, robot, camera, out_dir, auto=auto, X_ES=X_ES, mesh=mesh,
+                              true_cell=truth or TruthConfig())
+    if recording is not None:
+        recording.close()
+    return result
+
+
+def reconstruct_replay(scenario: Scenario, folder: Path, config: ReconstructionConfig, out_dir: Path, *, auto: bool,
+                       X_ES: RigidTransform | None = None, mesh: bool = True, truth=None) -> Reconstruction:
+    """Reconstructs from a recorded cell (`hardware.replay.ReplayCell`): the same poses planned,
+    the recorded scans served in order (`reconstruct_cell`).
+
+    Args:
+        folder: the recording (`--record`'s folder).
+        truth: optional: the truth of the recorded twin, to measure the result against.
+    """
+    from bestview_drake.hardware.replay import ReplayCell
+
+    cell = ReplayCell(folder)
+    result = reconstruct_cell(scenario, config, cell.robot, cell.camera, out_dir, auto=auto, X_ES=X_ES, mesh=mesh,
+                              source=f"replay of {folder}", true_cell=truth)
+    cell.finish()
+    return result
 
 
 def reconstruct_recorded(scans_dir: Path, poses_csv: Path, X_ES: RigidTransform, config: ReconstructionConfig,
