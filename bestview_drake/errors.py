@@ -20,3 +20,16 @@ class MeshError(BestviewError):
 
 class PointCloudError(BestviewError):
     """A point cloud is empty or malformed."""
+
+
+class InspectionConfigError(ScenarioError):
+    """A scenario's `inspection` section is out of range (raised by check_inspection_config)."""
+
+
+class MatchingError(BestviewError):
+    """A matcher setting or input is invalid: a value out of range, unusable intrinsics."""
+
+
+class ReconstructionError(BestviewError):
+    """Reconstruction input that cannot give a scene: a bad setting, an empty scan, a scan in the
+    wrong units, a pose file that does not match the scans. The message names the file or field."""

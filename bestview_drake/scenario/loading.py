@@ -1,0 +1,172 @@
+"""The whole scenario: `Scenario`, read from a file (`load_scenario`), changed by an overlay
+(`apply_overlay`), written back (`dump_scenario`) and checked section by section
+(`check_scenario`).
+
+Loading goes in a fixed order, the same for a file and for a file with overlays:
+
+1. read the YAML (`io.typed_yaml.read_yaml_file`: UTF-8, no key given twice);
+2. merge the overlays onto its mapping, in order (`io.typed_yaml.merge_yaml`);
+3. check the keys and the scalar types, then build the dataclasses (`yaml_load_typed`);
+4. make the mesh and calibration paths absolute (relative to the file) and read X_ES from the
+   calibration file when the sensor names one;
+5. run every section's check.
+
+Any failure is a ScenarioError whose one line names the file (and its overlays) and the dotted
+field.
+"""
+
+import dataclasses
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydrake.common.schema import Transform
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.math import RigidTransform
+
+from bestview_drake.errors import BestviewError, ScenarioError
+from bestview_drake.io.typed_yaml import load_typed_data, merge_yaml, parse_yaml, read_yaml_file
+from bestview_drake.scenario.cell import (
+    FixedModelConfig, PartConfig, ReachabilityConfig, RobotConfig, SceneConfig, check_extra_models, check_part,
+    check_reachability, check_robot, check_scene,
+)
+from bestview_drake.scenario.checks import Where, fail
+from bestview_drake.scenario.inspection import InspectionConfig, check_inspection
+from bestview_drake.scenario.matching import MatcherConfig, check_matching
+from bestview_drake.scenario.planner import PlannerConfig, check_planner
+from bestview_drake.scenario.reconstruction import ReconstructionConfig, check_reconstruction
+from bestview_drake.scenario.sensor import SensorConfig, ViewSphereConfig, check_sensor, check_view_sphere
+
+
+@dataclass
+class Scenario:
+    """A whole inspection scenario. See scenes/demo.yaml for an example."""
+
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    part: PartConfig = field(default_factory=PartConfig)
+    view_sphere: ViewSphereConfig = field(default_factory=ViewSphereConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    reachability: ReachabilityConfig = field(default_factory=ReachabilityConfig)
+    extra_models: list[FixedModelConfig] = field(default_factory=list)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    matching: MatcherConfig = field(default_factory=MatcherConfig)
+    inspection: InspectionConfig = field(default_factory=InspectionConfig)
+    reconstruction: ReconstructionConfig = field(default_factory=ReconstructionConfig)
+    seed: int = 0
+    # The file this scenario was read from, set by load_scenario (not a YAML key).
+    source: str = ""
+
+
+def check_scenario(scenario: Scenario, where: Where) -> None:
+    """Runs every section's check (the sensor before the view sphere, whose radius range lies in
+    the sensor's depth range). Raises where.error naming the dotted field."""
+    check_scene(scenario.scene, where.at("scene"))
+    check_part(scenario.part, where.at("part"))
+    check_sensor(scenario.sensor, where.at("sensor"))
+    check_view_sphere(scenario.view_sphere, where.at("view_sphere"), scenario.sensor)
+    check_robot(scenario.robot, where.at("robot"))
+    check_reachability(scenario.reachability, where.at("reachability"))
+    check_extra_models(scenario.extra_models, where.at("extra_models"))
+    check_planner(scenario.planner, where.at("planner"))
+    check_matching(scenario.matching, where.at("matching"))
+    check_inspection(scenario.inspection, where.at("inspection"))
+    check_reconstruction(scenario.reconstruction, where.at("reconstruction"))
+    if scenario.seed < 0:
+        fail(where, "seed", "an integer >= 0", scenario.seed)
+
+
+def load_scenario(path: str | Path, overlays: Sequence[Mapping] = (), where: str = "its overlays") -> Scenario:
+    """Reads and checks a scenario file, with optional overlays merged on top.
+
+    Args:
+        path: the scenario YAML file.
+        overlays: nested mappings in the file's form, merged onto it in order before anything is
+            checked, e.g. {"planner": {"bo": {"alpha": 1e4}}} (relative paths in them are relative
+            to the file, like the file's own).
+        where: what the overlays are, for the messages ("the command line").
+
+    Raises:
+        ScenarioError: naming the file (and `where`, with overlays) and the dotted field.
+    """
+    path = Path(path)
+    data = read_yaml_file(path, error=ScenarioError, what="scenario file")
+    for overlay in overlays:
+        data = merge_yaml(data, overlay)
+    return _load(data, path, f"{path} with {where}" if overlays else str(path))
+
+
+def apply_overlay(scenario: Scenario, overlay: Mapping, where: str) -> Scenario:
+    """The loaded `scenario` with a nested mapping merged onto its YAML form, loaded and checked
+    as a file would be (as Drake's hardware_sim merges its scenario overlays).
+
+    Args:
+        scenario: a scenario from `load_scenario` (its `source` names the file).
+        overlay: e.g. {"planner": {"method": "grid"}, "seed": 3}.
+        where: what the overlay is, for the messages ("the command line").
+    """
+    data = parse_yaml(dump_scenario(scenario), scenario.source, error=ScenarioError)
+    return _load(merge_yaml(data, overlay), Path(scenario.source), f"{scenario.source} with {where}")
+
+
+def _load(data: dict, path: Path, label: str) -> Scenario:
+    scenario = load_typed_data(data, Scenario, label, error=ScenarioError, reserved=("source",))
+    scenario = _resolve_paths(scenario, path, label)
+    check_scenario(scenario, Where(label))
+    return scenario
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The scenario as YAML text (round-trips through load_scenario; `source` is left out)."""
+    text = yaml_dump_typed(scenario)
+    return re.sub(r"^source: .*\n", "", text, flags=re.MULTILINE)
+
+
+def scenario_from_text(text: str, source: str) -> Scenario:
+    """A scenario from `dump_scenario`'s text (paths already absolute, values already checked),
+    e.g. in a worker process: Drake's schema types do not pickle, so a scenario travels as text."""
+    scenario = yaml_load_typed(schema=Scenario, data=text, retain_map_defaults=True)
+    return dataclasses.replace(scenario, source=source)
+
+
+def pose(transform: Transform) -> RigidTransform:
+    """The RigidTransform of a schema Transform (which must be deterministic)."""
+    return transform.GetDeterministicValue()
+
+
+def _resolve_paths(scenario: Scenario, path: Path, label: str) -> Scenario:
+    """A copy with the file paths made absolute (relative to `path`) and `source` set."""
+    base = path.resolve().parent
+
+    def resolve(value: str, field_name: str, required: bool = False) -> str:
+        if not value:
+            if required:
+                raise ScenarioError(f"{label}: {field_name}: expected a mesh file, got nothing")
+            return ""
+        resolved = (base / value).resolve()
+        if not resolved.is_file():
+            raise ScenarioError(f"{label}: {field_name}: file '{value}' not found (looked at {resolved})")
+        return str(resolved)
+
+    scene = dataclasses.replace(
+        scenario.scene, file=resolve(scenario.scene.file, "scene.file", required=True),
+        collision_file=resolve(scenario.scene.collision_file, "scene.collision_file"),
+    )
+    part = dataclasses.replace(scenario.part, file=resolve(scenario.part.file, "part.file", required=True))
+    extras = [
+        dataclasses.replace(extra, file=resolve(extra.file, f"extra_models[{i}].file", required=True))
+        for i, extra in enumerate(scenario.extra_models)
+    ]
+    sensor = scenario.sensor
+    if sensor.calibration_file:
+        # calibration.io holds the calibration file's format; only scenarios that name one pay for it.
+        from bestview_drake.calibration.io import load_calibrated_X_ES
+
+        file = resolve(sensor.calibration_file, "sensor.calibration_file")
+        try:
+            X_ES = load_calibrated_X_ES(file)
+        except BestviewError as e:
+            raise ScenarioError(f"{label}: sensor.calibration_file: {e}") from None
+        sensor = dataclasses.replace(sensor, calibration_file=file, X_ES=Transform(X_ES))
+    return dataclasses.replace(scenario, scene=scene, part=part, sensor=sensor, extra_models=extras, source=str(path))
