@@ -36,6 +36,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.target import TagSpec
 from bestview_drake.io.typed_yaml import load_typed_yaml
+from bestview_drake.scenario.checks import Where, check_pose, fail, finite
 
 X_ES_ANALYTIC = RigidTransform([-0.02, 0.0, 0.05285])
 _q = np.array([0.999845, 0.0066612, -0.0114342, 0.0115436])  # (w, x, y, z)
@@ -157,36 +158,47 @@ def load_calibration_config(path: str | Path) -> CalibrationConfig:
 
 
 def validate_calibration_config(config: CalibrationConfig, where: str = "calibration settings") -> None:
-    """Checks values that types cannot express; raises CalibrationError naming the field."""
+    """Checks values that types cannot express; raises CalibrationError naming the field.
 
-    def fail(name: str, message: str) -> None:
-        raise CalibrationError(f"{where}: {name}: {message}")
-
-    if not 0 <= config.target.tag_id <= 586:
-        fail("target.tag_id", f"expected a tag36h11 id in [0, 586], got {config.target.tag_id}")
-    if not config.target.size_m > 0:
-        fail("target.size_m", f"expected a tag size > 0 m, got {config.target.size_m}")
-    poses = config.poses
+    Args:
+        where: the settings' file, or what they come from ("command line").
+    """
+    at = Where(where, error=CalibrationError)
+    target, poses = config.target, config.poses
+    if not 0 <= target.tag_id <= 586:
+        fail(at, "target.tag_id", "a tag36h11 id in [0, 586]", target.tag_id)
+    if not (finite(target.size_m) and target.size_m > 0):
+        fail(at, "target.size_m", "a tag size > 0 m", target.size_m)
+    check_pose(target.X_WT, at, "target.X_WT")
     if poses.num_poses < 1:
-        fail("poses.num_poses", f"expected >= 1, got {poses.num_poses}")
-    if len(poses.distance_m) != 2 or not 0 < poses.distance_m[0] <= poses.distance_m[1]:
-        fail("poses.distance_m", f"expected [min, max] with 0 < min <= max metres, got {poses.distance_m}")
+        fail(at, "poses.num_poses", "an integer >= 1", poses.num_poses)
+    if len(poses.distance_m) != 2 or not (finite(poses.distance_m[0]) and finite(poses.distance_m[1])
+                                          and 0 < poses.distance_m[0] <= poses.distance_m[1]):
+        fail(at, "poses.distance_m", "[min, max] with 0 < min <= max metres", poses.distance_m)
     if not 0 <= poses.aim_fraction <= 1:
-        fail("poses.aim_fraction", f"expected a fraction in [0, 1], got {poses.aim_fraction}")
+        fail(at, "poses.aim_fraction", "a fraction in [0, 1]", poses.aim_fraction)
     if len(poses.tilt_deg) != 2 or not 0 <= poses.tilt_deg[0] <= poses.tilt_deg[1] < 80:
-        fail("poses.tilt_deg", f"expected [min, max] with 0 <= min <= max < 80 degrees, got {poses.tilt_deg}")
+        fail(at, "poses.tilt_deg", "[min, max] with 0 <= min <= max < 80 degrees", poses.tilt_deg)
+    if not finite(poses.roll_deg):
+        fail(at, "poses.roll_deg", "an angle in degrees", poses.roll_deg)
     if poses.max_candidates < poses.num_poses:
-        fail("poses.max_candidates", f"expected >= poses.num_poses ({poses.num_poses}), got {poses.max_candidates}")
-    if config.detection.pixel_noise_px < 0:
-        fail("detection.pixel_noise_px", f"expected >= 0 px, got {config.detection.pixel_noise_px}")
+        fail(at, "poses.max_candidates", f"an integer >= poses.num_poses ({poses.num_poses})", poses.max_candidates)
+    if not (finite(poses.margin_px) and poses.margin_px >= 0):
+        fail(at, "poses.margin_px", "a margin >= 0 px", poses.margin_px)
+    if not (finite(config.detection.pixel_noise_px) and config.detection.pixel_noise_px >= 0):
+        fail(at, "detection.pixel_noise_px", "a standard deviation >= 0 px", config.detection.pixel_noise_px)
     if config.solve.min_poses < 3:
-        fail("solve.min_poses", f"expected >= 3 (AX = XB needs two motions), got {config.solve.min_poses}")
-    if config.solve.min_rotation_deg < 0:
-        fail("solve.min_rotation_deg", f"expected >= 0 degrees, got {config.solve.min_rotation_deg}")
+        fail(at, "solve.min_poses", ">= 3 (AX = XB needs two motions)", config.solve.min_poses)
+    if not (finite(config.solve.min_rotation_deg) and config.solve.min_rotation_deg >= 0):
+        fail(at, "solve.min_rotation_deg", "an angle >= 0 degrees", config.solve.min_rotation_deg)
+    check_pose(config.X_ES_true, at, "X_ES_true")
+    check_pose(config.X_SC, at, "X_SC")
     for name in ("render_width", "render_height"):
         value = getattr(config, name)
         if value is not None and value <= 0:
-            fail(name, f"expected a size > 0 px, got {value}")
+            fail(at, name, "a size > 0 px", value)
+    if config.seed < 0:
+        fail(at, "seed", "an integer >= 0", config.seed)
 
 
 def with_overrides(config: CalibrationConfig, **values) -> CalibrationConfig:
