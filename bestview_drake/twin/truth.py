@@ -36,6 +36,7 @@ from pydrake.math import RigidTransform
 from bestview_drake.config import Scenario, _transform
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.typed_yaml import load_typed_yaml
+from bestview_drake.scenario.checks import Where, fail
 from bestview_drake.twin.error_model import LEVELS, NUM_JOINTS, CellErrors, Magnitudes, draw_cell_errors
 
 #: Where the twin puts a part that `part_present: false` leaves out: the station always holds the
@@ -229,44 +230,41 @@ def load_truth(path: str | Path) -> TruthConfig:
 
 def check_truth(truth: TruthConfig) -> None:
     """Checks the values types cannot express. Raises TruthError naming the field."""
-    prefix = f"{truth.source}: " if truth.source else ""
-
-    def fail(name: str, message: str) -> None:
-        raise TruthError(f"{prefix}{name}: {message}")
-
+    at = Where(truth.source, error=TruthError)
     if truth.part_X_WP is not None and not _deterministic(truth.part_X_WP):
-        fail("part_X_WP", "expected a fixed pose, not a random one")
+        fail(at, "part_X_WP", "a fixed pose", got="a random one")
     if truth.seed is not None and truth.seed < 0:
-        fail("seed", f"expected an integer >= 0, got {truth.seed}")
+        fail(at, "seed", "an integer >= 0", truth.seed)
     names = set()
     for index, obstacle in enumerate(truth.obstacles):
         field_name = f"obstacles[{index}]"
         if not obstacle.name or obstacle.name in names:
-            fail(f"{field_name}.name", f"expected a unique, non-empty name, got {obstacle.name!r}")
+            fail(at, f"{field_name}.name", "a unique, non-empty name", obstacle.name)
         names.add(obstacle.name)
         if bool(obstacle.box) == bool(obstacle.file):
-            fail(field_name, "expected exactly one of box: [x, y, z] (metres) and file:")
+            fail(at, field_name, "exactly one of box: [x, y, z] (metres) and file:",
+                 got="both" if obstacle.box else "neither")
         if obstacle.box and (len(obstacle.box) != 3 or not all(math.isfinite(s) and s > 0 for s in obstacle.box)):
-            fail(f"{field_name}.box", f"expected three sides > 0 in metres, got {obstacle.box}")
+            fail(at, f"{field_name}.box", "three sides > 0 in metres", obstacle.box)
         if obstacle.units not in ("m", "mm"):
-            fail(f"{field_name}.units", f"expected 'm' or 'mm', got {obstacle.units!r}")
+            fail(at, f"{field_name}.units", "'m' or 'mm'", obstacle.units)
         if len(obstacle.color) != 4 or not all(0 <= c <= 1 for c in obstacle.color):
-            fail(f"{field_name}.color", f"expected [r, g, b, a] in [0, 1], got {obstacle.color}")
+            fail(at, f"{field_name}.color", "[r, g, b, a] in [0, 1]", obstacle.color)
         if not _deterministic(obstacle.X_WO):
-            fail(f"{field_name}.X_WO", "expected a fixed pose, not a random one")
+            fail(at, f"{field_name}.X_WO", "a fixed pose", got="a random one")
     errors = truth.errors
     if errors.level not in LEVELS:
-        fail("errors.level", f"expected one of {', '.join(LEVELS)}, got {errors.level!r}")
+        fail(at, "errors.level", f"one of {', '.join(LEVELS)}", errors.level)
     for dotted, _, unit, largest in _MAGNITUDES:
         value = _section_value(errors, dotted)
         if value is not None and not (math.isfinite(value) and 0 <= value <= largest):
-            fail(f"errors.{dotted}", f"expected a magnitude >= 0 and <= {largest:g} {unit}, got {value}")
+            fail(at, f"errors.{dotted}", f"a magnitude >= 0 and <= {largest:g} {unit}", value)
     offsets = errors.joints.offsets_rad
     if offsets and (len(offsets) != NUM_JOINTS or not all(math.isfinite(v) and abs(v) <= 0.05 for v in offsets)):
-        fail("errors.joints.offsets_rad",
-             f"expected {NUM_JOINTS} finite offsets of at most 0.05 rad each (or none), got {len(offsets)}: {offsets}")
+        fail(at, "errors.joints.offsets_rad", f"{NUM_JOINTS} finite offsets of at most 0.05 rad each (or none)",
+             got=f"{len(offsets)}: {offsets}")
     if errors.d400 is not None and errors.d400 not in D400_CHOICES:
-        fail("errors.d400", f"expected one of {', '.join(D400_CHOICES)} (or null: the level's), got {errors.d400!r}")
+        fail(at, "errors.d400", f"one of {', '.join(D400_CHOICES)} (or null: the level's)", errors.d400)
 
 
 def magnitudes_of(errors: ErrorsConfig) -> Magnitudes:
