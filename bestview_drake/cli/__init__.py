@@ -24,6 +24,7 @@ import argparse
 import logging
 import sys
 
+from bestview_drake.cli.args import Parser
 from bestview_drake.cli.calibrate import add_calibrate_parser
 from bestview_drake.cli.compare import add_compare_parser
 from bestview_drake.cli.inspect import add_inspect_parser
@@ -41,7 +42,10 @@ __all__ = ["main"]
 def main(argv: list[str] | None = None) -> int:
     """Runs the command line; returns the exit status."""
     parser = _parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help (0) or a bad flag (2, one line printed)
+        return e.code if isinstance(e.code, int) else 2
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
@@ -57,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="bestview", description="Best-view planning for robotic visual quality inspection."
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")

@@ -23,6 +23,9 @@ import logging
 import time
 from pathlib import Path
 
+from bestview_drake.cli.args import duration, in_place, nonnegative_int, output_dir, port
+from bestview_drake.io.atomic import check_output_dir
+
 _log = logging.getLogger(__name__)
 
 #: Exit status of each verdict.
@@ -40,11 +43,11 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--truth", type=Path, default=None,
                         help="truth YAML of the real cell (part pose, obstacles); default: the cell as designed")
     parser.add_argument("--out", type=Path, default=Path("out/inspect"), help="output folder (default out/inspect)")
-    parser.add_argument("--seed", type=int, default=None, help="seed of the planner (default: the scenario's)")
+    parser.add_argument("--seed", type=nonnegative_int, default=None, help="seed of the planner (default: the scenario's)")
     parser.add_argument("--no-meshcat", dest="meshcat", action="store_false",
                         help="no Meshcat (and no replay.html)")
-    parser.add_argument("--port", type=int, default=None, help="Meshcat port (default: first free of 7000-7099)")
-    parser.add_argument("--duration", type=float, default=0.0,
+    parser.add_argument("--port", type=port, default=None, help="Meshcat port (default: first free of 7000-7099)")
+    parser.add_argument("--duration", type=duration, default=0.0,
                         help="seconds to keep Meshcat served after the run (default 0; replay.html stays)")
     parser.set_defaults(run=run_inspect)
     return parser
@@ -52,15 +55,20 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
 
 def run_inspect(args: argparse.Namespace) -> int:
     from bestview_drake.config import load_scenario
+    from bestview_drake.online.reader import load_plan
     from bestview_drake.online.run import run_inspection
     from bestview_drake.twin.truth import load_truth
 
+    check_output_dir(args.out)
     scenario = load_scenario(args.scenario)
     if args.seed is not None:
         scenario = dataclasses.replace(scenario, seed=args.seed)
     truth = load_truth(args.truth) if args.truth is not None else None
-    meshcat = _meshcat(args.port) if args.meshcat else None
-    run = run_inspection(scenario, args.plan, truth, args.out, meshcat)
+    load_plan(args.plan)  # a missing or broken views.csv is an input error before any work
+    with output_dir(args.out) as out:
+        meshcat = _meshcat(args.port) if args.meshcat else None
+        run = run_inspection(scenario, args.plan, truth, out, meshcat)
+    files = {name: in_place(path, out, args.out) for name, path in run.files.items()}
     verdict = run.inspection.verdict
     for attempt in verdict.attempts:
         print(f"view #{attempt.rank} (phi {attempt.phi_deg:.1f}, theta {attempt.theta_deg:.1f} deg): "
@@ -69,7 +77,7 @@ def run_inspect(args: argparse.Namespace) -> int:
     print(f"octomap: {octo.clouds} clouds, {octo.unexpected_voxels} unexpected voxels; "
           f"{verdict.executed_configurations} configurations executed, {verdict.contacts} in contact")
     print(verdict.summary())
-    for name, path in run.files.items():
+    for name, path in files.items():
         print(f"{name}: {path}")
     if meshcat is not None:
         print(f"Meshcat: {meshcat.web_url()}", flush=True)

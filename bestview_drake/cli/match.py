@@ -41,10 +41,15 @@ from pathlib import Path
 
 import numpy as np
 
+from bestview_drake.cli.args import finite_float, nonnegative_int, positive_float
 from bestview_drake.errors import PointCloudError
 from bestview_drake.perception.config import BACKENDS, MatcherConfig, MatchingError, check_matcher_config
 
 _UNITS = {"m": 1.0, "mm": 0.001}
+#: The plausible size of a scan, metres: the diagonal of the box holding 98 % of its points (1st to
+#: 99th percentile per axis, so that a few stray points do not count). A depth camera sees a few
+#: millimetres to about 10 m; a scan in millimetres read as metres is a thousand times too big.
+PLAUSIBLE_SCAN_M = (0.005, 20.0)
 
 
 def add_match_parser(subparsers) -> argparse.ArgumentParser:
@@ -59,13 +64,13 @@ def add_match_parser(subparsers) -> argparse.ArgumentParser:
     scan.add_argument("--bop", type=Path, help="a BOP dataset folder: the scan is --frame's depth, the model --obj's")
     parser.add_argument("--frame", type=_frame_id, default=None, metavar="SCENE/IM",
                         help="with --bop: the scene and image ids (default: the folder's only frame)")
-    parser.add_argument("--obj", type=int, default=None, help="with --bop: the object id")
+    parser.add_argument("--obj", type=nonnegative_int, default=None, help="with --bop: the object id")
     parser.add_argument("--split", default="test", help="with --bop: the split folder (default test)")
     parser.add_argument("--scene-units", choices=tuple(_UNITS), default="m", help="units of the PLY (default m)")
     parser.add_argument("--intrinsics", type=Path, help="JSON intrinsics of --depth: fx fy cx cy, cam_K or K")
-    parser.add_argument("--depth-scale", type=float, default=0.001,
+    parser.add_argument("--depth-scale", type=positive_float, default=0.001,
                         help="metres per unit of --depth (default 0.001: the PNG holds millimetres)")
-    parser.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
+    parser.add_argument("--viewpoint", type=finite_float, nargs=3, metavar=("X", "Y", "Z"), default=None,
                         help="the sensor's position in the scan frame, scene units (default: X_WS of SCAN.json "
                         "beside the PLY, as bestview sense writes it; else the origin)")
     parser.add_argument("--backend", choices=BACKENDS, default="ppf",
@@ -74,9 +79,9 @@ def add_match_parser(subparsers) -> argparse.ArgumentParser:
                         help="search near this nominal pose X_CP of the part (the inspection case): "
                         "X Y Z ROLL PITCH YAW (scene units, degrees) or a JSON/YAML file with a 4 x 4 matrix "
                         "or X_CP; not found (exit 1) when the part is not near it")
-    parser.add_argument("--nominal-distance-mm", type=float, default=MatcherConfig.nominal_distance_m * 1000,
+    parser.add_argument("--nominal-distance-mm", type=finite_float, default=MatcherConfig.nominal_distance_m * 1000,
                         help="with --nominal: the largest offset of the part's centre, mm (default 30)")
-    parser.add_argument("--nominal-angle-deg", type=float, default=MatcherConfig.nominal_angle_deg,
+    parser.add_argument("--nominal-angle-deg", type=finite_float, default=MatcherConfig.nominal_angle_deg,
                         help="with --nominal: the largest rotation from the nominal, degrees (default 30)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     parser.set_defaults(run=run_match)
@@ -101,6 +106,7 @@ def run_match(args: argparse.Namespace) -> int:
         p_CQ, n_CQ = _read_ply(args.scene)
         scale = _UNITS[args.scene_units]
         units = args.scene_units
+        check_scan_units(p_CQ, scale, f"--scene {args.scene}", "--scene-units", units)
     else:
         p_CQ, n_CQ = depth_to_points(_read_depth(args.depth, args.depth_scale), load_intrinsics(args.intrinsics)), None
         scale, units = 1.0, "m"
@@ -204,6 +210,24 @@ def scaled(X: np.ndarray, scale: float) -> np.ndarray:
     X = X.copy()
     X[:3, 3] *= scale
     return X
+
+
+def check_scan_units(p_CQ: np.ndarray, scale: float, what: str, units_flag: str, units: str) -> None:
+    """Raises PointCloudError when the scan p_CQ (N, 3), times `scale` (metres per unit), is not
+    `PLAUSIBLE_SCAN_M` across, naming the units that would fit (millimetres read as metres)."""
+    finite = p_CQ[np.all(np.isfinite(p_CQ), axis=1)]
+    if len(finite) == 0:
+        raise PointCloudError(f"{what}: no finite point; expected a scan")
+    low, high = PLAUSIBLE_SCAN_M
+    size = float(np.linalg.norm(np.percentile(finite, 99, axis=0) - np.percentile(finite, 1, axis=0))) * scale
+    if low <= size <= high or size == 0.0:
+        return
+    stem = f"{what} is {size:.4g} m across with {units_flag} {units}"
+    fits = [u for u, s in _UNITS.items() if u != units and low <= size / scale * s <= high]
+    if fits:
+        name = {"m": "metres", "mm": "millimetres"}[fits[0]]
+        raise PointCloudError(f"{stem}: it looks like {name}; pass {units_flag} {fits[0]}")
+    raise PointCloudError(f"{stem}: expected a scan {low} m to {high:g} m across; check the file and {units_flag}")
 
 
 def _frame_id(text: str) -> tuple[int, int]:

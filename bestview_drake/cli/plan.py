@@ -10,7 +10,9 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from bestview_drake.cli.args import add_parallel_options, workers
+from bestview_drake.cli.args import add_parallel_options, finite_float, nonnegative_int, workers
+from bestview_drake.errors import BestviewError
+from bestview_drake.io.atomic import check_output_dir
 
 
 def add_plan_parser(commands) -> argparse.ArgumentParser:
@@ -20,11 +22,11 @@ def add_plan_parser(commands) -> argparse.ArgumentParser:
     plan.add_argument("--method", choices=("bo", "grid", "random"), default=None,
                       help="search method (default: the scenario's planner.method)")
     plan.add_argument("--out", type=Path, required=True, help="output folder")
-    plan.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
+    plan.add_argument("--seed", type=nonnegative_int, default=None, help="seed (default: the scenario's)")
     plan.add_argument("--thesis", action="store_true",
                       help="BO with the thesis's penalty for unreachable views instead of the known constraint")
     plan.add_argument("--cost", choices=("J1", "J2"), default=None, help="cost function (default: the scenario's)")
-    plan.add_argument("--alpha", type=float, default=None, help="the thesis's UCB alpha (default: the scenario's)")
+    plan.add_argument("--alpha", type=finite_float, default=None, help="the thesis's UCB alpha (default: the scenario's)")
     plan.add_argument("--surface-from", type=Path, default=None,
                       help="a grid run's folder to draw the report's score surface from")
     add_parallel_options(plan)
@@ -40,6 +42,10 @@ def run_plan(args: argparse.Namespace) -> int:
     from bestview_drake.offline.run import plan
     from bestview_drake.offline.workers import RayPool, connect_ray
 
+    check_output_dir(args.out)
+    if args.surface_from is not None and not (args.surface_from / "views.csv").is_file():
+        raise BestviewError(f"--surface-from {args.surface_from}: no views.csv there; expected the output folder "
+                            "of a `bestview plan --method grid` run")
     scenario = load_scenario(args.scenario)
     planner = scenario.planner
     bo = dataclasses.replace(planner.bo, thesis_mode=planner.bo.thesis_mode or args.thesis,

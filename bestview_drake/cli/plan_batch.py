@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bestview_drake.cli.args import add_parallel_options, workers
+from bestview_drake.cli.args import add_parallel_options, nonnegative_int, output_dir, workers
 
 
 def add_plan_batch_parser(commands) -> argparse.ArgumentParser:
@@ -15,7 +15,7 @@ def add_plan_batch_parser(commands) -> argparse.ArgumentParser:
     batch.add_argument("--out", type=Path, required=True, help="output folder (one sub-folder per scenario, batch.csv)")
     batch.add_argument("--method", choices=("bo", "grid", "random"), default=None,
                        help="search method (default: each scenario's planner.method)")
-    batch.add_argument("--seed", type=int, default=None, help="seed (default: each scenario's)")
+    batch.add_argument("--seed", type=nonnegative_int, default=None, help="seed (default: each scenario's)")
     add_parallel_options(batch)
     batch.set_defaults(run=run_plan_batch)
     return batch
@@ -26,9 +26,10 @@ def run_plan_batch(args: argparse.Namespace) -> int:
     from bestview_drake.offline.workers import connect_ray
 
     count = workers(args)
-    jobs = jobs_for(args.scenarios, args.out, args.method, args.seed)
-    ray = connect_ray(args.ray) if args.ray else None
-    rows = plan_batch(jobs, args.out, workers=count or 1, ray=ray)
+    with output_dir(args.out) as out:  # the plans' folders and batch.csv, renamed into place at the end
+        jobs = jobs_for(args.scenarios, out, args.method, args.seed)
+        ray = connect_ray(args.ray) if args.ray else None
+        rows = plan_batch(jobs, out, workers=count or 1, ray=ray)
     found = sum(1 for row in rows if row["best_score"] != "")
     print(f"{len(rows)} plans, {found} with a correct match: {args.out / 'batch.csv'}")
     return 0

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bestview_drake.cli.args import finite_float, in_place, output_dir
 from bestview_drake.io.atomic import write_text_atomic
 
 
@@ -21,9 +22,9 @@ def add_sense_parser(commands) -> argparse.ArgumentParser:
     """Adds `sense` to the CLI's subparsers; returns its parser."""
     sense = commands.add_parser("sense", help="simulate one scan from a view on the sphere")
     sense.add_argument("scenario", type=Path, help="scenario YAML file")
-    sense.add_argument("--phi", type=float, required=True, help="polar angle from the world z axis, degrees")
-    sense.add_argument("--theta", type=float, required=True, help="azimuth from the world x axis, degrees (wrapped)")
-    sense.add_argument("--roll", type=float, default=None, help="roll about the optical axis, degrees (default: scenario)")
+    sense.add_argument("--phi", type=finite_float, required=True, help="polar angle from the world z axis, degrees")
+    sense.add_argument("--theta", type=finite_float, required=True, help="azimuth from the world x axis, degrees (wrapped)")
+    sense.add_argument("--roll", type=finite_float, default=None, help="roll about the optical axis, degrees (default: scenario)")
     sense.add_argument("--out", type=Path, default=Path("out/sense"), help="output folder (default out/sense)")
     noise = sense.add_mutually_exclusive_group()
     noise.add_argument("--noise", dest="noise", action="store_true", default=None, help="D400 effects on")
@@ -48,50 +49,52 @@ def run_sense(args: argparse.Namespace) -> int:
     from bestview_drake.station.builder import make_station
     from bestview_drake.views import view_sphere
 
-    scenario = load_scenario(args.scenario)
-    if args.noise is not None:
-        noise = dataclasses.replace(scenario.sensor.noise, enabled=args.noise)
-        scenario = dataclasses.replace(scenario, sensor=dataclasses.replace(scenario.sensor, noise=noise))
-    sphere = view_sphere(scenario)
-    if args.roll is not None:
-        sphere = dataclasses.replace(sphere, roll=math.radians(args.roll))
-    phi, theta = math.radians(args.phi), wrap_angle(math.radians(args.theta))
-    X_WS = sphere.sensor_pose(phi, theta)
-    diagram = make_station(scenario)
-    checker = reachability_checker(scenario)
-    reach = checker.check(X_WS)
-    xyzq = pose_to_xyz_quat(X_WS)
-    print(
-        f"view phi={args.phi:.1f} deg theta={math.degrees(theta):.1f} deg: sensor at "
-        f"({xyzq[0]:.4f}, {xyzq[1]:.4f}, {xyzq[2]:.4f}) m; "
-        f"reachable: {'yes' if reach.reachable else 'no (' + reach.reason + ')'} "
-        f"[{reach.solves} IK solves, {1000 * reach.time_s:.1f} ms]"
-    )
-    record = {
-        "scenario": str(args.scenario), "phi_deg": args.phi, "theta_deg": math.degrees(theta),
-        "sensor_pose": dict(zip(("x", "y", "z", "qx", "qy", "qz", "qw"), map(float, xyzq))),
-        "reachable": reach.reachable, "reason": reach.reason,
-        "q": None if reach.q is None else [float(v) for v in reach.q],
-        "view_model": args.view_model, "noise": scenario.sensor.noise.enabled, "seed": scenario.seed,
-    }
-    stem = f"scan_phi{args.phi:g}_theta{math.degrees(theta):g}"
-    if not reach.reachable:
-        _write_json(args.out / f"{stem}.json", record)
-        print(f"nothing scanned: the robot cannot put the sensor there ({reach.reason})")
-        return 1
-    start = time.perf_counter()
-    if args.view_model == "render":
-        context = diagram.CreateDefaultContext()
-        scan = take_scan(diagram, context, reach.q)
-        p_WQ, X_WS = scan.p_WQ, scan.X_WS
-    else:
-        p_WQ = _hpr_scan(scenario, diagram, reach.q, X_WS)
-    ply = save_ply(args.out / f"{stem}.ply", p_WQ)
-    record.update(points=int(len(p_WQ)), ply=str(ply), scan_time_s=time.perf_counter() - start, frame="world")
-    # X_WS beside the cloud: `bestview match --scene` turns the scan's normals towards this sensor.
-    save_scan_pose(ply, X_WS.GetAsMatrix4(), record)
-    print(f"scan: {len(p_WQ)} points in the world frame written to {ply}")
-    return 0
+    with output_dir(args.out) as out:
+        scenario = load_scenario(args.scenario)
+        if args.noise is not None:
+            noise = dataclasses.replace(scenario.sensor.noise, enabled=args.noise)
+            scenario = dataclasses.replace(scenario, sensor=dataclasses.replace(scenario.sensor, noise=noise))
+        sphere = view_sphere(scenario)
+        if args.roll is not None:
+            sphere = dataclasses.replace(sphere, roll=math.radians(args.roll))
+        phi, theta = math.radians(args.phi), wrap_angle(math.radians(args.theta))
+        X_WS = sphere.sensor_pose(phi, theta)
+        diagram = make_station(scenario)
+        checker = reachability_checker(scenario)
+        reach = checker.check(X_WS)
+        xyzq = pose_to_xyz_quat(X_WS)
+        print(
+            f"view phi={args.phi:.1f} deg theta={math.degrees(theta):.1f} deg: sensor at "
+            f"({xyzq[0]:.4f}, {xyzq[1]:.4f}, {xyzq[2]:.4f}) m; "
+            f"reachable: {'yes' if reach.reachable else 'no (' + reach.reason + ')'} "
+            f"[{reach.solves} IK solves, {1000 * reach.time_s:.1f} ms]"
+        )
+        record = {
+            "scenario": str(args.scenario), "phi_deg": args.phi, "theta_deg": math.degrees(theta),
+            "sensor_pose": dict(zip(("x", "y", "z", "qx", "qy", "qz", "qw"), map(float, xyzq))),
+            "reachable": reach.reachable, "reason": reach.reason,
+            "q": None if reach.q is None else [float(v) for v in reach.q],
+            "view_model": args.view_model, "noise": scenario.sensor.noise.enabled, "seed": scenario.seed,
+        }
+        stem = f"scan_phi{args.phi:g}_theta{math.degrees(theta):g}"
+        if not reach.reachable:
+            _write_json(out / f"{stem}.json", record)
+            print(f"nothing scanned: the robot cannot put the sensor there ({reach.reason})")
+            return 1
+        start = time.perf_counter()
+        if args.view_model == "render":
+            context = diagram.CreateDefaultContext()
+            scan = take_scan(diagram, context, reach.q)
+            p_WQ, X_WS = scan.p_WQ, scan.X_WS
+        else:
+            p_WQ = _hpr_scan(scenario, diagram, reach.q, X_WS)
+        ply = save_ply(out / f"{stem}.ply", p_WQ)
+        record.update(points=int(len(p_WQ)), ply=str(in_place(ply, out, args.out)), scan_time_s=time.perf_counter() - start,
+                      frame="world")
+        # X_WS beside the cloud: `bestview match --scene` turns the scan's normals towards this sensor.
+        save_scan_pose(ply, X_WS.GetAsMatrix4(), record)
+        print(f"scan: {len(p_WQ)} points in the world frame written to {in_place(ply, out, args.out)}")
+        return 0
 
 
 def _hpr_scan(scenario, diagram, q, X_WS) -> np.ndarray:

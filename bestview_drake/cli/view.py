@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bestview_drake.cli.args import duration, port, positive_int
+
 _log = logging.getLogger(__name__)
 
 
@@ -18,11 +20,11 @@ def add_view_parser(commands) -> argparse.ArgumentParser:
     """Adds `view` to the CLI's subparsers; returns its parser."""
     view = commands.add_parser("view", help="show the cell and the candidate views in Meshcat")
     view.add_argument("scenario", type=Path, help="scenario YAML file")
-    view.add_argument("--n-phi", type=int, default=20, help="grid rows in phi (default 20)")
-    view.add_argument("--n-theta", type=int, default=20, help="grid columns in theta (default 20)")
-    view.add_argument("--port", type=int, default=None, help="Meshcat port (default: first free of 7000-7099)")
+    view.add_argument("--n-phi", type=positive_int, default=20, help="grid rows in phi (default 20)")
+    view.add_argument("--n-theta", type=positive_int, default=20, help="grid columns in theta (default 20)")
+    view.add_argument("--port", type=port, default=None, help="Meshcat port (default: first free of 7000-7099)")
     view.add_argument(
-        "--duration", type=float, default=math.inf,
+        "--duration", type=duration, default=math.inf,
         help="seconds to keep the page served (default: until Ctrl-C)",
     )
     view.set_defaults(run=run_view)

@@ -1,12 +1,19 @@
-"""Atomic file output: write beside the destination, then rename into place."""
+"""Atomic output: write beside the destination, then rename into place.
+
+`atomic_path` and `write_text_atomic` do it for one file, `atomic_dir` for a command's output
+folder (checked first by `check_output_dir`).
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Iterator
+
+from bestview_drake.errors import BestviewError
 
 
 @contextlib.contextmanager
@@ -37,3 +44,82 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
     return Path(path)
+
+
+class OutputError(BestviewError):
+    """An output path cannot be written: it is a file where a folder is expected, or read-only."""
+
+
+def check_output_dir(path: str | Path, flag: str = "--out") -> Path:
+    """Checks, before any work, that `path` can become an output folder written by `atomic_dir`.
+
+    It must be a folder or not exist yet, and the folder that holds it (or the nearest existing
+    folder above, where it will be created) must be writable: the outputs are written beside it
+    first, then renamed into place. Raises OutputError naming `flag`, the path and what was expected.
+    """
+    path = Path(path)
+    what = f"{flag} {path}"
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{what}: is a file; expected a folder (an existing one, or one to create)")
+    parent = path.resolve().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{what}: {parent} is a file; expected a folder to create {path.name} in")
+    for folder in (parent, *([path] if path.is_dir() else [])):
+        if not _writable(folder):
+            raise OutputError(f"{what}: {'it' if folder == path else f'the folder {folder}'} is read-only; "
+                              "expected a folder this user can write")
+    return path
+
+
+def _writable(folder: Path) -> bool:
+    """Whether a file can be created in `folder` (tried: os.access says yes to root on a read-only mount)."""
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".bestview-probe-", dir=folder)
+    except OSError:
+        return False
+    os.close(fd)
+    os.remove(probe)
+    return True
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | Path) -> Iterator[Path]:
+    """Yields a temporary folder beside `path` to write the outputs into; renames it onto `path`
+    if the block succeeds.
+
+    The temporary folder is named ``.<name>.incomplete-<random>``. On an exception (Ctrl-C
+    included) it is removed and `path` is left as it was, so an interrupted run never leaves a
+    complete-looking output folder; a run killed outright leaves only the hidden ``.incomplete``
+    folder. When `path` already exists, the new folder replaces it, and the entries of the old one
+    that the run did not write again (other runs' files) are moved into the new one.
+    """
+    path = Path(path)
+    if path.is_symlink():
+        path = path.resolve()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.incomplete-", dir=path.parent))
+    try:
+        yield tmp
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp's is 0700
+        _replace_dir(tmp, path)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _replace_dir(new: Path, path: Path) -> None:
+    """Renames `new` onto `path`; an existing `path`'s entries that `new` lacks are kept."""
+    if not path.exists():
+        os.rename(new, path)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=path.parent))
+    os.rename(path, old / path.name)
+    os.rename(new, path)
+    for entry in (old / path.name).iterdir():
+        if not os.path.lexists(path / entry.name):
+            os.rename(entry, path / entry.name)
+    shutil.rmtree(old, ignore_errors=True)

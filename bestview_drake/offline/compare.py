@@ -32,14 +32,33 @@ def evaluations_to_reach(records: list[ViewRecord], target: float, thesis_mode: 
     return None
 
 
+#: The keys of summary.json the table reads, and their types.
+SUMMARY_KEYS = {"method": str, "evaluations": int, "wall_time_s": (int, float)}
+
+
+def load_summary(run: Path) -> dict:
+    """The summary.json of a `bestview plan` output folder. Raises BestviewError naming the file
+    when it is missing, not JSON (a truncated file) or lacks a key the table reads."""
+    path = Path(run) / "summary.json"
+    if not path.is_file():
+        raise BestviewError(f"{run}: not a `bestview plan` output folder (no summary.json)")
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        where = f" (line {e.lineno}, column {e.colno})" if isinstance(e, json.JSONDecodeError) else ""
+        raise BestviewError(f"{path}: not valid JSON{where}: the file is truncated or not written by `bestview plan`") from None
+    if not isinstance(summary, dict):
+        raise BestviewError(f"{path}: expected a JSON object (the summary of `bestview plan`), got {type(summary).__name__}")
+    for key, kind in SUMMARY_KEYS.items():
+        if not isinstance(summary.get(key), kind) or isinstance(summary.get(key), bool):
+            raise BestviewError(f"{path}: {key}: expected {'a string' if kind is str else 'a number'}, "
+                                f"got {summary.get(key)!r}: the file is not a summary of `bestview plan`")
+    return summary
+
+
 def compare_runs(runs: list[Path]) -> str:
     """A Markdown table comparing runs; the first is the reference."""
-    rows = []
-    for run in runs:
-        summary_path = run / "summary.json"
-        if not summary_path.is_file():
-            raise BestviewError(f"{run}: not a `bestview plan` output folder (no summary.json)")
-        rows.append((run, json.loads(summary_path.read_text()), load_views_csv(run / "views.csv")))
+    rows = [(run, load_summary(run), load_views_csv(run / "views.csv")) for run in runs]
     reference = best_correct(rows[0][2])
     ref_score = reference.score if reference else 0.0
     ref_time = rows[0][1]["wall_time_s"]
