@@ -7,7 +7,8 @@
 The controller's policy (BO, grid or random) picks each view; reachability is checked on a
 separate render-free station before anything is rendered; a reachable view is rendered with the
 D400 effects, matched and judged against the part's true pose; the cost goes back to the policy.
-Outputs (written atomically into the output folder): views.csv (one row per evaluated view,
+Outputs (written into a temporary folder beside the output folder, renamed into place at the end:
+an interrupted run leaves no complete-looking folder): views.csv (one row per evaluated view,
 ranked), summary.json, report.html with its figures, scene.html (the Meshcat scene: views coloured
 by score, the best camera's frustum; opens offline).
 """
@@ -27,7 +28,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from bestview_drake.config import Scenario, pose
 from bestview_drake.errors import BestviewError
-from bestview_drake.io.atomic import write_text_atomic
+from bestview_drake.io.atomic import atomic_dir, check_output_dir, write_text_atomic
 from bestview_drake.offline.config import METHODS
 from bestview_drake.offline.evaluation import judge, view_record
 from bestview_drake.offline.evaluator import (
@@ -104,8 +105,10 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
     Args:
         scenario: the loaded scenario (its `planner` section; `seed` seeds everything).
         method: "bo", "grid" or "random".
-        out_dir: output folder (created).
-        surface_from: a grid run's folder whose views.csv draws the report's score surface.
+        out_dir: output folder (created; checked writable before any work, written at the end by
+            `io.atomic.atomic_dir`).
+        surface_from: a grid run's folder whose views.csv draws the report's score surface (read
+            before any work).
         progress: draw a progress bar on stderr.
         meshcat: a Meshcat to draw the plan in (default: a private one, saved as scene.html).
         workers: 1 evaluates the views through this process's diagram, one at a time; N > 1
@@ -118,6 +121,8 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
     """
     start = time.perf_counter()
     check_workers(workers)
+    out_dir = check_output_dir(out_dir, "output folder")
+    surface = load_views_csv(Path(surface_from) / "views.csv") if surface_from else None
     timings: dict[str, float] = {}
     planner = scenario.planner
     owned_pool = None
@@ -199,17 +204,16 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
         stage_times["gp"] = policy.gp_time_s
         if policy.candidates.forecast is not None:
             stage_times["forecast"] = timings["forecast"]
-    out_dir.mkdir(parents=True, exist_ok=True)
-    csv_path = save_views_csv(out_dir / "views.csv", records)
-    tic = time.perf_counter()
-    surface = load_views_csv(surface_from / "views.csv") if surface_from else None
-    summary = _summary(scenario, method, records, run.evaluations, policy.space, time.perf_counter() - start)
-    report = write_report(out_dir, records, summary, view_sphere(scenario).p_WC, surface)
-    _write_scene_html(out_dir / "scene.html", scenario, records, checker, meshcat)
-    stage_times["report"] = time.perf_counter() - tic
-    summary.update(_timing_summary(stage_times, timings, run, pool, time.perf_counter() - start))
-    summary_path = write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
-    return PlanResult(records, summary, csv_path, summary_path, report)
+    with atomic_dir(out_dir) as tmp:  # an interrupted run leaves no complete-looking folder
+        save_views_csv(tmp / "views.csv", records)
+        tic = time.perf_counter()
+        summary = _summary(scenario, method, records, run.evaluations, policy.space, time.perf_counter() - start)
+        write_report(tmp, records, summary, view_sphere(scenario).p_WC, surface)
+        _write_scene_html(tmp / "scene.html", scenario, records, checker, meshcat)
+        stage_times["report"] = time.perf_counter() - tic
+        summary.update(_timing_summary(stage_times, timings, run, pool, time.perf_counter() - start))
+        write_text_atomic(tmp / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return PlanResult(records, summary, out_dir / "views.csv", out_dir / "summary.json", out_dir / "report.html")
 
 
 class _KeepsDetectable:
