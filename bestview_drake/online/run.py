@@ -1,9 +1,12 @@
-"""An online inspection against the digital twin: build everything, run the sequence, write the outputs.
+"""An online inspection of a cell: build everything, run the sequence, write the outputs.
 
     plan folder (views.csv) ─► reader ─┐
     scenario (the CAD) ─► planning scene, IK, part model ─► sequence ─► verdict
-    scenario + truth ─► real_cell ─► SimCell (the twin: robot, camera) ─┘
+    a cell's Robot and Camera (`hardware.interfaces`) ─┘
+        the twin: scenario + truth ─► real_cell ─► SimCell        (`run_inspection`, optionally recorded)
+        a replay of a recorded folder ─► ReplayCell               (`replay_inspection`)
 
+`inspect_cell` is the workflow; it takes the cell's Robot and Camera and never knows which.
 Outputs, written atomically into the output folder: verdict.json (`verdict.save_verdict_json`),
 scan.ply (the last scan, world frame), octomap.bt (the OctoMap, for octovis), and with Meshcat
 replay.html (the recorded motion, the obstacles and the scans, a page that plays offline).
@@ -16,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bestview_drake.config import Scenario
+from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.io.atomic import write_text_atomic
 from bestview_drake.online.config import InspectionConfig, check_inspection_config
 from bestview_drake.online.reader import load_plan
@@ -41,28 +45,25 @@ def inspection_config(scenario: Scenario) -> InspectionConfig:
     return scenario.inspection
 
 
-def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig | None = None,
-                   out_dir: str | Path | None = None, meshcat=None, cache_dir: Path | None = None) -> InspectionRun:
-    """Inspects the twin of the real cell from the plan's views.
+def inspect_cell(scenario: Scenario, plan_dir: str | Path, robot: Robot, camera: Camera,
+                 out_dir: str | Path | None = None, meshcat=None, cache_dir: Path | None = None) -> InspectionRun:
+    """Inspects a cell (its Robot and Camera) from the plan's views.
 
     Args:
         scenario: the loaded scenario (the cell as designed).
         plan_dir: a folder with views.csv (`bestview plan --out`, or `manual_plan.write_manual_plan`).
-        truth: the real cell (`twin.truth.load_truth`: part pose, obstacles, errors); None = the
-            cell exactly as designed.
-        out_dir: where to write the outputs; None writes nothing.
-        meshcat: optional Meshcat to replay the inspection in.
+        robot, camera: the cell (the twin's, a replay's, a driver's).
+        out_dir: where to write the outputs (verdict.json, scan.ply, octomap.bt; the callers add
+            replay.html); None writes nothing.
+        meshcat: optional Meshcat to show the map and the scans in.
         cache_dir: the station's cache folder.
     """
     from bestview_drake.online.planning_scene import PlanningScene
-    from bestview_drake.online.twin import SimCell
     from bestview_drake.planning.reachability import reachability_checker
 
     config = inspection_config(scenario)
     views = load_plan(plan_dir)
-    motion = config.motion
-    cell = SimCell(real_cell(scenario, truth, cache_dir), motion.resolution_rad, motion.speed_rad_s, meshcat)
-    scene = PlanningScene(scenario, motion.margin_m, cache_dir)
+    scene = PlanningScene(scenario, config.motion.margin_m, cache_dir)
     checker = reachability_checker(scenario, cache_dir)
     model = part_model(scenario)
 
@@ -76,15 +77,60 @@ def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig 
         def on_scan(view, capture, match):
             show_scan(meshcat, f"view_{view.rank}", capture.p_WQ)
 
-    cell.start_recording()
-    inspection = inspect(scenario, views, cell.robot, cell.camera, config=config, scene=scene,
+    inspection = inspect(scenario, views, robot, camera, config=config, scene=scene,
                          reach_check=checker.check, model=model, on_map=on_map, on_scan=on_scan)
-    cell.publish_recording()
-    files = _write_outputs(Path(out_dir), inspection, meshcat) if out_dir is not None else {}
+    files = _write_outputs(Path(out_dir), inspection) if out_dir is not None else {}
     return InspectionRun(inspection, files)
 
 
-def _write_outputs(out_dir: Path, inspection: Inspection, meshcat) -> dict[str, Path]:
+def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig | None = None,
+                   out_dir: str | Path | None = None, meshcat=None, cache_dir: Path | None = None, *,
+                   record: str | Path | None = None) -> InspectionRun:
+    """Inspects the twin of the real cell from the plan's views (`inspect_cell` on a `SimCell`).
+
+    Args:
+        truth: the real cell (`twin.truth.load_truth`: part pose, obstacles, errors); None = the
+            cell exactly as designed.
+        meshcat: optional Meshcat to replay the inspection in (the twin's motion is recorded).
+        record: a folder to record the twin's motions and captures into (`hardware.record`), for
+            `replay_inspection`.
+        The other arguments: `inspect_cell`'s.
+    """
+    from bestview_drake.twin.sim import SimCell
+
+    config = inspection_config(scenario)
+    cell = SimCell(real_cell(scenario, truth, cache_dir), config.motion.resolution_rad, config.motion.speed_rad_s, meshcat)
+    robot, camera, recording = cell.robot, cell.camera, None
+    if record is not None:
+        from bestview_drake.hardware.record import Recording
+
+        recording = Recording(record, robot, camera)
+        robot, camera = recording.robot, recording.camera
+    cell.start_recording()
+    run = inspect_cell(scenario, plan_dir, robot, camera, out_dir, meshcat, cache_dir)
+    cell.publish_recording()
+    if recording is not None:
+        recording.close()
+    return _write_replay(run, out_dir, meshcat)
+
+
+def replay_inspection(scenario: Scenario, plan_dir: str | Path, folder: str | Path, out_dir: str | Path | None = None,
+                      meshcat=None, cache_dir: Path | None = None) -> InspectionRun:
+    """Inspects a recorded cell (`hardware.replay.ReplayCell`) from the plan's views: the
+    recording's motions and captures served in order (`inspect_cell`'s arguments otherwise).
+
+    Raises:
+        ReplayError: the inspection asks for another motion than the recording holds.
+    """
+    from bestview_drake.hardware.replay import ReplayCell
+
+    cell = ReplayCell(folder)
+    run = inspect_cell(scenario, plan_dir, cell.robot, cell.camera, out_dir, meshcat, cache_dir)
+    cell.finish()
+    return _write_replay(run, out_dir, meshcat)
+
+
+def _write_outputs(out_dir: Path, inspection: Inspection) -> dict[str, Path]:
     from bestview_drake.io.pointclouds import save_ply
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -92,6 +138,11 @@ def _write_outputs(out_dir: Path, inspection: Inspection, meshcat) -> dict[str, 
     if inspection.capture is not None and len(inspection.capture.p_WQ):
         files["scan"] = save_ply(out_dir / "scan.ply", inspection.capture.p_WQ)
     files["octomap"] = inspection.obstacle_map.occupancy.write(out_dir / "octomap.bt")
-    if meshcat is not None:
-        files["replay"] = write_text_atomic(out_dir / "replay.html", meshcat.StaticHtml())
     return files
+
+
+def _write_replay(run: InspectionRun, out_dir: str | Path | None, meshcat) -> InspectionRun:
+    """Adds replay.html (what Meshcat shows, a page that plays offline) to the run's files."""
+    if meshcat is not None and out_dir is not None:
+        run.files["replay"] = write_text_atomic(Path(out_dir) / "replay.html", meshcat.StaticHtml())
+    return run
