@@ -21,6 +21,9 @@ import logging
 from pathlib import Path
 
 from bestview_drake.calibration.errors import CalibrationError
+from bestview_drake.cli.args import (
+    finite_float, in_place, nonnegative_float, nonnegative_int, output_dir, positive_float, positive_int)
+from bestview_drake.io.atomic import check_output_dir
 
 _log = logging.getLogger(__name__)
 
@@ -45,17 +48,17 @@ def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--robot-poses", type=Path, help="CSV: image,x,y,z,qx,qy,qz,qw (X_BE per image)")
     parser.add_argument("--intrinsics", type=Path, help="YAML: width, height, fx, fy, cx, cy, distortion, X_SC")
     parser.add_argument("--config", type=Path, help="calibration settings YAML (calibration/config.py)")
-    parser.add_argument("--poses", type=int, help="number of robot poses to plan (default 15)")
-    parser.add_argument("--tag-id", type=int, help="tag36h11 id (default 0)")
-    parser.add_argument("--tag-size", type=float, help="side of the tag's black square, metres (default 0.08 in simulation)")
+    parser.add_argument("--poses", type=positive_int, help="number of robot poses to plan (default 15)")
+    parser.add_argument("--tag-id", type=nonnegative_int, help="tag36h11 id (default 0)")
+    parser.add_argument("--tag-size", type=positive_float, help="side of the tag's black square, metres (default 0.08 in simulation)")
     parser.add_argument(
-        "--pixel-noise", type=float,
+        "--pixel-noise", type=nonnegative_float,
         help="Gaussian noise added to each corner coordinate, pixels (default 0.3 with --simulate, 0 for recorded images)",
     )
-    parser.add_argument("--min-rotation-deg", type=float, help="rotation needed about two axes between poses (default 5)")
-    parser.add_argument("--tilt-deg", type=float, nargs=2, metavar=("MIN", "MAX"), help="view tilt from the tag normal (default 15 45)")
-    parser.add_argument("--render-size", type=int, nargs=2, metavar=("WIDTH", "HEIGHT"), help="twin camera image size, pixels")
-    parser.add_argument("--seed", type=int, help="seed of the poses and the pixel noise (default 0)")
+    parser.add_argument("--min-rotation-deg", type=finite_float, help="rotation needed about two axes between poses (default 5)")
+    parser.add_argument("--tilt-deg", type=finite_float, nargs=2, metavar=("MIN", "MAX"), help="view tilt from the tag normal (default 15 45)")
+    parser.add_argument("--render-size", type=positive_int, nargs=2, metavar=("WIDTH", "HEIGHT"), help="twin camera image size, pixels")
+    parser.add_argument("--seed", type=nonnegative_int, help="seed of the poses and the pixel noise (default 0)")
     parser.add_argument("--out", type=Path, default=Path("out/calib"), help="output folder (default out/calib)")
     parser.set_defaults(run=run_calibrate)
     return parser
@@ -66,10 +69,10 @@ def run_calibrate(args: argparse.Namespace) -> int:
     or ScenarioError for bad input."""
     from bestview_drake.calibration.config import (
         CalibrationConfig, load_calibration_config, validate_calibration_config, with_overrides)
-    from bestview_drake.calibration.io import calibration_file, load_recorded, save_calibration, save_recorded
-    from bestview_drake.calibration.workflow import acquire, calibrate_observations
-    from bestview_drake.config import load_scenario, pose
 
+    check_output_dir(args.out)
+    if args.record is not None:
+        check_output_dir(args.record, "--record")
     config = load_calibration_config(args.config) if args.config else CalibrationConfig()
     # Recorded images carry their own noise: none is added unless asked for.
     pixel_noise = 0.0 if args.pixel_noise is None and not args.simulate else args.pixel_noise
@@ -86,6 +89,19 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if args.poses is not None and config.poses.max_candidates < config.poses.num_poses:
         config = with_overrides(config, **{"poses.max_candidates": 6 * config.poses.num_poses})
     validate_calibration_config(config, "command line" if not args.config else str(args.config))
+    if (args.simulate or args.replay is not None) and config.poses.num_poses < config.solve.min_poses:
+        where = f"--poses {args.poses}" if args.poses is not None else f"{args.config}: poses.num_poses"
+        raise CalibrationError(f"{where}: the solve needs at least {config.solve.min_poses} poses with the tag seen "
+                               f"(solve.min_poses; AX = XB needs two motions): plan {config.solve.min_poses} or more")
+    with output_dir(args.out) as out:
+        return _calibrate(args, config, out)
+
+
+def _calibrate(args: argparse.Namespace, config, out: Path) -> int:
+    """The calibration of `run_calibrate`, its outputs written into `out` (the temporary --out)."""
+    from bestview_drake.calibration.io import calibration_file, load_recorded, save_calibration, save_recorded
+    from bestview_drake.calibration.workflow import acquire, calibrate_observations
+    from bestview_drake.config import load_scenario, pose
 
     X_ES_true = None
     if args.record is not None and not args.simulate:
@@ -119,7 +135,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         if args.replay is not None:
             cell.finish()
         observations, intrinsics, X_SC = acquired.observations, acquired.intrinsics, pose(config.X_SC)
-        recorded = save_recorded(args.out / RECORDED_DIR, observations, intrinsics, X_SC)
+        recorded = in_place(save_recorded(out / RECORDED_DIR, observations, intrinsics, X_SC), out, args.out)
     else:
         missing = [f"--{n.replace('_', '-')}" for n in ("robot_poses", "intrinsics") if getattr(args, n) is None]
         if missing:
@@ -135,7 +151,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         result, tag_id=config.target.tag_id, tag_size_m=config.target.size_m,
         pixel_noise_px=config.detection.pixel_noise_px, seed=config.seed, X_ES_true=X_ES_true,
     )
-    path = save_calibration(args.out / CALIBRATION_FILE, record)
+    path = in_place(save_calibration(out / CALIBRATION_FILE, record), out, args.out)
     print(_summary(record, len(observations)))
     print(f"calibration written to {path}")
     if args.simulate or args.replay is not None:
