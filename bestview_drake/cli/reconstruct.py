@@ -17,7 +17,6 @@ nominal region is cut out and OUT/scenario.yaml is the scenario on the reconstru
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 from bestview_drake.errors import BestviewError
@@ -62,23 +61,23 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
 
 def run_reconstruct(args: argparse.Namespace) -> int:
     from bestview_drake.calibration.io import load_calibrated_X_ES
-    from bestview_drake.config import load_scenario
-    from bestview_drake.reconstruction.config import ReconstructionConfig
+    from bestview_drake.errors import ReconstructionError
+    from bestview_drake.io.typed_yaml import load_typed_data
+    from bestview_drake.scenario import ReconstructionConfig, load_scenario, overlay_of
     from bestview_drake.reconstruction.workflow import reconstruct_recorded, reconstruct_replay, reconstruct_twin
 
-    scenario = load_scenario(args.scenario) if args.scenario is not None else None
-    config = scenario.reconstruction if scenario is not None else ReconstructionConfig()
-    path = config.path
-    if args.scans is not None:
-        path = dataclasses.replace(path, scans=args.scans)
-    if args.center is not None:
-        path = dataclasses.replace(path, center=list(args.center))
-    icp = dataclasses.replace(config.icp, enabled=config.icp.enabled or args.icp)
-    config = dataclasses.replace(
-        config, path=path, icp=icp,
-        voxel_size_m=config.voxel_size_m if args.voxel is None else args.voxel,
-        seed=config.seed if args.seed is None else args.seed,
-    )
+    overlay = overlay_of({
+        "reconstruction.path.scans": args.scans, "reconstruction.path.center": args.center and list(args.center),
+        "reconstruction.icp.enabled": True if args.icp else None, "reconstruction.voxel_size_m": args.voxel,
+        "reconstruction.seed": args.seed,
+    })
+    if args.scenario is not None:
+        scenario = load_scenario(args.scenario, [overlay], "the command line")
+        config = scenario.reconstruction
+    else:  # recorded scans without a scenario: the defaults and the options (checked by the workflow)
+        scenario = None
+        config = load_typed_data(overlay.get("reconstruction", {}), ReconstructionConfig, "the command line",
+                                 error=ReconstructionError)
     X_ES = load_calibrated_X_ES(args.calibration) if args.calibration is not None else None
     if args.scans_dir is not None:
         if args.poses is None:

@@ -240,6 +240,11 @@ def _check_transform(value: object, path: str | Path, dotted: str, error: type) 
     if "rotation" not in value:
         return
     rotation = value["rotation"]
+    if isinstance(rotation, dict) and not isinstance(rotation, TaggedMapping):
+        rotation = TaggedMapping("!Identity", rotation)  # untagged: Drake's first form (yaml_dump_typed writes {})
+        if rotation:
+            raise error(f"{path}: {dotted}.rotation: expected {_ROTATION_FORMS} (the tag names the form), "
+                        f"got {dict(rotation)!r} without a tag")
     if not isinstance(rotation, TaggedMapping) or rotation.tag not in _ROTATIONS:
         got = "a list (a rotation matrix is not read)" if isinstance(rotation, list) else repr(rotation)
         raise error(f"{path}: {dotted}.rotation: expected {_ROTATION_FORMS}, got {got}")

@@ -18,10 +18,10 @@ import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
-from bestview_drake.config import load_scenario
+from bestview_drake.scenario import load_scenario, overlay_of
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import write_text_atomic
 from bestview_drake.offline.workers import WorkerLost, check_workers, limit_threads, single_thread_env
@@ -50,7 +50,7 @@ def jobs_for(scenarios: list[Path], out_dir: Path, method: str | None, seed: int
         raise BestviewError("plan-batch: expected at least one scenario file")
     jobs, names = [], set()
     for path in scenarios:
-        load_scenario(path)  # raises ScenarioError naming the file and the field
+        load_scenario(path, [_overlay(method, seed)], "the command line")  # raises ScenarioError naming the field
         name, k = path.stem, 2
         while name in names:
             name, k = f"{path.stem}_{k}", k + 1
@@ -59,15 +59,18 @@ def jobs_for(scenarios: list[Path], out_dir: Path, method: str | None, seed: int
     return jobs
 
 
+def _overlay(method: str | None, seed: int | None) -> dict:
+    """The batch's options as a scenario overlay (None: each scenario's own)."""
+    return overlay_of({"planner.method": method, "seed": seed})
+
+
 def run_job(job: PlanJob) -> dict:
     """Runs one plan (one worker, no progress bar) and returns its batch.csv row."""
     from bestview_drake.offline.run import plan
 
     limit_threads()
-    scenario = load_scenario(job.scenario)
-    if job.seed is not None:
-        scenario = replace(scenario, seed=job.seed)
-    method = job.method or scenario.planner.method
+    scenario = load_scenario(job.scenario, [_overlay(job.method, job.seed)], "the command line")
+    method = scenario.planner.method
     result = plan(scenario, method, job.out_dir, progress=False, workers=1, reachability_cache=True)
     summary = result.summary
     best = summary["best_view"] or {}

@@ -5,7 +5,7 @@ candidate views, the robot and its reachability settings, the settings of each w
 planner, the matcher, the online inspection, the reconstruction) and the seed. Angles in the YAML
 are degrees, lengths metres.
 
-    loading.py         Scenario, load_scenario (file + overlays), apply_overlay, dump_scenario,
+    loading.py         Scenario, load_scenario (file + overlays), apply_overlay, overlay_of, dump_scenario,
                        check_scenario (every section), pose
     checks.py          Where and fail: every check's message "FILE: dotted.field: expected ..., got ..."
     cell.py            scene, part, extra_models, robot, reachability
@@ -23,14 +23,15 @@ loaded (`bestview_drake.io.meshes.load_mesh`), also naming the field.
 Command-line options change a scenario through an overlay, a nested mapping in the file's form
 merged onto it before it is checked, so a bad option reads like a bad file:
 
-    scenario = load_scenario("scenes/demo.yaml", [{"planner": {"bo": {"alpha": 1e4}}}], "the command line")
+    overlay = overlay_of({"planner.bo.alpha": args.alpha, "seed": args.seed})  # None: not given
+    scenario = load_scenario(args.scenario, [overlay], "the command line")
 """
 
 from bestview_drake.scenario.cell import FixedModelConfig, PartConfig, ReachabilityConfig, RobotConfig, SceneConfig
 from bestview_drake.scenario.checks import Where, fail
 from bestview_drake.scenario.inspection import InspectionConfig
 from bestview_drake.scenario.loading import (
-    Scenario, apply_overlay, check_scenario, dump_scenario, load_scenario, pose, scenario_from_text,
+    Scenario, apply_overlay, check_scenario, dump_scenario, load_scenario, overlay_of, pose, scenario_from_text,
 )
 from bestview_drake.scenario.matching import BACKENDS, MatcherConfig
 from bestview_drake.scenario.planner import ACQUISITIONS, COST_FUNCTIONS, METHODS, PlannerConfig
@@ -41,5 +42,5 @@ __all__ = [
     "ACQUISITIONS", "BACKENDS", "COST_FUNCTIONS", "METHODS", "FixedModelConfig", "InspectionConfig", "MatcherConfig",
     "NoiseConfig", "PartConfig", "PlannerConfig", "ReachabilityConfig", "ReconstructionConfig", "RobotConfig",
     "Scenario", "SceneConfig", "SensorConfig", "ViewSphereConfig", "Where", "apply_overlay", "check_scenario",
-    "dump_scenario", "fail", "load_scenario", "pose", "scenario_from_text",
+    "dump_scenario", "fail", "load_scenario", "overlay_of", "pose", "scenario_from_text",
 ]

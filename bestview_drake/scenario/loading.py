@@ -87,14 +87,21 @@ def load_scenario(path: str | Path, overlays: Sequence[Mapping] = (), where: str
             to the file, like the file's own).
         where: what the overlays are, for the messages ("the command line").
 
+    The file is checked alone first, so that a mistake in it is reported as the file's; then
+    with the overlays (empty ones are left out).
+
     Raises:
         ScenarioError: naming the file (and `where`, with overlays) and the dotted field.
     """
     path = Path(path)
     data = read_yaml_file(path, error=ScenarioError, what="scenario file")
+    scenario = _load(data, path, str(path))  # the file's own mistakes name the file alone
+    overlays = [overlay for overlay in overlays if overlay]
+    if not overlays:
+        return scenario
     for overlay in overlays:
         data = merge_yaml(data, overlay)
-    return _load(data, path, f"{path} with {where}" if overlays else str(path))
+    return _load(data, path, f"{path} with {where}")
 
 
 def apply_overlay(scenario: Scenario, overlay: Mapping, where: str) -> Scenario:
@@ -108,6 +115,21 @@ def apply_overlay(scenario: Scenario, overlay: Mapping, where: str) -> Scenario:
     """
     data = parse_yaml(dump_scenario(scenario), scenario.source, error=ScenarioError)
     return _load(merge_yaml(data, overlay), Path(scenario.source), f"{scenario.source} with {where}")
+
+
+def overlay_of(fields: Mapping[str, object]) -> dict:
+    """A nested overlay from dotted fields, leaving out the None values (options not given):
+    overlay_of({"planner.bo.alpha": 1e4, "seed": None}) == {"planner": {"bo": {"alpha": 1e4}}}."""
+    result: dict = {}
+    for dotted, value in fields.items():
+        if value is None:
+            continue
+        *sections, name = dotted.split(".")
+        node = result
+        for section in sections:
+            node = node.setdefault(section, {})
+        node[name] = value
+    return result
 
 
 def _load(data: dict, path: Path, label: str) -> Scenario:
