@@ -2,7 +2,9 @@
 
 The Calibrator wraps `calibration.detection` and `calibration.solve`: it detects the tag in the
 current colour image and, at each capture, records the detection with the current end-effector
-pose in its abstract state; its `calibration` output solves AX = XB from the captures.
+pose in its abstract state; its `calibration` output solves AX = XB from the captures. It is the
+loop of `bestview calibrate` (`calibration.workflow.calibration_diagram`), whether the images come
+from a cell's Camera (the twin, a replay) or from recorded files.
 """
 
 from __future__ import annotations
