@@ -5,13 +5,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from bestview_drake.geometry.viewpoints import SphereLimits
+from bestview_drake.geometry.viewpoints import SphereLimits, angles, direction
 from bestview_drake.optimization.bo import (
     BoConfig,
-    angles,
     budget_spent,
     candidate_views,
-    direction,
     fibonacci_sphere,
     initial_state,
     FeasibilityMemory,

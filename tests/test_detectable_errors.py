@@ -14,8 +14,8 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 
+from bestview_drake.io.views_csv import COLUMNS, DETECTABLE_COLUMNS, ViewRecord, load_views_csv, save_views_csv
 from bestview_drake.offline.evaluation import detectable_errors, seen_surface
-from bestview_drake.offline.records import COLUMNS, DETECTABLE_COLUMNS, ViewRecord, load_views_csv, save_views_csv
 
 SIGMA_1M = 0.0016  # the D415's depth noise at 1 m (perception/noise.py)
 SENSOR = np.array([0.3, 0.3, 0.3])

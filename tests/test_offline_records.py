@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from bestview_drake.errors import BestviewError
+from bestview_drake.io.views_csv import COLUMNS, DETECTABLE_COLUMNS, ViewRecord, load_views_csv, ranked, save_views_csv
 from bestview_drake.offline.compare import best_correct, evaluations_to_reach
 from bestview_drake.offline.evaluation import judge
-from bestview_drake.offline.records import DETECTABLE_COLUMNS, LOW_SCORE, COLUMNS, ViewRecord, load_views_csv, ranked, save_views_csv, why
+from bestview_drake.offline.records import LOW_SCORE, why
 
 
 def _record(iteration, score, reach=1, correct=1, method="bo"):

@@ -10,13 +10,14 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from bestview_drake.config import load_scenario
 from bestview_drake.errors import BestviewError, ScenarioError
-from bestview_drake.offline.records import ViewRecord, save_views_csv
+from bestview_drake.io.views_csv import ViewRecord, save_views_csv
 from bestview_drake.online.config import (
     FixtureConfig, InspectionConfig, InspectionConfigError, MotionConfig, OctomapConfig, check_inspection_config,
 )
+from bestview_drake.geometry.voxels import merge_voxels
 from bestview_drake.online.mapping import scan_pieces
 from bestview_drake.online.motion import FOUND, GOAL_BLOCKED, START_INVALID, interpolate_path, plan_motion, segment_valid
-from bestview_drake.online.occupancy import OccupancyMap, cut_cloud, fill_shadows, merge_voxels
+from bestview_drake.online.occupancy import OccupancyMap, cut_cloud, fill_shadows
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.verdict import (
     Attempt, MapSummary, Verdict, deviation, load_verdict_json, pose_list, pose_matrix, save_verdict_json, within_tolerance,

@@ -20,18 +20,17 @@ from bestview_drake.reconstruction.config import (
     ReconstructionError,
     check_reconstruction_config,
 )
-from bestview_drake.reconstruction.meshing import collision_boxes, is_point_cloud_file, load_cloud, poisson_mesh
 from bestview_drake.reconstruction.merging import (
     SensorScan,
     check_scan,
-    estimate_normals,
     merge_scans,
-    orient_normals,
     statistical_inliers,
     voxel_average,
 )
 from bestview_drake.reconstruction.scans_io import load_scans, save_scans
-from bestview_drake.io.pointclouds import save_ply
+from bestview_drake.io.pointclouds import is_point_cloud_file, load_cloud, save_ply
+from bestview_drake.geometry.normals import estimate_normals, orient_normals
+from bestview_drake.station.cloud_meshes import collision_boxes, poisson_mesh
 
 
 def plane_scan(name: str, X_BE: RigidTransform, X_ES: RigidTransform, seed: int = 0, n: int = 4000) -> SensorScan:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from matplotlib.axes import Axes
 
-from bestview_drake.offline.records import DETECTABLE_COLUMNS, ViewRecord
+from bestview_drake.io.views_csv import DETECTABLE_COLUMNS, ViewRecord
 from bestview_drake.offline.report import FIGURES, write_report
 
 P_WC = np.array([0.55, -0.1, 0.1])

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
+from bestview_drake.geometry.transforms import xyz_quat
 from bestview_drake.geometry.viewpoints import (
     SphereLimits,
     denormalize,
     end_effector_pose,
     normalize,
-    pose_to_xyz_quat,
     sensor_pose,
     sphere_grid,
     wrap_angle,
@@ -86,7 +86,7 @@ def test_denormalize_round_trip_and_corners():
 
 def test_quaternion_output_and_grid():
     X = sensor_pose(0.0, 0.0, p_WC, 0.5)
-    xyzq = pose_to_xyz_quat(X)
+    xyzq = xyz_quat(X)
     assert np.linalg.norm(xyzq[3:]) == pytest.approx(1.0)
     # phi = 0, theta = 0: x_S = +x_W, z_S = -z_W, so R = diag(1, -1, -1): 180 deg about x.
     assert abs(xyzq[3]) == pytest.approx(1.0)

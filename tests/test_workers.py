@@ -16,8 +16,8 @@ import pytest
 from bestview_drake.cli import main
 from bestview_drake.config import load_scenario
 from bestview_drake.errors import BestviewError
+from bestview_drake.io.views_csv import load_views_csv
 from bestview_drake.offline.batch import jobs_for, plan_batch
-from bestview_drake.offline.records import load_views_csv
 from bestview_drake.offline.run import plan
 from bestview_drake.offline.workers import LocalPool, WorkerLost, check_workers, connect_ray
 

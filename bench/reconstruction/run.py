@@ -33,8 +33,8 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from bestview_drake.config import load_scenario, pose
+from bestview_drake.io.views_csv import load_views_csv
 from bestview_drake.offline.compare import best_correct
-from bestview_drake.offline.records import load_views_csv
 from bestview_drake.online.truth import load_truth, twin_scenario
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.reconstruction.acquisition import commanded_X_BE

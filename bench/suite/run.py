@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from bestview_drake.io.views_csv import load_views_csv, objective
 from bestview_drake.offline.batch import PlanJob, plan_batch
 from bestview_drake.offline.compare import best_correct, evaluations_to_reach
-from bestview_drake.offline.records import load_views_csv, objective
 
 _log = logging.getLogger("bench.suite")
 ROOT = Path(__file__).resolve().parents[2]

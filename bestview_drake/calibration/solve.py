@@ -39,6 +39,7 @@ from scipy.spatial.transform import Rotation
 from bestview_drake.calibration.detection import CameraIntrinsics
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.target import tag_corners
+from bestview_drake.geometry.poses import pose_error  # noqa: F401 (the calibration's tests use it from here)
 
 _log = logging.getLogger(__name__)
 
@@ -262,13 +263,6 @@ def calibrate(
         len(samples), refined.rms_reprojection_px, 1000 * refined.rms_translation_m, refined.rms_rotation_deg,
     )
     return CalibrationResult(refined.X_ES, X_SC, estimates, tuple(s.name for s in samples), tuple(skipped))
-
-
-def pose_error(X_estimate: RigidTransform, X_true: RigidTransform) -> tuple[float, float]:
-    """(translation error in metres, rotation error in degrees) of an estimate against the truth."""
-    dp = float(np.linalg.norm(X_estimate.translation() - X_true.translation()))
-    angle = (X_true.rotation().inverse() @ X_estimate.rotation()).ToAngleAxis().angle()
-    return dp, float(np.degrees(angle))
 
 
 def _reprojection(corners_px, X_BE, X_EC, X_BT, intrinsics, size_m) -> np.ndarray:

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
+from bestview_drake.geometry.transforms import xyz_quat as pose_to_xyz_quat  # noqa: F401 (until cli.sense and reconstruction.workflow import xyz_quat)
+
 
 @dataclass(frozen=True)
 class SphereLimits:
@@ -60,10 +62,25 @@ def wrap_angle(angle: float) -> float:
     return float(np.pi if wrapped == -np.pi else wrapped)
 
 
+def direction(phi, theta) -> np.ndarray:
+    """The view directions e_r (..., 3), unit vectors from the centre to the sensor, of polar
+    angles phi (...) and azimuths theta (...), radians."""
+    phi, theta = np.asarray(phi), np.asarray(theta)
+    return np.stack([np.sin(phi) * np.cos(theta), np.sin(phi) * np.sin(theta), np.cos(phi)], axis=-1)
+
+
+def angles(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(phi, theta) (...) in radians of unit directions d (..., 3), `direction`'s inverse; theta in
+    (-pi, pi]."""
+    phi = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
+    theta = np.arctan2(d[..., 1], d[..., 0])
+    return phi, theta
+
+
 def sphere_frame(phi: float, theta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The unit vectors (e_r, e_phi, e_theta) in W at (phi, theta), radians."""
     sp, cp, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
-    e_r = np.array([sp * ct, sp * st, cp])
+    e_r = direction(phi, theta)
     e_phi = np.array([cp * ct, cp * st, -sp])
     e_theta = np.array([-st, ct, 0.0])
     return e_r, e_phi, e_theta
@@ -92,12 +109,6 @@ def sensor_pose(
 def end_effector_pose(X_WS: RigidTransform, X_ES: RigidTransform) -> RigidTransform:
     """X_WE = X_WS X_ES^-1 (equation 4.6)."""
     return X_WS @ X_ES.inverse()
-
-
-def pose_to_xyz_quat(X: RigidTransform) -> np.ndarray:
-    """(x, y, z, qx, qy, qz, qw) of a pose, the thesis's message layout (table 4.1)."""
-    q = X.rotation().ToQuaternion()
-    return np.array([*X.translation(), q.x(), q.y(), q.z(), q.w()])
 
 
 def sphere_grid(limits: SphereLimits, n_phi: int = 20, n_theta: int = 20) -> np.ndarray:

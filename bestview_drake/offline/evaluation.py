@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bestview_drake.geometry.viewpoints import pose_to_xyz_quat
+from bestview_drake.geometry.transforms import xyz_quat
+from bestview_drake.io.views_csv import DETECTABLE_COLUMNS, ViewRecord
 from bestview_drake.offline.policies import View
-from bestview_drake.offline.records import DETECTABLE_COLUMNS, ViewRecord
 from bestview_drake.optimization.costs import CostConfig, cost, reach_code
 from bestview_drake.perception.metrics import add, rotation_error_deg, translation_error
 
@@ -174,7 +174,7 @@ def view_record(view: View, outcome: Outcome | None, iteration: int, method: str
     reach = reach_code(view.reach.reachable)
     score = outcome.objective_score if outcome is not None else 0.0
     value = cost(reach, score, costs)
-    x, y, z, qx, qy, qz, qw = (float(v) for v in pose_to_xyz_quat(view.X_WS))  # plain floats, not np.float64
+    x, y, z, qx, qy, qz, qw = (float(v) for v in xyz_quat(view.X_WS))  # plain floats, not np.float64
     nan = math.nan
     record = ViewRecord(
         x=x, y=y, z=z, qx=qx, qy=qy, qz=qz, qw=qw,

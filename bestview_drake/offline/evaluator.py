@@ -111,8 +111,8 @@ class Detectability:
     def __init__(self, scenario: Scenario, model: SurfaceModel):
         from scipy.spatial import cKDTree
 
+        from bestview_drake.geometry.poses import apply
         from bestview_drake.perception.fixture import scene_fixture
-        from bestview_drake.perception.poses import apply
 
         self._model, self._matching = model, scenario.matching
         self._config = scenario.inspection.fixture
@@ -131,7 +131,7 @@ class Detectability:
         """(6,) the view's detectable errors (`evaluation.detectable_errors`) from its scan p_WQ
         (N, 3), a depth image's cloud in the image's row-major order (non-finite rows: no return),
         taken at X_WS (4, 4), the part seen at X_WP_match (4, 4; None: its nominal pose)."""
-        from bestview_drake.perception.poses import apply
+        from bestview_drake.geometry.poses import apply
         from bestview_drake.perception.scene import voxel_down
 
         p_WS = np.asarray(X_WS, dtype=float)[:3, 3]

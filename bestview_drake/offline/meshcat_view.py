@@ -11,11 +11,11 @@ import numpy as np
 from matplotlib import colormaps
 from pydrake.geometry import Meshcat, Rgba
 from pydrake.math import RigidTransform
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.perception import PointCloud
 
 from bestview_drake.config import Scenario
-from bestview_drake.offline.records import ViewRecord, ranked
+from bestview_drake.geometry.transforms import xyz_quat_transform
+from bestview_drake.io.views_csv import ViewRecord, ranked
 from bestview_drake.station.builder import camera_model, make_station
 from bestview_drake.views import view_sphere
 
@@ -44,7 +44,7 @@ def show_plan(meshcat: Meshcat, scenario: Scenario, records: list[ViewRecord], q
         meshcat.SetObject("/plan/unreachable", cloud, point_size=0.008, rgba=Rgba(0.9, 0.1, 0.1, 1.0))
     best = next((r for r in ranked(records) if r.reach == 1 and r.correct), None)
     if best is not None:
-        X_WS = RigidTransform(Quaternion(best.qw, best.qx, best.qy, best.qz), [best.x, best.y, best.z])
+        X_WS = xyz_quat_transform([best.x, best.y, best.z], [best.qx, best.qy, best.qz, best.qw])
         camera = camera_model(scenario)
         start, end = frustum_segments(X_WS, camera.K, camera.width, camera.height, depth=0.25)
         meshcat.SetLineSegments("/plan/best_frustum", start, end, 2.0, Rgba(1.0, 0.8, 0.0, 1.0))

@@ -3,8 +3,8 @@
 A policy is a pure object with an immutable state: `next_batch(state, size)` returns up to
 `size` views to evaluate together (with their reachability known, or None where the caller's
 workers are to check it) and the views it checked and found unreachable on the way;
-`observe(state, view, cost)` feeds back an evaluated cost. The ViewController LeafSystem keeps
-the state in its Context.
+`observe(state, view, cost)` feeds back an evaluated cost: the `systems.view_controller.ViewPolicy`
+protocol, whose LeafSystem keeps the state in its Context.
 
 All three policies share a `ViewSpace`: the view sphere, a candidate set of (phi, theta) and the
 reachability check, memoized per candidate (a check is deterministic for a seed) and, with a

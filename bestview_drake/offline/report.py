@@ -30,7 +30,8 @@ from scipy.interpolate import LinearNDInterpolator  # noqa: E402
 from scipy.spatial import QhullError  # noqa: E402
 
 from bestview_drake.io.atomic import atomic_path, write_text_atomic  # noqa: E402
-from bestview_drake.offline.records import objective, ViewRecord, ranked, why  # noqa: E402
+from bestview_drake.io.views_csv import ViewRecord, objective, ranked  # noqa: E402
+from bestview_drake.offline.records import why  # noqa: E402
 
 FIGURES = ("score_surface.png", "cost_surface.png", "iterations.png", "best_views.png")
 

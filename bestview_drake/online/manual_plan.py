@@ -11,8 +11,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from bestview_drake.geometry.viewpoints import pose_to_xyz_quat, wrap_angle
-from bestview_drake.offline.records import ViewRecord, save_views_csv
+from bestview_drake.geometry.transforms import xyz_quat
+from bestview_drake.geometry.viewpoints import wrap_angle
+from bestview_drake.io.views_csv import ViewRecord, save_views_csv
 from bestview_drake.online.reader import VIEWS_FILE
 
 METHOD = "manual"
@@ -40,7 +41,7 @@ def write_manual_plan(scenario, views: list[tuple[float, float, float]], plan_di
         phi, theta = math.radians(phi_deg), wrap_angle(math.radians(theta_deg))
         X_WS = sphere.sensor_pose(phi, theta)
         reach = checker.check(X_WS)
-        x, y, z, qx, qy, qz, qw = (float(v) for v in pose_to_xyz_quat(X_WS))
+        x, y, z, qx, qy, qz, qw = (float(v) for v in xyz_quat(X_WS))
         records.append(ViewRecord(
             x=x, y=y, z=z, qx=qx, qy=qy, qz=qz, qw=qw, reach=1 if reach.reachable else -1,
             score=float(score) if reach.reachable else 0.0, phi_deg=float(phi_deg), theta_deg=math.degrees(theta),

@@ -1,7 +1,7 @@
 """The planning scene: the robot, the known cell (the scenario's CAD) and the OctoMap's obstacles.
 
 A render-free station of the (nominal) scenario answers the collision queries of the motion
-planner; the occupied voxels of the OctoMap, merged into boxes (`occupancy.merge_voxels`), are
+planner; the occupied voxels of the OctoMap, merged into boxes (`geometry.voxels.merge_voxels`), are
 registered as anchored Box geometries in the scene graph's context, with their collisions
 against the known cell filtered out (only the robot may collide with them). A configuration is
 valid when it lies within the joint limits and every unfiltered pair of geometries involving the
@@ -25,18 +25,17 @@ from pydrake.geometry import (
     ProximityProperties,
     Role,
 )
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 
-from bestview_drake.station.panda import END_EFFECTOR_LINK
+from bestview_drake.geometry.poses import pose_error
+from bestview_drake.planning.ik import IkProgram
+from bestview_drake.station.robot_geometry import robot_geometry_ids
 
 _log = logging.getLogger(__name__)
 
 #: A configuration whose clearance is within 1% under the margin still counts as clear, as in the
 #: reachability check (its IK meets the clearance constraint to the solver's tolerance only).
 MARGIN_SLACK = 0.99
-
-#: SNOPT's major iterations per IK solve (as in the reachability check).
-IK_MAJOR_ITERATIONS = 60
 
 
 class PlanningScene:
@@ -63,12 +62,9 @@ class PlanningScene:
         self.lower = self._plant.GetPositionLowerLimits()
         self.upper = self._plant.GetPositionUpperLimits()
         self.checks = 0
-        robot_bodies = [self._plant.get_body(i) for i in self._plant.GetBodyIndices(self._panda)]
-        robot_bodies += list(self._plant.GetBodiesWeldedTo(self._plant.GetBodyByName(END_EFFECTOR_LINK)))
         inspector = self._query().inspector()
         proximity = set(inspector.GetGeometryIds(GeometrySet(inspector.GetAllGeometryIds()), Role.kProximity))
-        robot_set = self._plant.CollectRegisteredGeometries(robot_bodies)
-        self._robot_ids = set(inspector.GetGeometryIds(robot_set, Role.kProximity))
+        self._robot_ids = set(robot_geometry_ids(self._plant, inspector))
         self._known_ids = proximity - self._robot_ids
         self._obstacle_ids: list = []
         self._robot_spheres = _bounding_spheres(self._plant, inspector, self._robot_ids)
@@ -132,37 +128,23 @@ class PlanningScene:
                             orientation_tolerance_deg: float) -> np.ndarray | None:
         """A configuration that puts the sensor at X_WS and is valid here (obstacles included), or None.
 
-        Inverse kinematics on this scene (Drake's InverseKinematics with the minimum-distance
-        constraint, so the OctoMap's boxes count), from each initial guess in turn; a solution is
-        kept only if forward kinematics and `is_valid` confirm it.
+        Inverse kinematics on this scene (`planning.ik` with the minimum-distance constraint, on
+        this scene's context, so the OctoMap's boxes count), from each initial guess in turn; a
+        solution is kept only if forward kinematics and `is_valid` confirm it.
 
         Args:
             X_WS: the sensor pose.
             guesses: initial configurations (7,), e.g. the solution on the known cell first.
             position_tolerance_m, orientation_tolerance_deg: how closely the pose must be met.
         """
-        from pydrake.multibody.inverse_kinematics import InverseKinematics
-        from pydrake.solvers import SnoptSolver
-
-        half = 0.9 * position_tolerance_m / np.sqrt(3.0)
-        ik = InverseKinematics(self._plant, self._plant_context, with_joint_limits=True)
-        p = X_WS.translation()
-        ik.AddPositionConstraint(self._sensor_frame, np.zeros(3), self._plant.world_frame(), p - half, p + half)
-        ik.AddOrientationConstraint(self._plant.world_frame(), X_WS.rotation(), self._sensor_frame, RotationMatrix(),
-                                    0.9 * np.deg2rad(orientation_tolerance_deg))
-        ik.AddMinimumDistanceLowerBoundConstraint(self.margin_m, 0.02)
-        solver = SnoptSolver()
-        ik.prog().SetSolverOption(solver.solver_id(), "Major iterations limit", IK_MAJOR_ITERATIONS)
+        ik = IkProgram(self._plant, self._plant_context, self._sensor_frame, position_tolerance_m,
+                       orientation_tolerance_deg, min_distance_m=self.margin_m, influence_distance_m=0.02)
         for q0 in guesses:
-            ik.prog().SetInitialGuess(ik.q(), np.asarray(q0, dtype=float))
-            result = solver.Solve(ik.prog())
-            if not result.is_success():
+            ok, q = ik.solve(X_WS, q0)
+            if not ok:
                 continue
-            q = result.GetSolution(ik.q())
-            X = self.sensor_pose(q)
-            angle = np.degrees((X.rotation().inverse() @ X_WS.rotation()).ToAngleAxis().angle())
-            if (np.linalg.norm(X.translation() - p) <= position_tolerance_m and angle <= orientation_tolerance_deg
-                    and self.is_valid(q)):
+            distance_m, angle_deg = pose_error(self.sensor_pose(q), X_WS)
+            if distance_m <= position_tolerance_m and angle_deg <= orientation_tolerance_deg and self.is_valid(q):
                 return q
         return None
 

@@ -3,7 +3,7 @@
 The offline plan (`bestview plan`) writes `OUT/views.csv`, one row per evaluated view with its
 sensor pose X_WS (x y z qx qy qz qw), reachability index (1 / -1) and matching score. The thesis
 sorts the rows by score and drops the unreachable ones; the offline evaluation also knows whether
-each match was correct (against the nominal part pose), so the order is `records.ranked`'s:
+each match was correct (against the nominal part pose), so the order is `io.views_csv.ranked`'s:
 correct matches by score first, then the others by score.
 """
 
@@ -13,11 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 
 from bestview_drake.errors import BestviewError
-from bestview_drake.offline.records import ViewRecord, load_views_csv, ranked
+from bestview_drake.geometry.transforms import xyz_quat_transform
+from bestview_drake.io.views_csv import ViewRecord, load_views_csv, ranked
 
 #: The file of a plan folder that holds the views.
 VIEWS_FILE = "views.csv"
@@ -40,12 +40,11 @@ class PlannedView:
 def record_pose(record: ViewRecord, where: str = "") -> RigidTransform:
     """X_WS of a record. Raises BestviewError for a non-finite position or a zero quaternion."""
     xyz = np.array([record.x, record.y, record.z], dtype=float)
-    wxyz = np.array([record.qw, record.qx, record.qy, record.qz], dtype=float)
-    norm = float(np.linalg.norm(wxyz))
-    if not (np.all(np.isfinite(xyz)) and np.all(np.isfinite(wxyz)) and norm > 1e-6):
+    xyzw = np.array([record.qx, record.qy, record.qz, record.qw], dtype=float)
+    if not (np.all(np.isfinite(xyz)) and np.all(np.isfinite(xyzw)) and np.linalg.norm(xyzw) > 1e-6):
         raise BestviewError(f"{where}: expected a finite position and a non-zero quaternion, got "
-                            f"x y z = {xyz.tolist()}, qx qy qz qw = {[record.qx, record.qy, record.qz, record.qw]}")
-    return RigidTransform(RotationMatrix(Quaternion(wxyz / norm)), xyz)
+                            f"x y z = {xyz.tolist()}, qx qy qz qw = {xyzw.tolist()}")
+    return xyz_quat_transform(xyz, xyzw)
 
 
 def planned_views(records: list[ViewRecord], where: str = "views") -> list[PlannedView]:

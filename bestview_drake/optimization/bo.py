@@ -47,7 +47,7 @@ from typing import Callable
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from bestview_drake.geometry.viewpoints import SphereLimits
+from bestview_drake.geometry.viewpoints import SphereLimits, angles
 
 _log = logging.getLogger(__name__)
 
@@ -122,19 +122,6 @@ def fibonacci_sphere(n: int) -> np.ndarray:
     r = np.sqrt(1.0 - z * z)
     azimuth = np.pi * (1.0 + 5**0.5) * i
     return np.column_stack([r * np.cos(azimuth), r * np.sin(azimuth), z])
-
-
-def direction(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """Unit view directions e_r (..., 3) of polar angles phi and azimuths theta (radians)."""
-    phi, theta = np.asarray(phi), np.asarray(theta)
-    return np.stack([np.sin(phi) * np.cos(theta), np.sin(phi) * np.sin(theta), np.cos(phi)], axis=-1)
-
-
-def angles(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(phi, theta) in radians of unit directions d (..., 3); theta in (-pi, pi]."""
-    phi = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
-    theta = np.arctan2(d[..., 1], d[..., 0])
-    return phi, theta
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,8 @@ The pipeline, one job per module:
     fixture.py     the scan registered on the fixture's CAD (the part's region cut out): the
                    sensor pose's correction, its information and covariance
     matcher.py     match_surface(), match_near(): all of the above behind one call and one Match result
-    backends/      ours ("ppf"), OpenCV's cv2.ppf_match_3d ("opencv"), Open3D FPFH + RANSAC ("fpfh")
+    backends/      ours ("ppf"), OpenCV's cv2.ppf_match_3d ("opencv"), Open3D FPFH + RANSAC ("fpfh"),
+                   each a `backends.base.Backend` (typing.Protocol) giving `Hypothesis`es
     config.py      MatcherConfig, the scenario's `matching` section
 
 Patents: MVTec holds patents on Drost et al.'s point pair feature method (EP2385483, US8830229;

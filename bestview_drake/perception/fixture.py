@@ -46,6 +46,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bestview_drake.geometry.poses import apply, rotation_error_deg
+
 _log = logging.getLogger(__name__)
 
 #: Fewer inliers than this never constrain a correction (6 unknowns, and a margin).
@@ -106,15 +108,13 @@ def scene_fixture(scenario, model, X_WP_nominal: np.ndarray, config) -> FixtureM
     """
     from pathlib import Path
 
-    from bestview_drake.config import pose  # here: the inspection's config imports this module
     from bestview_drake.io.meshes import load_mesh
-    from bestview_drake.perception.poses import apply
     from bestview_drake.perception.sampling import sample_oriented
 
     source = Path(scenario.source) if scenario.source else None
     mesh = load_mesh(Path(scenario.scene.file), units=scenario.scene.units, field="scene.file", source=source)
     p_AF, n_AF = sample_oriented(mesh, config.spacing_m, scenario.matching.seed)
-    X_WA = pose(scenario.scene.X_WA).GetAsMatrix4()
+    X_WA = scenario.scene.X_WA.GetDeterministicValue().GetAsMatrix4()
     p_WF, n_WF = apply(X_WA, p_AF), n_AF @ X_WA[:3, :3].T
     p_Wc = apply(X_WP_nominal, model.p_PO[None])[0]
     keep = np.linalg.norm(p_WF - p_Wc, axis=1) < config.radius_m + config.registration.max_correction_m
@@ -164,9 +164,7 @@ class FixtureFit:
     def correction(self) -> tuple[float, float]:
         """(mm, deg) the size of the correction at p_Wc: how far it moves that point, its angle."""
         moved = self.X_WR[:3, :3] @ self.p_Wc + self.X_WR[:3, 3] - self.p_Wc
-        R = self.rigid()[:3, :3]
-        cos_angle = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-        return float(1000 * np.linalg.norm(moved)), float(np.degrees(np.arccos(cos_angle)))
+        return float(1000 * np.linalg.norm(moved)), rotation_error_deg(np.eye(3), self.rigid()[:3, :3])
 
     def rigid(self) -> np.ndarray:
         """(4, 4) the correction's rigid part (the scale taken out of the rotation): the sensor

@@ -6,7 +6,7 @@ refined pose hypotheses, scores each (`score.score_pose`, HALCON-like) and keeps
 (`nominal.py`): a crop, votes restricted to near-nominal poses, the nominal refined as one more
 hypothesis, and "not found" when no refined pose lies within the limits. A match is `found` when
 its best pose scores at least `min_found_score` (and above 0: never found with score 0).
-The backends (`backends.make_backend`): ours, "ppf" (point pair features after Drost et al. 2010
+The backends (`backends.make_backend`, each a `backends.base.Backend`): ours, "ppf" (point pair features after Drost et al. 2010
 with the improvements of Vidal et al. 2018, and point-to-plane ICP); "opencv" (OpenCV's
 `cv2.ppf_match_3d`, Drost's method, and its ICP); "fpfh" (Open3D's FPFH features, RANSAC and our
 ICP). All are scored alike, so their scores compare.
@@ -21,37 +21,21 @@ import dataclasses
 import logging
 import time
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
+from bestview_drake.geometry.poses import pose_error
+from bestview_drake.perception.backends import make_backend
+from bestview_drake.perception.backends.base import Backend, Hypothesis
 from bestview_drake.perception.config import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import DepthNoise
 from bestview_drake.perception.nominal import Nominal, near_roi, nominal_of
+from bestview_drake.perception.refine import icp_target, refine_pose
 from bestview_drake.perception.scene import Roi, SceneCloud, prepare_scene
 from bestview_drake.perception.score import score_pose
-from bestview_drake.perception.refine import icp_target, refine_pose
 
 _log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class Hypothesis:
-    """A refined pose X_CP (4, 4) and the backend's raw confidence (PPF votes, RANSAC inliers)."""
-
-    X_CP: np.ndarray
-    votes: float
-
-
-class Backend(Protocol):
-    """What a matcher backend does: refined pose hypotheses of the part in a prepared scene."""
-
-    name: str
-
-    def hypotheses(self, scene: SceneCloud, near: Nominal | None = None) -> list[Hypothesis]:
-        """Refined poses, best first by the backend's own measure; [] when nothing is found.
-        With `near` the backend may restrict its search to poses near the nominal."""
 
 
 @dataclass(frozen=True)
@@ -130,9 +114,8 @@ FAR_ANGLE_DEG, FAR_DISTANCE_REL = 30.0, 0.1
 
 def far_in_pose(X_a: np.ndarray, X_b: np.ndarray, diameter_m: float) -> bool:
     """Whether two part poses (4, 4) differ by more than FAR_ANGLE_DEG or FAR_DISTANCE_REL x d."""
-    cos_angle = (np.trace(X_a[:3, :3].T @ X_b[:3, :3]) - 1.0) / 2.0
-    angle = np.degrees(np.arccos(np.clip(cos_angle, -1.0, 1.0)))
-    return bool(angle > FAR_ANGLE_DEG or np.linalg.norm(X_a[:3, 3] - X_b[:3, 3]) > FAR_DISTANCE_REL * diameter_m)
+    distance_m, angle_deg = pose_error(X_a, X_b)
+    return bool(angle_deg > FAR_ANGLE_DEG or distance_m > FAR_DISTANCE_REL * diameter_m)
 
 
 def match_surface(model: SurfaceModel, p_CQ: np.ndarray, n_CQ: np.ndarray | None = None,
@@ -157,7 +140,6 @@ def match_surface(model: SurfaceModel, p_CQ: np.ndarray, n_CQ: np.ndarray | None
     Raises:
         PointCloudError: the cloud or normals have the wrong shape.
     """
-    from bestview_drake.perception.backends import make_backend  # the backends import this module
 
     config = config or MatcherConfig()
     start = time.perf_counter()
@@ -184,7 +166,6 @@ def match_near(model: SurfaceModel, p_CQ: np.ndarray, X_CP_nominal: np.ndarray, 
         The best match within the limits; `found` false when no refined pose lies within them
         (score 0, identity pose) or the best scores below `min_found_score`.
     """
-    from bestview_drake.perception.backends import make_backend  # the backends import this module
 
     config = config or MatcherConfig()
     start = time.perf_counter()

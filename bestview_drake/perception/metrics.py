@@ -6,7 +6,7 @@ in the part frame, metres. References:
   texture-less 3D objects in heavily cluttered scenes", ACCV 2012.
 - MSSD: Hodaň et al., "BOP challenge 2020 on 6D object localization", ECCVW 2020.
 - Rotation and translation error: Hodaň, Matas and Obdržálek, "On evaluation of 6D object pose
-  estimation", ECCVW 2016.
+  estimation", ECCVW 2016. The rotation error (`rotation_error_deg`) is `geometry.poses`'s.
 """
 
 from __future__ import annotations
@@ -14,26 +14,18 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-
-def _apply(X: np.ndarray, p: np.ndarray) -> np.ndarray:
-    return p @ X[:3, :3].T + X[:3, 3]
+from bestview_drake.geometry.poses import apply, rotation_error_deg  # noqa: F401 (re, beside te)
 
 
 def add(X_est: np.ndarray, X_gt: np.ndarray, p_PM: np.ndarray) -> float:
     """Average Distance of model points: mean |X_est p - X_gt p| over p in p_PM (n, 3), metres."""
-    return float(np.mean(np.linalg.norm(_apply(X_est, p_PM) - _apply(X_gt, p_PM), axis=1)))
+    return float(np.mean(np.linalg.norm(apply(X_est, p_PM) - apply(X_gt, p_PM), axis=1)))
 
 
 def adi(X_est: np.ndarray, X_gt: np.ndarray, p_PM: np.ndarray) -> float:
     """ADD for symmetric parts: mean distance of each estimated point to the closest true point, metres."""
-    distance, _ = cKDTree(_apply(X_gt, p_PM)).query(_apply(X_est, p_PM))
+    distance, _ = cKDTree(apply(X_gt, p_PM)).query(apply(X_est, p_PM))
     return float(np.mean(distance))
-
-
-def rotation_error_deg(R_est: np.ndarray, R_gt: np.ndarray) -> float:
-    """The angle of R_est R_gt^T for (3, 3) rotations, degrees, in [0, 180]."""
-    cosine = (np.trace(R_est @ R_gt.T) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))))
 
 
 def translation_error(t_est: np.ndarray, t_gt: np.ndarray) -> float:
@@ -51,9 +43,9 @@ def mssd(X_est: np.ndarray, X_gt: np.ndarray, p_PM: np.ndarray, symmetries: list
         p_PM: (n, 3) model points (BOP uses the mesh vertices).
         symmetries: (4, 4) transforms S in P that map the part onto itself; default: identity only.
     """
-    p_est = _apply(X_est, p_PM)
+    p_est = apply(X_est, p_PM)
     symmetries = symmetries if symmetries is not None else [np.eye(4)]
-    return float(min(np.max(np.linalg.norm(p_est - _apply(X_gt @ S, p_PM), axis=1)) for S in symmetries))
+    return float(min(np.max(np.linalg.norm(p_est - apply(X_gt @ S, p_PM), axis=1)) for S in symmetries))
 
 
 def add_or_adi(X_est: np.ndarray, X_gt: np.ndarray, p_PM: np.ndarray, symmetric: bool) -> float:

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from bestview_drake.geometry.poses import apply, invert, rotation_angle
 from bestview_drake.perception.config import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
-from bestview_drake.perception.poses import apply, invert, rotation_angle
 from bestview_drake.perception.scene import Roi
 
 

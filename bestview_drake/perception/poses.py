@@ -1,4 +1,5 @@
-"""Rigid poses as (4, 4) arrays: rotation angles between poses and Drost's pose clustering."""
+"""Drost's pose clustering of (4, 4) poses. The pose toolbox (inverse, apply, rotation angles) is
+`geometry.poses`."""
 
 from __future__ import annotations
 
@@ -8,12 +9,7 @@ import numba
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-
-def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
-    """The angle (rad) of R_a^T R_b for (..., 3, 3) rotations, robust near 0 and pi."""
-    R = np.swapaxes(R_a, -1, -2) @ R_b
-    cosine = (np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0
-    return np.arccos(np.clip(cosine, -1.0, 1.0))
+from bestview_drake.geometry.poses import apply  # noqa: F401 (re-exported until online.measure and online.sequence import it from geometry.poses)
 
 
 def cluster_poses(X: np.ndarray, weights: np.ndarray, max_distance_m: float, max_angle_rad: float,
@@ -81,16 +77,3 @@ def _greedy_labels(p, R, max_distance_m, min_cosine):
             centres[n_centres] = i
             n_centres += 1
     return label
-
-
-def invert(X: np.ndarray) -> np.ndarray:
-    """The inverse of a (4, 4) rigid transform."""
-    result = np.eye(4)
-    result[:3, :3] = X[:3, :3].T
-    result[:3, 3] = -X[:3, :3].T @ X[:3, 3]
-    return result
-
-
-def apply(X: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """X p for (N, 3) points."""
-    return p @ X[:3, :3].T + X[:3, 3]

@@ -9,7 +9,7 @@ scene, the part and each other, minus the SRDF's disabled pairs) stays at least
 The check, cheapest first:
 1. a sound reach bound: the sensor can be no farther from the shoulder (panda_joint2) than
    the sum of the arm's link offsets plus |p_ES|; beyond it -> "out of workspace";
-2. IK without the clearance constraint from the home configuration, then from `restarts`
+2. IK (`planning.ik`) without the clearance constraint from the home configuration, then from `restarts`
    random initial guesses, until one succeeds. If none does, the pose cannot be met even
    through collisions: IK on the position alone tells "joint limits" (the orientation cannot be
    met) from "out of workspace";
@@ -29,18 +29,16 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.solvers import SnoptSolver
 from pydrake.systems.framework import Context, Diagram
 
 from bestview_drake.config import ReachabilityConfig
+from bestview_drake.geometry.poses import pose_error
+from bestview_drake.planning.ik import IkProgram
 from bestview_drake.station.panda import ARM_JOINTS
 
 _log = logging.getLogger(__name__)
-
-MAJOR_ITERATIONS = 60
 
 REACHABLE = "reachable"
 OUT_OF_WORKSPACE = "out of workspace"
@@ -72,45 +70,6 @@ class Reachability:
     time_s: float
 
 
-class _IkProgram:
-    """One IK program whose target is updated in place between solves."""
-
-    def __init__(self, plant, context, sensor_frame, config: ReachabilityConfig, *, orientation: bool, clearance: bool):
-        self._ik = InverseKinematics(plant, context, with_joint_limits=True)
-        self._plant, self._frame, self._config = plant, sensor_frame, config
-        # The solver meets constraints only to its feasibility tolerance: aim 10% inside them, and
-        # make the position box's half diagonal the tolerance.
-        half = 0.9 * config.position_tolerance_m / np.sqrt(3.0)
-        self._half = half
-        self._position = self._ik.AddPositionConstraint(
-            sensor_frame, np.zeros(3), plant.world_frame(), -half * np.ones(3), half * np.ones(3)
-        )
-        self._orientation = None
-        self._use_orientation = orientation
-        if clearance:
-            self._ik.AddMinimumDistanceLowerBoundConstraint(config.min_distance_m, 0.01)
-        self._solver = SnoptSolver()
-        # A feasible IK converges in a few tens of major iterations; capping them bounds the time
-        # spent on infeasible targets.
-        self._ik.prog().SetSolverOption(self._solver.solver_id(), "Major iterations limit", MAJOR_ITERATIONS)
-
-    def solve(self, X_WS: RigidTransform, q0: np.ndarray) -> tuple[bool, np.ndarray]:
-        prog = self._ik.prog()
-        p = X_WS.translation()
-        self._position.evaluator().UpdateLowerBound(p - self._half)
-        self._position.evaluator().UpdateUpperBound(p + self._half)
-        if self._use_orientation:
-            if self._orientation is not None:
-                prog.RemoveConstraint(self._orientation)
-            self._orientation = self._ik.AddOrientationConstraint(
-                self._plant.world_frame(), X_WS.rotation(), self._frame, RotationMatrix(),
-                0.9 * np.deg2rad(self._config.orientation_tolerance_deg),
-            )
-        prog.SetInitialGuess(self._ik.q(), q0)
-        result = self._solver.Solve(prog)
-        return result.is_success(), result.GetSolution(self._ik.q())
-
-
 class ReachabilityChecker:
     """Checks sensor poses against the station's plant.
 
@@ -136,10 +95,11 @@ class ReachabilityChecker:
         self._lower = self._plant.GetPositionLowerLimits()
         self._upper = self._plant.GetPositionUpperLimits()
         self._p_W_shoulder, self._reach_bound = self._reach_sphere()
-        args = (self._plant, self._plant_context, self._sensor_frame, config)
-        self._full = _IkProgram(*args, orientation=True, clearance=True)
-        self._no_clearance = _IkProgram(*args, orientation=True, clearance=False)
-        self._position_only = _IkProgram(*args, orientation=False, clearance=False)
+        args = (self._plant, self._plant_context, self._sensor_frame, config.position_tolerance_m,
+                config.orientation_tolerance_deg)
+        self._full = IkProgram(*args, min_distance_m=config.min_distance_m)
+        self._no_clearance = IkProgram(*args)
+        self._position_only = IkProgram(*args, orientation=False)
 
     @property
     def reach_bound_m(self) -> float:
@@ -205,7 +165,7 @@ class ReachabilityChecker:
         constraint by forward kinematics and an exact distance query, else None."""
         if np.any(q < self._lower - 1e-6) or np.any(q > self._upper + 1e-6):
             return None
-        position_error, angle_error = _pose_error(self.sensor_pose_at(q), X_WS)
+        position_error, angle_error = pose_error(self.sensor_pose_at(q), X_WS)
         if position_error > self._config.position_tolerance_m or angle_error > self._config.orientation_tolerance_deg:
             return None
         min_distance = self.min_distance_at(q)
@@ -242,10 +202,3 @@ def reachability_checker(scenario, cache_dir=None) -> ReachabilityChecker:
     diagram = make_station(scenario, cache_dir=cache_dir, render=False)
     return ReachabilityChecker(diagram, scenario.reachability, scenario.robot.q_home, scenario.seed)
 
-
-def _pose_error(X_a: RigidTransform, X_b: RigidTransform) -> tuple[float, float]:
-    """(translation distance in metres, rotation angle in degrees) between two poses."""
-    position_error = float(np.linalg.norm(X_a.translation() - X_b.translation()))
-    R_ab = X_a.rotation().inverse() @ X_b.rotation()
-    angle = np.degrees(R_ab.ToAngleAxis().angle())
-    return position_error, float(angle)

@@ -25,6 +25,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
 
+from bestview_drake.geometry.normals import estimate_normals, orient_normals
 from bestview_drake.reconstruction.config import IcpConfig, ReconstructionConfig, ReconstructionError
 
 _log = logging.getLogger(__name__)
@@ -164,29 +165,6 @@ def statistical_inliers(p: np.ndarray, neighbors: int, std_ratio: float) -> np.n
     distances, _ = cKDTree(p).query(p, k=neighbors + 1)
     mean_distance = distances[:, 1:].mean(axis=1)
     return mean_distance <= mean_distance.mean() + std_ratio * mean_distance.std()
-
-
-def estimate_normals(p: np.ndarray, neighbors: int, chunk: int = 50000) -> np.ndarray:
-    """PCA normals: (N, 3) unit eigenvectors of the smallest eigenvalue of each point's neighbourhood."""
-    p = np.asarray(p, dtype=float)
-    k = min(neighbors, len(p))
-    if k < 3:
-        raise ReconstructionError(f"estimate_normals: expected at least 3 points, got {len(p)}")
-    _, index = cKDTree(p).query(p, k=k)
-    normals = np.empty_like(p)
-    for start in range(0, len(p), chunk):
-        local = p[index[start:start + chunk]]
-        local = local - local.mean(axis=1, keepdims=True)
-        covariance = np.einsum("nki,nkj->nij", local, local)
-        _, vectors = np.linalg.eigh(covariance)
-        normals[start:start + chunk] = vectors[:, :, 0]
-    return normals
-
-
-def orient_normals(n: np.ndarray, u_view: np.ndarray) -> np.ndarray:
-    """The normals n (N, 3) flipped where they point away from the viewing directions u_view (N, 3)."""
-    flip = np.einsum("ij,ij->i", n, u_view) < 0.0
-    return np.where(flip[:, None], -n, n)
 
 
 def near_surface(p: np.ndarray, p_surface: np.ndarray, distance_m: float) -> np.ndarray:

@@ -5,7 +5,7 @@
     poses.csv         image,x,y,z,qx,qy,qz,qw per scan: the pose X_BE of the end effector
                       (panda_link8) in the robot base (panda_link0) that the robot reported when
                       the scan was taken; the image column names the PLY file in DIR. The format
-                      of `bestview calibrate`'s robot_poses.csv (`calibration.io`).
+                      of `bestview calibrate`'s robot_poses.csv (`io.robot_poses`).
 
 Every PLY in DIR must have its row and every row its PLY: a scan without a pose (or the other way
 round) is an error naming both files, not a silent skip.
@@ -15,10 +15,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bestview_drake.calibration.io import load_robot_poses, save_robot_poses
 from bestview_drake.errors import PointCloudError
 from bestview_drake.io.meshes import UNIT_SCALES
 from bestview_drake.io.pointclouds import load_ply, save_ply
+from bestview_drake.io.robot_poses import load_robot_poses, save_robot_poses
 from bestview_drake.reconstruction.config import ReconstructionError
 from bestview_drake.reconstruction.merging import SensorScan, check_scan
 
@@ -45,15 +45,15 @@ def load_scans(scans_dir: str | Path, poses_csv: str | Path, units: str = "m") -
 
     Raises:
         ReconstructionError: the folder is missing, a PLY has no row or a row no PLY, a name is
-            listed twice, a scan is empty or not in the given units.
-        CalibrationError: the CSV is malformed (names the line).
+            listed twice, a scan is empty or not in the given units, or the CSV is malformed
+            (naming the line).
     """
     scans_dir, poses_csv = Path(scans_dir), Path(poses_csv)
     if units not in UNIT_SCALES:
         raise ReconstructionError(f"scan units: expected one of {', '.join(map(repr, UNIT_SCALES))}, got {units!r}")
     if not scans_dir.is_dir():
         raise ReconstructionError(f"{scans_dir}: scans folder not found")
-    rows = load_robot_poses(poses_csv)
+    rows = load_robot_poses(poses_csv, ReconstructionError)
     names = [name for name, _ in rows]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:

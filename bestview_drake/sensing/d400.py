@@ -34,10 +34,7 @@ import numba
 import numpy as np
 
 from bestview_drake.errors import BestviewError
-
-# Table 2.1 of the thesis.
-D415_BASELINE_M = 0.055
-D435_BASELINE_M = 0.050
+from bestview_drake.sensing.realsense import PRESETS, RealSensePreset
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,16 +100,20 @@ class D400Effects:
         return dataclasses.replace(self, shadows=False, edge_mix_prob=0.0, disparity_step_px=0.0)
 
     @classmethod
+    def of_preset(cls, preset: RealSensePreset, fx_px: float, **kwargs) -> "D400Effects":
+        """A preset's baseline and depth range (`sensing.realsense`) for a depth image of focal fx_px."""
+        return cls(fx_px=fx_px, baseline_m=preset.baseline_m, depth_min_m=preset.depth_min_m,
+                   depth_max_m=preset.depth_max_m, **kwargs)
+
+    @classmethod
     def d415(cls, fx_px: float, **kwargs) -> "D400Effects":
         """A D415 (table 2.1: B = 55 mm, range 0.3-10 m) for a depth image of focal fx_px."""
-        return cls(fx_px=fx_px, baseline_m=D415_BASELINE_M, depth_min_m=0.3, depth_max_m=10.0,
-                   **kwargs)
+        return cls.of_preset(PRESETS["D415"], fx_px, **kwargs)
 
     @classmethod
     def d435(cls, fx_px: float, **kwargs) -> "D400Effects":
         """A D435 (table 2.1: B = 50 mm, range 0.2-10 m) for a depth image of focal fx_px."""
-        return cls(fx_px=fx_px, baseline_m=D435_BASELINE_M, depth_min_m=0.2, depth_max_m=10.0,
-                   **kwargs)
+        return cls.of_preset(PRESETS["D435"], fx_px, **kwargs)
 
 
 def depth_sigma_m(z_m, fx_px: float, baseline_m: float, sigma_disparity_px: float):

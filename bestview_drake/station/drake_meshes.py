@@ -6,7 +6,7 @@ the scenario field on failure) and returns an OBJ file in metres: the file itsel
 is one (in metres, with normals) that needed no repair, else the repaired mesh written to the
 cache. A point-cloud PLY (points, no faces: a reconstructed scene) becomes a Poisson mesh to
 render, or collision boxes when it is named by a `collision_file` field
-(`reconstruction.meshing.cloud_obj`).
+(`station.cloud_meshes.cloud_obj`).
 
 The cache is keyed by the file's content and units: next to each OBJ a small JSON file records
 what was learnt reading the mesh (triangles, convex-hull volume), so a station built again (a run
@@ -25,7 +25,8 @@ import numpy as np
 from bestview_drake.errors import MeshError, PointCloudError
 from bestview_drake.io.atomic import atomic_path
 from bestview_drake.io.meshes import describe_mesh_file, load_mesh
-from bestview_drake.reconstruction.meshing import cloud_obj, is_point_cloud_file
+from bestview_drake.io.pointclouds import is_point_cloud_file
+from bestview_drake.station.cloud_meshes import cloud_obj
 from bestview_drake.station.convex_pieces import hull_volume, is_flat
 
 _log = logging.getLogger(__name__)

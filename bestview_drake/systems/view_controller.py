@@ -25,13 +25,41 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Callable, Protocol
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 _log = logging.getLogger(__name__)
+
+
+class ViewSpace(Protocol):
+    """Where a policy's views come from; the controller tells it what a worker found."""
+
+    def learn(self, view) -> None:
+        """Keeps the reachability a worker checked for a view proposed unchecked."""
+
+
+class ViewPolicy(Protocol):
+    """What the controller asks of a policy: an immutable state, a batch of views to evaluate from
+    it, the state after a view's cost. The offline planner's grid, random and BO policies are ones.
+
+    A view is any value with a `reach` field: None (not checked yet) or a
+    `planning.reachability.Reachability`, whose `q` the controller commands.
+    """
+
+    space: ViewSpace
+
+    def initial(self) -> object:
+        """The state before any view."""
+
+    def next_batch(self, state, size: int, unchecked: bool = False) -> tuple[list, object, list]:
+        """(up to `size` views to evaluate, the new state, the unreachable views skipped on the
+        way); no views: the policy is done. With `unchecked` the views' reachability may be None."""
+
+    def observe(self, state, view, cost: float) -> object:
+        """The state after the view's cost (J1/J2)."""
 
 
 @dataclass(frozen=True)
@@ -57,7 +85,8 @@ class ViewController(LeafSystem):
     """Drives an offline run.
 
     Args:
-        policy: a BoPolicy or ListPolicy (offline/policies.py).
+        policy: the `ViewPolicy` that picks the views (a policy with a `config` whose
+            `thesis_mode` is set also observes the unreachable views it proposes).
         q_home: the arm's joint angles (7,) while no view is commanded.
         record: `record(view, outcome, iteration) -> (ViewRecord, cost)`: the row and
             cost of a view; outcome is the matcher's Match, None for a view that was not
@@ -73,7 +102,7 @@ class ViewController(LeafSystem):
             timed.
     """
 
-    def __init__(self, policy, q_home, record: Callable, budget: int, progress: Callable | None = None,
+    def __init__(self, policy: ViewPolicy, q_home, record: Callable, budget: int, progress: Callable | None = None,
                  pool=None, batch: int = 1, stages: tuple = ()):
         super().__init__()
         self._policy = policy

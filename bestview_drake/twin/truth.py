@@ -33,8 +33,9 @@ import numpy as np
 from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform
 
-from bestview_drake.config import Scenario, _transform
+from bestview_drake.config import Scenario
 from bestview_drake.errors import BestviewError
+from bestview_drake.geometry.transforms import rpy_transform as _transform
 from bestview_drake.io.typed_yaml import load_typed_yaml
 from bestview_drake.scenario.checks import Where, fail
 from bestview_drake.twin.error_model import LEVELS, NUM_JOINTS, CellErrors, Magnitudes, draw_cell_errors
@@ -298,7 +299,7 @@ def calibrated_X_ES(truth: TruthConfig) -> RigidTransform | None:
     file = truth.errors.mounting.calibration_file
     if not file:
         return None
-    from bestview_drake.calibration.io import load_calibrated_X_ES  # a file format; only truths that use one pay for it
+    from bestview_drake.io.calibration_file import load_calibrated_X_ES  # only truths that use one pay for it
 
     try:
         return load_calibrated_X_ES(file)

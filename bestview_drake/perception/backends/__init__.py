@@ -1,9 +1,9 @@
-"""Matcher backends behind one interface (`matcher.Backend`); each is imported only when made."""
+"""Matcher backends behind one interface (`base.Backend`); each is imported only when made."""
 
 from __future__ import annotations
 
+from bestview_drake.perception.backends.base import Backend
 from bestview_drake.perception.config import BACKENDS, MatcherConfig, MatchingError
-from bestview_drake.perception.matcher import Backend
 from bestview_drake.perception.model import SurfaceModel
 
 

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
+from bestview_drake.perception.backends.base import Hypothesis
 from bestview_drake.perception.config import MatcherConfig
-from bestview_drake.perception.matcher import Hypothesis
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.nominal import Nominal
 from bestview_drake.perception.scene import SceneCloud

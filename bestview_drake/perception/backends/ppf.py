@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
+from bestview_drake.perception.backends.base import Hypothesis
 from bestview_drake.perception.config import MatcherConfig
-from bestview_drake.perception.matcher import Hypothesis
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.nominal import Nominal, vote_mask
 from bestview_drake.perception.poses import cluster_poses
