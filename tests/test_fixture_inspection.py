@@ -324,3 +324,57 @@ def test_a_fixture_seen_as_one_plane_falls_back_to_the_base_frame_and_says_so(bo
     # uncertainty (1 mm, 0.2 deg by default: a few mm at the part), which straddles 2 mm.
     assert verdict.deviation.distance_mm < 1.0 and verdict.deviation.distance_sigma_mm > 1.0
     assert verdict.status == UNDETERMINED and "straddles" in verdict.reason
+
+
+def _keyed_cylinder(turn: float, step: float = 0.001):
+    """Points (N, 3) and outward normals of a 25 mm cylinder (axis z, 50 mm tall) with a key (10 mm
+    wide, 6 mm proud, full height) on its +x side, turned by `turn` about z."""
+    height = np.arange(0.0, 0.05, step)
+    angle = np.arange(0, 2 * np.pi, step / 0.025)
+    key = np.abs(0.025 * angle - 0.025 * np.pi) > 0.025 * np.pi - 0.005  # the arc under the key
+    a, h = (v.ravel() for v in np.meshgrid(angle[~key], height))
+    side = np.column_stack([0.025 * np.cos(a), 0.025 * np.sin(a), h])
+    side_n = np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
+    y, h = (v.ravel() for v in np.meshgrid(np.arange(-0.005, 0.005, step), height))
+    face = np.column_stack([np.full_like(y, 0.031), y, h])
+    r, h = (v.ravel() for v in np.meshgrid(np.arange(0.025, 0.031, step), height))
+    walls = np.vstack([np.column_stack([r, np.full_like(r, s * 0.005), h]) for s in (-1, 1)])
+    walls_n = np.vstack([np.tile([0.0, s, 0.0], (len(r), 1)) for s in (-1, 1)])
+    p = np.vstack([side, face, walls])
+    n = np.vstack([side_n, np.tile([1.0, 0.0, 0.0], (len(face), 1)), walls_n])
+    R = RollPitchYaw(0.0, 0.0, turn).ToRotationMatrix().matrix()
+    return p @ R.T, n @ R.T, np.r_[np.zeros(len(side), bool), np.ones(len(face) + len(walls), bool)]
+
+
+def test_free_space_rules_out_the_nominal_pose_of_a_keyed_cylinder_turned_with_its_key_hidden():
+    """Turned half about its axis, a keyed cylinder lays its surface where the nominal one does,
+    save the key: no match pins its pose, but the sensor sees through where the nominal key would
+    be, beyond any pose within the tolerances (`measure.free_space_test`): the nominal is ruled out.
+    At its nominal pose, and moved within the tolerances (whose edges uncover slivers of the
+    cylinder behind the key), it is not."""
+    from bestview_drake.online.measure import CONTRADICTED_SHARE, free_space_test
+    from bestview_drake.perception.config import MatcherConfig
+
+    p_PD, n_PD, key = _keyed_cylinder(0.0)
+    model = types.SimpleNamespace(p_PD=p_PD, n_PD=n_PD, p_PO=np.array([0.0, 0.0, 0.025]), diameter_m=0.07)
+    S = np.eye(4)
+    S[:3, :3] = RollPitchYaw(0.0, 0.0, np.pi).ToRotationMatrix().matrix()
+    telling = [(S, key)]
+    sensor = np.array([0.35, 0.05, 0.1])
+    wall = np.column_stack([np.full(20000, -0.1), np.random.default_rng(0).uniform(-0.1, 0.1, (20000, 2))])
+    envelope = 0.002 + 0.031 * np.radians(1.0)
+
+    def scan(turn, shift=(0.0, 0.0, 0.0)):
+        p, n, _ = _keyed_cylinder(turn)
+        p = p + shift
+        facing = np.einsum("ij,ij->i", n, sensor - p) > 0
+        return np.vstack([p[facing], wall])
+
+    config = MatcherConfig()
+    flipped = free_space_test(model, np.eye(4), telling, scan(np.pi), sensor, config, envelope)
+    assert flipped.contradicted and flipped.share > 0.3 and "180 deg twin" in flipped.which
+    for turn, shift in ((0.0, (0, 0, 0)), (np.radians(1.0), (0, 0, 0)), (np.radians(1.0), (0, 0.002, 0))):
+        there = free_space_test(model, np.eye(4), telling, scan(turn, shift), sensor, config, envelope)
+        assert not there.contradicted and there.share < CONTRADICTED_SHARE
+    # The whole part alone does not tell: the key is a small share of it.
+    assert free_space_test(model, np.eye(4), [], scan(np.pi), sensor, config, envelope).share < flipped.share

@@ -8,7 +8,10 @@
        off in rotation (a flipped part, a quarter turn: its near-nominal mis-fit may still score
        above min_score)
     ─► the evidence at the nominal search's pose (`nominal_evidence`): whether the part's surface is
-       there (not missing, even where no match pins its pose); the share of the free match's
+       there (not missing, even where no match pins its pose); what free space says of the nominal
+       pose (`free_space_test`: the sensor saw through the part's surface there, beyond where any
+       pose within the tolerances could put it: a part there but not at its nominal pose, even
+       where no match pins its pose, as a keyed cylinder turned with its key to the back); the share of the free match's
        support that is the fixture's CAD (`fixture_support`: a false match on the fixture where
        the part is absent); the verdict's rules are `sequence.py`'s
 
@@ -27,6 +30,7 @@ P the part, S the sensor. Poses (4, 4), points (N, 3), metres.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 
@@ -45,6 +49,8 @@ from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import inlier_distance_m
 from bestview_drake.perception.poses import apply
 from bestview_drake.perception.scene import scan_noise, voxel_down
+from bestview_drake.perception.score import pose_constraint
+from bestview_drake.perception.visibility import seen_through, visible_from
 
 _log = logging.getLogger(__name__)
 
@@ -87,6 +93,7 @@ class Measurement:
         evidence: what the judged cloud shows at the nominal search's pose (`nominal_evidence`).
         free_on_fixture: the share of the free match's support that is the fixture's CAD
             (`fixture_support`; 0 without the fixture model).
+        contradiction: what free space says of the nominal pose (`free_space_test`).
     """
 
     match: Match
@@ -99,6 +106,7 @@ class Measurement:
     p_Wc: np.ndarray
     evidence: "Evidence | None" = None
     free_on_fixture: float = 0.0
+    contradiction: "Contradiction | None" = None
 
 
 @dataclass(frozen=True)
@@ -131,6 +139,122 @@ def nominal_evidence(model: SurfaceModel, X_WP: np.ndarray, p_WQ: np.ndarray, p_
         return Evidence(0.0)
     gap, _ = cKDTree(p_WQ).query(p_WD[facing], distance_upper_bound=distance_m)
     return Evidence(float(np.isfinite(gap).mean()))
+
+
+#: The nominal pose is contradicted by free space when the sensor saw through at least this share
+#: of a set of the part's samples there (and at least CONTRADICTED_MIN of them): a correct part
+#: shows 0-2 % (the D400's edge effects), a part turned off its pose 10-30 %.
+CONTRADICTED_SHARE = 0.05
+CONTRADICTED_MIN = 10
+#: Samples tested: those facing the sensor squarely, within this angle of the ray (the grazing ones
+#: sit on the silhouette, where shadows and mixed pixels see past any surface).
+SQUARE_FACING_DEG = 60.0
+
+
+@dataclass(frozen=True)
+class Contradiction:
+    """What free space says of the nominal pose (`free_space_test`).
+
+    Fields:
+        share: the largest share, over the sets tested, of their squarely facing samples that the
+            sensor saw through (0 when no set had CONTRADICTED_MIN samples facing).
+        count: the samples seen through in that set.
+        which: that set in words ("the whole part", "what tells it from its 90 deg twin").
+        expected_constraint: how well the samples the view would see of the part at its nominal
+            pose pin that pose (`score.pose_constraint`; occluded only by what lies clearly in
+            front, more than the tolerances' envelope): a view that would pin the nominal pose,
+            where no match near it is pinned, shows a part that is not there (a keyed cylinder
+            turned with its keyway away: the keyway's 3 mm are within the noise and the
+            tolerances of free space, but nothing near the nominal pose fits).
+    """
+
+    share: float
+    count: int
+    which: str
+    expected_constraint: float = 0.0
+
+    @property
+    def contradicted(self) -> bool:
+        """Whether free space rules the nominal pose (and every pose within the tolerances) out."""
+        return self.share >= CONTRADICTED_SHARE and self.count >= CONTRADICTED_MIN
+
+
+def seen_through_share(model: SurfaceModel, X_WP: np.ndarray, mask: np.ndarray, p_WQ: np.ndarray, p_WV: np.ndarray,
+                       pixel_m: float, tolerance_m: float, behind_m: float, spread_m: float) -> tuple[float, int]:
+    """(share, count) of the part's dense samples in mask (D,) at X_WP (4, 4), facing p_WV (3,)
+    within SQUARE_FACING_DEG, that the sensor saw through by more than behind_m in the cloud p_WQ
+    (N, 3), with nothing within spread_m sideways nearer (`visibility.seen_through`, z-buffer
+    pixels of pixel_m, depth tolerance tolerance_m); (0, 0) with fewer than CONTRADICTED_MIN such
+    samples."""
+    p_WD, n_WD = apply(X_WP, model.p_PD), model.n_PD @ X_WP[:3, :3].T
+    ray = p_WV - p_WD
+    square = np.einsum("ij,ij->i", n_WD, ray) > np.cos(np.radians(SQUARE_FACING_DEG)) * np.linalg.norm(ray, axis=1)
+    tested = square & mask
+    if tested.sum() < CONTRADICTED_MIN or not len(p_WQ):
+        return 0.0, 0
+    through = seen_through(p_WD[tested], n_WD[tested], p_WQ, p_WV, pixel_m, tolerance_m, behind_m, spread_m)
+    return float(through.mean()), int(through.sum())
+
+
+def free_space_test(model: SurfaceModel, X_WPn: np.ndarray, telling, p_WQ: np.ndarray, p_WV: np.ndarray,
+                    matching, envelope_m: float, p_WO: np.ndarray | None = None) -> Contradiction:
+    """What free space says of the nominal pose X_WPn (4, 4) in the cloud p_WQ (N, 3) seen from p_WV (3,).
+
+    A pose within the tolerances puts no surface point further than envelope_m (the translation
+    tolerance plus the part's radius times the rotation tolerance) from where the nominal pose
+    puts it; a sample the sensor saw through by more than envelope_m plus the inlier tolerance
+    (`noise.inlier_distance_m` at its range: the depth noise), with nothing nearer within
+    envelope_m plus the inlier tolerance sideways either (where such a pose would have moved its
+    edge), rules every such pose out. The sets
+    tested: the whole part, and for each near-symmetry S the samples that tell the part from its
+    twin X_WPn S (`telling`: (S, mask of the samples that tell the part from its twin), from
+    `telling_sets`): a keyed cylinder turned half about its axis shows its surface where the
+    nominal's is, save the key, and only the key's samples tell. Which pose the part is at instead
+    is not this test's to say: with the key at the back no view of the front pins it.
+
+    The expected constraint (`Contradiction.expected_constraint`) is that of the samples the view
+    would see of the part at X_WPn with the known cell p_WO (M, 3) in front of it (the fixture's
+    CAD samples: what the scan shows is not the part's prediction); without p_WO, the scan's
+    points more than the envelope in front of a sample hide it.
+    """
+    if not len(p_WQ):
+        return Contradiction(0.0, 0, "")
+    noise = scan_noise(p_WQ, p_WV, matching)
+    range_m = float(np.linalg.norm(apply(X_WPn, model.p_PO[None])[0] - p_WV))
+    tolerance = float(inlier_distance_m(range_m, noise, matching.score_distance_rel * model.diameter_m,
+                                        matching.noise_sigmas))
+    pixel_m = 2 * max(matching.scene_voxel_rel * model.diameter_m, noise.spacing_1m_m * range_m)
+    behind = envelope_m + tolerance
+    share, count = seen_through_share(model, X_WPn, np.ones(len(model.p_PD), bool), p_WQ, p_WV, pixel_m, tolerance,
+                                      behind, behind)
+    worst = Contradiction(share, count, "the whole part")
+    for S, tells in telling:
+        share, count = seen_through_share(model, X_WPn, tells, p_WQ, p_WV, pixel_m, tolerance, behind, behind)
+        if share > worst.share:
+            angle = np.degrees(np.arccos(np.clip((np.trace(S[:3, :3]) - 1) / 2, -1, 1)))
+            worst = Contradiction(share, count, f"what tells it from its {angle:.0f} deg twin")
+    p_WD, n_WD = apply(X_WPn, model.p_PD), model.n_PD @ X_WPn[:3, :3].T
+    seen = (visible_from(p_WD, n_WD, p_WO, p_WV, pixel_m, tolerance) if p_WO is not None
+            else visible_from(p_WD, n_WD, p_WQ, p_WV, pixel_m, tolerance, behind))
+    return dataclasses.replace(worst, expected_constraint=pose_constraint(p_WD[seen], n_WD[seen], model.diameter_m / 2))
+
+
+def telling_sets(model: SurfaceModel, matching) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For each near-symmetry S (4, 4) of the part that is not exact (a twin the part cannot be
+    told from: under 1 - EXACT_OVERLAP of the samples tell): (S, the mask (D,) of the dense samples
+    that tell the part from its twin under S, `perception.symmetry.telling_samples`)."""
+    from bestview_drake.perception.model import symmetry_distance_m
+    from bestview_drake.perception.symmetry import telling_samples
+
+    distance = symmetry_distance_m(model, matching)
+    sets = []
+    for S in model.symmetries:
+        S = np.asarray(S, dtype=float)
+        nominal = telling_samples(model.p_PD, model.n_PD, S, distance, matching.score_normal_deg)
+        if nominal.mean() < 1 - EXACT_OVERLAP:
+            continue
+        sets.append((S, nominal))
+    return sets
 
 
 def fixture_support(model: SurfaceModel, X_WP: np.ndarray, p_WQ: np.ndarray, p_WV: np.ndarray,
@@ -172,6 +296,10 @@ class Measurer:
         self.fixture = scene_fixture(scenario, model, self.X_WP_nominal, config) if config.enabled else None
         self.exact_symmetries = exact_symmetries(model, scenario.matching)
         self._fixture_tree = cKDTree(self.fixture.p_WF) if self.fixture is not None and len(self.fixture.p_WF) else None
+        self._telling = telling_sets(model, scenario.matching)
+        tolerance = scenario.inspection.tolerance
+        radius_m = float(np.max(np.linalg.norm(model.p_PD - model.p_PO, axis=1)))
+        self._envelope_m = 1e-3 * tolerance.translation_mm + radius_m * np.radians(tolerance.rotation_deg)
 
     def measure(self, p_RQ: np.ndarray, X_RS: np.ndarray, min_score: float = 0.0) -> Measurement:
         """Measures one scan: p_RQ (N, 3) in the reported world, from the reported sensor pose X_RS
@@ -207,8 +335,10 @@ class Measurer:
         evidence = nominal_evidence(self._model, match.X_CP if match.found else self.X_WP_nominal, p_WQ, p_WV, distance)
         on_fixture = (fixture_support(self._model, free.X_CP, p_WQ, p_WV, self._fixture_tree, distance)
                       if free.found and self._fixture_tree is not None else 0.0)
+        contradiction = free_space_test(self._model, self.X_WP_nominal, self._telling, p_WQ, p_WV, self._matching,
+                                        self._envelope_m, None if self.fixture is None else self.fixture.p_WF)
         return Measurement(match, free, FIXTURE if referenced else BASE, fit, X_WR, p_WQ, p_WV, self.p_Wc, evidence,
-                           on_fixture)
+                           on_fixture, contradiction)
 
     def estimate(self, measurement: Measurement, X_WP: np.ndarray) -> Estimate:
         """The pose X_WP (4, 4), found in the measurement's judged cloud, in both references, with

@@ -10,6 +10,9 @@
         found near nominal, score >= min_score ─► judge (`verdict.judge`): pass / fail / undetermined,
             unless the free search's pose, far from it, fits better ─► judge that (a turned part)
         not near nominal, but the free search finds the part on its place ─► judge (a flipped part)
+        the part's surface there, but its nominal pose ruled out (`measure.free_space_test`: the sensor
+            saw through it, or the view would pin it and nothing near it fits) ─► fail, without a
+            deviation (nothing pins the pose it is at)
         the part's surface there (`measure.Evidence`), but no match pins its pose ─► next view (not absent)
         nothing that is the part near its nominal pose ─► "absent"; absent_views of them ─► missing
         found near nominal, score < min_score ─► next view ("a further scan is necessary")
@@ -40,7 +43,7 @@ from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import PlannedView
 from bestview_drake.online.twin import Camera, Capture, Execution, Robot
 from bestview_drake.online.verdict import (
-    ABSENT, BLOCKED, FIXTURE, LOW_SCORE, MATCHED, MISSING, NO_PATH, STOPPED, UNDETERMINED, UNREACHABLE,
+    ABSENT, BLOCKED, FAIL, FIXTURE, LOW_SCORE, MATCHED, MISSING, NO_PATH, STOPPED, UNDETERMINED, UNREACHABLE,
     Attempt, FixtureSummary, Verdict, deviation, judge, nearest_equivalent, pose_list,
 )
 from bestview_drake.perception.matcher import far_in_pose
@@ -147,6 +150,22 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
                        fixture=fixture_summary(measurement.fixture),
                        X_WP_estimated=pose_list(X_WP if fixture is not None else estimate.X_WP_base))
 
+    def contradicted(view: PlannedView, measurement, score: float) -> Inspection:
+        """The verdict of a part whose surface is there but whose nominal pose free space rules out:
+        fail, without a deviation (the view that rules the pose out does not pin the pose there is)."""
+        c = measurement.contradiction
+        if c.contradicted:
+            seen = (f"the sensor saw through {100 * c.share:.0f} % of {c.which} ({c.count} samples) at its nominal "
+                    f"pose, beyond any pose within the tolerances")
+        else:
+            seen = (f"this view would pin its nominal pose (constraint {c.expected_constraint:.4f}), but nothing near "
+                    f"that pose fits the scan (nominal search score {measurement.match.score:.3f})")
+        attempt = attempts[-1]
+        attempt.outcome, attempt.detail = MATCHED, seen
+        return verdict(FAIL, f"the part is there but not at its nominal pose: {seen}; no match pins the pose it is "
+                             f"at (no deviation measured)", score, view.rank, reference=measurement.reference,
+                       fixture=fixture_summary(measurement.fixture))
+
     stopped = obstacle_map.stopped
     if stopped is not None:
         return verdict(UNDETERMINED, f"the robot stopped on the scan trajectory ({stopped.reason}); nothing inspected")
@@ -216,7 +235,13 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
             return judgement(view, measurement, free.X_CP, free.score,
                              f"not near its nominal pose; the free search's score {free.score:.3f}")
         evidence = measurement.evidence
-        if not match.found and evidence is not None and evidence.present(config.min_score):
+        present = evidence is not None and evidence.present(config.min_score)
+        contradiction = measurement.contradiction
+        if present and contradiction is not None and (
+                contradiction.contradicted or
+                (not match.found and contradiction.expected_constraint >= scenario.matching.min_constraint)):
+            return contradicted(view, measurement, match.score)
+        if not match.found and present:
             attempt.outcome = LOW_SCORE
             attempt.detail = (f"the part's surface is there ({100 * evidence.surface:.0f} % of what faces the sensor) "
                               f"but no match pins its pose (score {match.score:.3f}): a further scan is necessary")

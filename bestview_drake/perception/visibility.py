@@ -42,7 +42,7 @@ def visible_in_depth(p_CM: np.ndarray, n_CM: np.ndarray, depth_m: np.ndarray, K:
 
 
 def visible_from(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.ndarray, pixel_m: float,
-                 tolerance_m: float) -> np.ndarray:
+                 tolerance_m: float, occluder_m: float | None = None) -> np.ndarray:
     """Mask of the model points the viewpoint sees, with the scene cloud as occluder.
 
     Args:
@@ -52,29 +52,41 @@ def visible_from(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.
         pixel_m: z-buffer pixel size at the model's distance; about twice the point spacing, so
             that surfaces have no holes.
         tolerance_m: depth tolerance.
+        occluder_m: a scene point hides a model point only when it lies more than this in front
+            of it (default tolerance_m); larger: only what is clearly not the part's own surface
+            moved a little occludes (the view the nominal pose would give, whatever the part did).
 
     Returns:
         (M,) bool.
     """
+    occluder_m = tolerance_m if occluder_m is None else occluder_m
     front, z_m, z_model, z_scene = _zbuffers(p_CM, n_CM, p_CQ, p_CV, pixel_m)
-    return front & (z_m <= np.minimum(z_model, z_scene) + tolerance_m)
+    return front & (z_m <= z_model + tolerance_m) & (z_m <= z_scene + occluder_m)
 
 
 def seen_through(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.ndarray, pixel_m: float,
-                 tolerance_m: float) -> np.ndarray:
-    """Mask of the model points the sensor saw through: in front of the rest of the model, and the
-    scene's nearest point in their pixel lies more than tolerance_m behind them.
+                 tolerance_m: float, behind_m: float | None = None, spread_m: float = 0.0) -> np.ndarray:
+    """Mask of the model points the sensor saw through: in front of the rest of the model (within
+    tolerance_m), and the scene's nearest point in their pixel lies more than behind_m (default
+    tolerance_m) behind them.
 
     A part at that pose would have hidden what the sensor measured there, so it is not there (the
-    free-space test of hypothesis verification). Arguments as `visible_from`.
+    free-space test of hypothesis verification). With spread_m > 0 the scene's nearest point is
+    taken over the pixels within spread_m sideways (a minimum filter): a point is seen through
+    only if no surface within spread_m of it could have been what the sensor saw, so that a pose
+    moved by up to spread_m, whose edges uncover slivers of what lies behind, is not ruled out by
+    them. Other arguments as `visible_from`.
     """
-    front, z_m, z_model, z_scene = _zbuffers(p_CM, n_CM, p_CQ, p_CV, pixel_m)
-    return front & (z_m <= z_model + tolerance_m) & np.isfinite(z_scene) & (z_scene > z_m + tolerance_m)
+    behind_m = tolerance_m if behind_m is None else behind_m
+    front, z_m, z_model, z_scene = _zbuffers(p_CM, n_CM, p_CQ, p_CV, pixel_m, int(np.ceil(spread_m / pixel_m)))
+    return front & (z_m <= z_model + tolerance_m) & np.isfinite(z_scene) & (z_scene > z_m + behind_m)
 
 
-def _zbuffers(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.ndarray, pixel_m: float):
+def _zbuffers(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.ndarray, pixel_m: float,
+              spread_px: int = 0):
     """The front-facing model points (M,) bool, their depths z_m (M,), and in their pixels the nearest
-    front-facing model depth and the nearest scene depth (M,) (inf: none), seen from p_CV."""
+    front-facing model depth and the nearest scene depth (M,) (inf: none; with spread_px > 0 the
+    nearest within that many pixels), seen from p_CV."""
     front = np.einsum("ij,ij->i", n_CM, p_CV - p_CM) > 0
     none = np.full(len(p_CM), np.inf)
     if not front.any():
@@ -107,4 +119,9 @@ def _zbuffers(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.nda
     pixel_M = np.where(front, (v_m + half) * size + u_m + half, 0)
     np.minimum.at(scene, (v_q[occluders] + half) * size + u_q[occluders] + half, z_q[occluders])
     np.minimum.at(model, pixel_M[front], z_m[front])
+    if spread_px > 0:
+        from scipy.ndimage import minimum_filter
+
+        y, x = np.mgrid[-spread_px:spread_px + 1, -spread_px:spread_px + 1]
+        scene = minimum_filter(scene.reshape(size, size), footprint=x**2 + y**2 <= spread_px**2, mode="nearest").ravel()
     return front, z_m, model[pixel_M], scene[pixel_M]
