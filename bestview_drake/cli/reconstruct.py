@@ -19,7 +19,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from bestview_drake.cli.args import finite_float, in_place, nonnegative_int, output_dir, positive_float, positive_int
 from bestview_drake.errors import BestviewError
+from bestview_drake.io.atomic import check_output_dir, write_text_atomic
 
 
 def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
@@ -36,8 +38,8 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
                       help="truth YAML of the real cell (part pose, obstacles); default: the cell as designed")
     twin.add_argument("--auto", action="store_true",
                       help="spherical path around the part (else the scenario's reconstruction.sensor_poses)")
-    twin.add_argument("--scans", type=int, default=None, help="scans of the spherical path (default: reconstruction.path.scans)")
-    twin.add_argument("--center", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
+    twin.add_argument("--scans", type=positive_int, default=None, help="scans of the spherical path (default: reconstruction.path.scans)")
+    twin.add_argument("--center", type=finite_float, nargs=3, default=None, metavar=("X", "Y", "Z"),
                       help="rough object position in the world, metres (default: the part's centre)")
     twin.add_argument("--record", type=Path, default=None, metavar="DIR",
                       help="record the twin's moves and scans into DIR (for --replay)")
@@ -51,9 +53,9 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--calibration", type=Path, default=None,
                         help="calibration.yaml of `bestview calibrate`: its X_ES merges the scans "
                         "(default: the scenario's sensor.X_ES)")
-    parser.add_argument("--voxel", type=float, default=None, help="voxel size, metres (default: reconstruction.voxel_size_m)")
+    parser.add_argument("--voxel", type=positive_float, default=None, help="voxel size, metres (default: reconstruction.voxel_size_m)")
     parser.add_argument("--icp", action="store_true", help="refine the alignment between scans with ICP")
-    parser.add_argument("--seed", type=int, default=None, help="seed of the twin's execution error (default: reconstruction.seed)")
+    parser.add_argument("--seed", type=nonnegative_int, default=None, help="seed of the twin's execution error (default: reconstruction.seed)")
     parser.add_argument("--no-mesh", dest="mesh", action="store_false", help="do not write scene_mesh.obj")
     parser.set_defaults(run=run_reconstruct)
     return parser
@@ -66,6 +68,9 @@ def run_reconstruct(args: argparse.Namespace) -> int:
     from bestview_drake.scenario import ReconstructionConfig, load_scenario, overlay_of
     from bestview_drake.reconstruction.workflow import reconstruct_recorded, reconstruct_replay, reconstruct_twin
 
+    check_output_dir(args.out)
+    if args.record is not None:
+        check_output_dir(args.record, "--record")
     overlay = overlay_of({
         "reconstruction.path.scans": args.scans, "reconstruction.path.center": args.center and list(args.center),
         "reconstruction.icp.enabled": True if args.icp else None, "reconstruction.voxel_size_m": args.voxel,
@@ -91,8 +96,10 @@ def run_reconstruct(args: argparse.Namespace) -> int:
             from bestview_drake.config import pose
 
             X_ES = pose(scenario.sensor.X_ES)
-        result = reconstruct_recorded(args.scans_dir, args.poses, X_ES, config, args.out, scenario=scenario,
-                                      units=args.scan_units, mesh=args.mesh)
+
+        def reconstruct(out):
+            return reconstruct_recorded(args.scans_dir, args.poses, X_ES, config, out, scenario=scenario,
+                                        units=args.scan_units, mesh=args.mesh)
     else:
         if scenario is None:
             raise BestviewError("scanning the twin needs a SCENARIO (or pass --scans-dir and --poses for recorded scans)")
@@ -102,19 +109,34 @@ def run_reconstruct(args: argparse.Namespace) -> int:
         if args.replay is not None:
             if args.record is not None:
                 raise BestviewError("--replay reads a recording: --record is for scanning the twin")
-            result = reconstruct_replay(scenario, args.replay, config, args.out, auto=args.auto, X_ES=X_ES,
-                                        mesh=args.mesh, truth=truth)
+
+            def reconstruct(out):
+                return reconstruct_replay(scenario, args.replay, config, out, auto=args.auto, X_ES=X_ES,
+                                          mesh=args.mesh, truth=truth)
         else:
-            result = reconstruct_twin(scenario, truth, config, args.out, auto=args.auto, X_ES=X_ES, mesh=args.mesh,
-                                      record=args.record)
+            def reconstruct(out):
+                return reconstruct_twin(scenario, truth, config, out, auto=args.auto, X_ES=X_ES, mesh=args.mesh,
+                                        record=args.record)
+    with output_dir(args.out) as out:
+        result = reconstruct(out)
+        if "scenario" in result.files:
+            _repoint(result.files["scenario"], out, args.out)
+    files = {name: in_place(path, out, args.out) for name, path in result.files.items()}
     summary = result.summary
     print(f"{len(result.scans)} scans, {summary['points_merged']} points merged into {summary['points']} "
           f"(voxel {1000 * config.voxel_size_m:g} mm, {summary['part_points_cut']} cut near the part, "
-          f"{summary['outliers_removed']} outliers): {result.files['scene']}")
+          f"{summary['outliers_removed']} outliers): {files['scene']}")
     error = summary.get("error_vs_true_surface")
     if error:
         print(f"distance to the true surface: median {error['median_mm']:.2f} mm, 90% {error['p90_mm']:.2f} mm; "
               f"{100 * error['coverage']:.0f}% of the designed scene covered within {error['coverage_distance_mm']:g} mm")
-    if "scenario" in result.files:
-        print(f"scenario on the reconstructed scene: {result.files['scenario']}")
+    if "scenario" in files:
+        print(f"scenario on the reconstructed scene: {files['scenario']}")
     return 0
+
+
+def _repoint(scenario_yaml: Path, tmp: Path, out: Path) -> None:
+    """OUT/scenario.yaml names the cloud by its absolute path, which the workflow wrote in the
+    temporary folder `tmp`: made the path the cloud has once `tmp` is renamed to `out`."""
+    text = Path(scenario_yaml).read_text()
+    write_text_atomic(scenario_yaml, text.replace(str(Path(tmp).resolve()), str(Path(out).resolve())))

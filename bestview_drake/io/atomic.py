@@ -59,6 +59,8 @@ def check_output_dir(path: str | Path, flag: str = "--out") -> Path:
     """
     path = Path(path)
     what = f"{flag} {path}"
+    if path.resolve() in (Path.cwd(), *Path.cwd().parents):
+        raise OutputError(f"{what}: is the current folder or holds it; expected a folder of its own for the outputs")
     if path.exists() and not path.is_dir():
         raise OutputError(f"{what}: is a file; expected a folder (an existing one, or one to create)")
     parent = path.resolve().parent
@@ -95,9 +97,7 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     folder. When `path` already exists, the new folder replaces it, and the entries of the old one
     that the run did not write again (other runs' files) are moved into the new one.
     """
-    path = Path(path)
-    if path.is_symlink():
-        path = path.resolve()
+    path = Path(path).resolve()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.incomplete-", dir=path.parent))
     try:
