@@ -82,6 +82,19 @@ def test_overlay_of_nests_dotted_fields_and_leaves_out_none():
     assert overlay_of({}) == {}
 
 
+def test_overlay_of_writes_typed_values_in_their_yaml_form(box_scenario):
+    import numpy as np
+    from pydrake.common.schema import Transform
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    X_WB = RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(10.0)), [0.0, 0.05, 0.0])
+    overlay = overlay_of({"robot.X_WB": Transform(X_WB), "view_sphere.center": np.array([0.6, 0.0, 0.15]),
+                          "planner.grid_n_phi": np.int64(5)})
+    scenario = load_scenario(box_scenario(), [overlay], "the test")
+    assert pose(scenario.robot.X_WB).IsNearlyEqualTo(X_WB, 1e-12)
+    assert scenario.view_sphere.center == [0.6, 0.0, 0.15] and scenario.planner.grid_n_phi == 5
+
+
 def test_a_tagged_rotation_is_replaced_not_merged():
     base = {"X": {"translation": [0, 0, 0], "rotation": TaggedMapping("!Rpy", {"deg": [0, 0, 30]})}}
     merged = merge_yaml(base, {"X": {"rotation": TaggedMapping("!AngleAxis", {"angle_deg": 5, "axis": [1, 0, 0]})}})

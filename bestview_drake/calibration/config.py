@@ -23,7 +23,6 @@ the twin renders its colour image from X_ES_TRUE X_SC, so a non-identity value i
 Lengths in metres, angles in degrees.
 """
 
-import dataclasses
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,12 +30,14 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.schema import Rotation, Transform
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.target import TagSpec
-from bestview_drake.io.typed_yaml import load_typed_yaml
+from bestview_drake.io.typed_yaml import load_typed_data, load_typed_yaml, merge_yaml, parse_yaml
 from bestview_drake.scenario.checks import Where, check_pose, fail, finite
+from bestview_drake.scenario.loading import overlay_of
 
 X_ES_ANALYTIC = RigidTransform([-0.02, 0.0, 0.05285])
 _q = np.array([0.999845, 0.0066612, -0.0114342, 0.0115436])  # (w, x, y, z)
@@ -204,14 +205,9 @@ def validate_calibration_config(config: CalibrationConfig, where: str = "calibra
 def with_overrides(config: CalibrationConfig, **values) -> CalibrationConfig:
     """A copy of config with dotted fields replaced, e.g. with_overrides(c, **{"poses.num_poses": 5}).
 
-    None values are ignored (an unset command-line option)."""
-    for dotted, value in values.items():
-        if value is None:
-            continue
-        section, _, name = dotted.partition(".")
-        if name:
-            part = dataclasses.replace(getattr(config, section), **{name: value})
-            config = dataclasses.replace(config, **{section: part})
-        else:
-            config = dataclasses.replace(config, **{section: value})
-    return config
+    None values are ignored (an unset command-line option). The values are an overlay merged onto
+    the settings' YAML form and read back, as a scenario's are: a value of the wrong type raises
+    CalibrationError naming the field. The values are checked by validate_calibration_config."""
+    data = parse_yaml(yaml_dump_typed(config), "calibration settings", error=CalibrationError)
+    return load_typed_data(merge_yaml(data, overlay_of(values)), CalibrationConfig, "calibration settings",
+                           error=CalibrationError)

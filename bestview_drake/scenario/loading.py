@@ -21,12 +21,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform
 
 from bestview_drake.errors import BestviewError, ScenarioError
-from bestview_drake.io.typed_yaml import load_typed_data, merge_yaml, parse_yaml, read_yaml_file
+from bestview_drake.io.calibration_file import load_calibrated_X_ES
+from bestview_drake.io.typed_yaml import TaggedMapping, load_typed_data, merge_yaml, parse_yaml, read_yaml_file
 from bestview_drake.scenario.cell import (
     FixedModelConfig, PartConfig, ReachabilityConfig, RobotConfig, SceneConfig, check_extra_models, check_part,
     check_reachability, check_robot, check_scene,
@@ -119,7 +121,10 @@ def apply_overlay(scenario: Scenario, overlay: Mapping, where: str) -> Scenario:
 
 def overlay_of(fields: Mapping[str, object]) -> dict:
     """A nested overlay from dotted fields, leaving out the None values (options not given):
-    overlay_of({"planner.bo.alpha": 1e4, "seed": None}) == {"planner": {"bo": {"alpha": 1e4}}}."""
+    overlay_of({"planner.bo.alpha": 1e4, "seed": None}) == {"planner": {"bo": {"alpha": 1e4}}}.
+
+    A value is a YAML scalar or list, or a typed object (a schema Transform, a section's
+    dataclass), which is written in its YAML form."""
     result: dict = {}
     for dotted, value in fields.items():
         if value is None:
@@ -128,8 +133,24 @@ def overlay_of(fields: Mapping[str, object]) -> dict:
         node = result
         for section in sections:
             node = node.setdefault(section, {})
-        node[name] = value
+        node[name] = _yaml_value(value)
     return result
+
+
+def _yaml_value(value: object) -> object:
+    """A value as PyYAML writes it: plain numbers, strings and lists; a typed object as a mapping."""
+    if isinstance(value, (np.ndarray, np.generic)):
+        return value.tolist()
+    if isinstance(value, (bool, TaggedMapping)):
+        return value
+    for kind in (float, int, str):  # a subclass (an IntEnum, a str subclass) as the plain type
+        if isinstance(value, kind):
+            return kind(value)
+    if isinstance(value, (list, tuple)):
+        return [_yaml_value(item) for item in value]
+    if isinstance(value, Mapping):
+        return {key: _yaml_value(item) for key, item in value.items()}
+    return parse_yaml(yaml_dump_typed(value), "an overlay value")
 
 
 def _load(data: dict, path: Path, label: str) -> Scenario:
@@ -182,9 +203,6 @@ def _resolve_paths(scenario: Scenario, path: Path, label: str) -> Scenario:
     ]
     sensor = scenario.sensor
     if sensor.calibration_file:
-        # calibration.io holds the calibration file's format; only scenarios that name one pay for it.
-        from bestview_drake.calibration.io import load_calibrated_X_ES
-
         file = resolve(sensor.calibration_file, "sensor.calibration_file")
         try:
             X_ES = load_calibrated_X_ES(file)
