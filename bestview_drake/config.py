@@ -8,7 +8,6 @@ from bestview_drake.scenario.cell import PartConfig  # noqa: F401
 from bestview_drake.scenario.cell import ReachabilityConfig  # noqa: F401
 from bestview_drake.scenario.cell import RobotConfig  # noqa: F401
 from bestview_drake.scenario.cell import SceneConfig  # noqa: F401
-from bestview_drake.scenario.cell import schema_pose as _transform  # noqa: F401
 from bestview_drake.scenario.loading import Scenario  # noqa: F401
 from bestview_drake.scenario.loading import apply_overlay  # noqa: F401
 from bestview_drake.scenario.loading import dump_scenario  # noqa: F401

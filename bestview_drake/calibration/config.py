@@ -29,12 +29,13 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
-from pydrake.common.schema import Rotation, Transform
+from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.target import TagSpec
+from bestview_drake.geometry.transforms import schema_transform
 from bestview_drake.io.typed_yaml import load_typed_data, load_typed_yaml, merge_yaml, parse_yaml
 from bestview_drake.scenario.checks import Where, check_pose, fail, finite
 from bestview_drake.scenario.loading import overlay_of
@@ -44,14 +45,6 @@ _q = np.array([0.999845, 0.0066612, -0.0114342, 0.0115436])  # (w, x, y, z)
 X_ES_TRUE = RigidTransform(
     RotationMatrix(Quaternion(_q / np.linalg.norm(_q))), [-0.0210606, 0.0004631, 0.0498742]
 )
-
-
-def schema_transform(X: RigidTransform) -> Transform:
-    """A schema Transform (for YAML) of a RigidTransform, its rotation written as roll-pitch-yaw."""
-    result = Transform()
-    result.translation = X.translation()
-    result.rotation = Rotation(X.rotation())
-    return result
 
 
 @dataclass

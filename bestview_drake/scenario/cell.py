@@ -7,25 +7,15 @@ Lengths are metres, angles degrees unless the name says rad. This module must no
 
 from dataclasses import dataclass, field
 
-import numpy as np
-from pydrake.common.schema import Rotation, Transform
-from pydrake.math import RotationMatrix
+from pydrake.common.schema import Transform
 
+from bestview_drake.geometry.transforms import rpy_transform
 from bestview_drake.scenario.checks import Where, check_pose, check_positive, fail, finite
 
 UNITS = ("m", "mm")
 
 #: Model instance names the station gives itself; an extra model may not take one.
 STATION_NAMES = ("scene", "part", "panda", "flange")
-
-
-def schema_pose(xyz=(0.0, 0.0, 0.0), rpy_deg=(0.0, 0.0, 0.0)) -> Transform:
-    """A schema Transform (for YAML) at `xyz` metres, turned by roll-pitch-yaw `rpy_deg` degrees."""
-    result = Transform()
-    result.translation = np.array(xyz, dtype=float)
-    result.rotation = Rotation(RotationMatrix.MakeXRotation(0.0))
-    result.rotation.set_rpy_deg(np.array(rpy_deg, dtype=float))
-    return result
 
 
 @dataclass
@@ -43,7 +33,7 @@ class SceneConfig:
     file: str = ""
     collision_file: str = ""
     units: str = "m"
-    X_WA: Transform = field(default_factory=schema_pose)
+    X_WA: Transform = field(default_factory=rpy_transform)
 
 
 @dataclass
@@ -58,7 +48,7 @@ class PartConfig:
 
     file: str = ""
     units: str = "m"
-    X_WP: Transform = field(default_factory=schema_pose)
+    X_WP: Transform = field(default_factory=rpy_transform)
 
 
 @dataclass
@@ -78,7 +68,7 @@ class FixedModelConfig:
     name: str = ""
     file: str = ""
     units: str = "m"
-    X_WM: Transform = field(default_factory=schema_pose)
+    X_WM: Transform = field(default_factory=rpy_transform)
     color: list[float] = field(default_factory=lambda: [0.6, 0.6, 0.6, 1.0])
     collision: bool = True
 
@@ -94,7 +84,7 @@ class RobotConfig:
     """
 
     model: str = "panda"
-    X_WB: Transform = field(default_factory=schema_pose)
+    X_WB: Transform = field(default_factory=rpy_transform)
     q_home: list[float] = field(
         default_factory=lambda: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]
     )

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 from pydrake.common.schema import Transform
 
-from bestview_drake.scenario.cell import schema_pose
+from bestview_drake.geometry.transforms import rpy_transform
 from bestview_drake.scenario.checks import Where, check_pose, check_range, fail, finite
 from bestview_drake.sensing.realsense import PRESETS
 
@@ -58,7 +58,7 @@ class SensorConfig:
     baseline_m: typing.Optional[float] = None
     depth_min_m: typing.Optional[float] = None
     depth_max_m: typing.Optional[float] = None
-    X_ES: Transform = field(default_factory=lambda: schema_pose((-0.02, 0.0, 0.05285)))
+    X_ES: Transform = field(default_factory=lambda: rpy_transform((-0.02, 0.0, 0.05285)))
     calibration_file: str = ""
     noise: NoiseConfig = field(default_factory=NoiseConfig)
 
