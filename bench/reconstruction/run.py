@@ -41,7 +41,7 @@ from bestview_drake.reconstruction.acquisition import commanded_X_BE
 from bestview_drake.reconstruction.config import IcpConfig
 from bestview_drake.reconstruction.evaluation import scene_mesh_in_world, surface_error, true_scene_mesh
 from bestview_drake.reconstruction.merging import SensorScan, merge_scans
-from bestview_drake.reconstruction.workflow import acquire_on_twin, part_samples_in_base, scan_poses, twin_scanner
+from bestview_drake.reconstruction.workflow import part_samples_in_base, scan_cell, twin
 from bestview_drake.sensing.hpr import sample_surface_uniform
 
 _log = logging.getLogger("bench.reconstruction")
@@ -77,9 +77,8 @@ def error_tables(scenario, truth, scan_counts, voxels) -> tuple[list[str], list[
     grid_rows, variant_rows, paths = [], [], []
     for n in scan_counts:
         config = dataclasses.replace(base, path=dataclasses.replace(base.path, scans=n))
-        scanner = twin_scanner(scenario, truth, config)
-        poses = scan_poses(scenario, config, auto=True, scanner=scanner)
-        scans, _, poses = acquire_on_twin(scanner, poses)
+        cell = twin(scenario, truth, config)
+        poses, scans, _ = scan_cell(scenario, config, cell.robot, cell.camera, auto=True)
         views = ", ".join(f"({p.phi_deg:.0f}, {p.theta_deg:.0f})" for p in poses)
         _log.info("%d scans taken: %s", len(scans), views)
         paths.append(f"- {n} scans: {views}")
