@@ -9,6 +9,8 @@ obstacles the CAD does not know, and the errors of the real robot, sensor and pa
     kinematics.py   the arm with its kinematic errors (a perturbed URDF) and the robot's model of
                     itself (forward kinematics of the exact Panda: the X_BE it reports)
     cell.py         real_cell(): the RealCell the workflows build their stations and readings from
+    sim.py          SimCell: the RealCell's station simulated as a Robot and a Camera (the
+                    hardware seam, hardware.interfaces), the one way the workflows reach it
 
 Layering: the twin builds on station/ (the one builder), config, io/ and the calibration file
 format (calibration/io.py, read only for a truth that names a calibration file); the workflows
