@@ -102,7 +102,7 @@ from pathlib import Path  # noqa: E402
 
 from bestview_drake.io.atomic import atomic_dir  # noqa: E402
 from bestview_drake.offline import run as offline_run  # noqa: E402
-from bestview_drake.offline.records import ViewRecord, save_views_csv  # noqa: E402
+from bestview_drake.io.views_csv import ViewRecord, save_views_csv  # noqa: E402
 from bestview_drake.station import builder  # noqa: E402
 
 SMALL_GRID = "planner: {grid_n_phi: 2, grid_n_theta: 2}\n"
@@ -369,3 +369,18 @@ def test_out_that_is_the_current_folder_is_refused(tmp_path, capsys, monkeypatch
     (tmp_path / "x.yaml").write_text(textwrap.dedent("scene: {file: x.obj}\n"))
     assert main(["sense", "x.yaml", "--phi", "30", "--theta", "0", "--out", "."]) == 2
     _one_line(capsys, "--out .", "current folder")
+
+
+def test_a_depth_image_with_the_wrong_scale_is_named(tmp_path, capsys):
+    import cv2
+
+    trimesh.creation.box(extents=(0.06, 0.04, 0.02)).export(tmp_path / "part.obj")
+    depth_mm = np.full((48, 64), 500, dtype=np.uint16)  # a wall 0.5 m away, in millimetres
+    cv2.imwrite(str(tmp_path / "depth.png"), depth_mm)
+    (tmp_path / "K.json").write_text(json.dumps({"fx": 60.0, "fy": 60.0, "cx": 32.0, "cy": 24.0}))
+    argv = ["match", "--model", str(tmp_path / "part.obj"), "--depth", str(tmp_path / "depth.png"),
+            "--intrinsics", str(tmp_path / "K.json")]
+    assert main(argv + ["--depth-scale", "1"]) == 2  # read as metres: 500 m away
+    _one_line(capsys, "--depth", "depth.png", "--depth-scale 1", "--depth-scale 0.001")
+    assert main(argv) in (0, 1)  # the default scale (millimetres) passes the check
+    assert "Traceback" not in capsys.readouterr().err

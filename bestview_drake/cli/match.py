@@ -110,6 +110,8 @@ def run_match(args: argparse.Namespace) -> int:
     else:
         p_CQ, n_CQ = depth_to_points(_read_depth(args.depth, args.depth_scale), load_intrinsics(args.intrinsics)), None
         scale, units = 1.0, "m"
+        if len(p_CQ):
+            _check_depth_scale(p_CQ, args.depth, args.depth_scale)
     if args.viewpoint is not None:
         p_CV = np.asarray(args.viewpoint, dtype=float)
     else:  # the sensor of `bestview sense` (metres), else the origin
@@ -215,11 +217,8 @@ def scaled(X: np.ndarray, scale: float) -> np.ndarray:
 def check_scan_units(p_CQ: np.ndarray, scale: float, what: str, units_flag: str, units: str) -> None:
     """Raises PointCloudError when the scan p_CQ (N, 3), times `scale` (metres per unit), is not
     `PLAUSIBLE_SCAN_M` across, naming the units that would fit (millimetres read as metres)."""
-    finite = p_CQ[np.all(np.isfinite(p_CQ), axis=1)]
-    if len(finite) == 0:
-        raise PointCloudError(f"{what}: no finite point; expected a scan")
     low, high = PLAUSIBLE_SCAN_M
-    size = float(np.linalg.norm(np.percentile(finite, 99, axis=0) - np.percentile(finite, 1, axis=0))) * scale
+    size = _scan_size_m(p_CQ, scale, what)
     if low <= size <= high or size == 0.0:
         return
     stem = f"{what} is {size:.4g} m across with {units_flag} {units}"
@@ -228,6 +227,24 @@ def check_scan_units(p_CQ: np.ndarray, scale: float, what: str, units_flag: str,
         name = {"m": "metres", "mm": "millimetres"}[fits[0]]
         raise PointCloudError(f"{stem}: it looks like {name}; pass {units_flag} {fits[0]}")
     raise PointCloudError(f"{stem}: expected a scan {low} m to {high:g} m across; check the file and {units_flag}")
+
+
+def _check_depth_scale(p_CQ: np.ndarray, path: Path, depth_scale: float) -> None:
+    """Raises PointCloudError when the depth image's points (N, 3), metres, are not
+    `PLAUSIBLE_SCAN_M` across: --depth-scale does not fit the PNG."""
+    low, high = PLAUSIBLE_SCAN_M
+    size = _scan_size_m(p_CQ, 1.0, f"--depth {path}")
+    if not (low <= size <= high or size == 0.0):
+        raise PointCloudError(f"--depth {path} is {size:.4g} m across with --depth-scale {depth_scale:g}: expected a scan "
+                              f"{low} m to {high:g} m across; a PNG holding millimetres needs --depth-scale 0.001")
+
+
+def _scan_size_m(p_CQ: np.ndarray, scale: float, what: str) -> float:
+    """The diagonal of the box holding the 1st to 99th percentile of the points per axis, times scale."""
+    finite = p_CQ[np.all(np.isfinite(p_CQ), axis=1)]
+    if len(finite) == 0:
+        raise PointCloudError(f"{what}: no finite point; expected a scan")
+    return float(np.linalg.norm(np.percentile(finite, 99, axis=0) - np.percentile(finite, 1, axis=0))) * scale
 
 
 def _frame_id(text: str) -> tuple[int, int]:
