@@ -18,7 +18,6 @@ pose); 2 for bad input (as every subcommand).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import time
 from pathlib import Path
@@ -54,15 +53,13 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run_inspect(args: argparse.Namespace) -> int:
-    from bestview_drake.config import load_scenario
+    from bestview_drake.scenario import load_scenario, overlay_of
     from bestview_drake.online.reader import load_plan
     from bestview_drake.online.run import run_inspection
     from bestview_drake.twin.truth import load_truth
 
     check_output_dir(args.out)
-    scenario = load_scenario(args.scenario)
-    if args.seed is not None:
-        scenario = dataclasses.replace(scenario, seed=args.seed)
+    scenario = load_scenario(args.scenario, [overlay_of({"seed": args.seed})], "the command line")
     truth = load_truth(args.truth) if args.truth is not None else None
     load_plan(args.plan)  # a missing or broken views.csv is an input error before any work
     with output_dir(args.out) as out:

@@ -6,26 +6,26 @@ Exit status: 0 planned, 1 no view reachable (one line: the reasons counted), 2 f
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
 from bestview_drake.cli.args import add_parallel_options, finite_float, nonnegative_int, workers
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import check_output_dir
+from bestview_drake.scenario.planner import COST_FUNCTIONS, METHODS
 
 
 def add_plan_parser(commands) -> argparse.ArgumentParser:
     """Adds `plan` to the CLI's subparsers; returns its parser."""
     plan = commands.add_parser("plan", help="search the best views offline (BO, grid or random)")
     plan.add_argument("scenario", type=Path, help="scenario YAML file")
-    plan.add_argument("--method", choices=("bo", "grid", "random"), default=None,
+    plan.add_argument("--method", choices=METHODS, default=None,
                       help="search method (default: the scenario's planner.method)")
     plan.add_argument("--out", type=Path, required=True, help="output folder")
     plan.add_argument("--seed", type=nonnegative_int, default=None, help="seed (default: the scenario's)")
     plan.add_argument("--thesis", action="store_true",
                       help="BO with the thesis's penalty for unreachable views instead of the known constraint")
-    plan.add_argument("--cost", choices=("J1", "J2"), default=None, help="cost function (default: the scenario's)")
+    plan.add_argument("--cost", choices=COST_FUNCTIONS, default=None, help="cost function (default: the scenario's)")
     plan.add_argument("--alpha", type=finite_float, default=None, help="the thesis's UCB alpha (default: the scenario's)")
     plan.add_argument("--surface-from", type=Path, default=None,
                       help="a grid run's folder to draw the report's score surface from")
@@ -38,7 +38,7 @@ def add_plan_parser(commands) -> argparse.ArgumentParser:
 
 
 def run_plan(args: argparse.Namespace) -> int:
-    from bestview_drake.config import load_scenario
+    from bestview_drake.scenario import load_scenario, overlay_of
     from bestview_drake.offline.run import plan
     from bestview_drake.offline.workers import RayPool, connect_ray
 
@@ -46,13 +46,11 @@ def run_plan(args: argparse.Namespace) -> int:
     if args.surface_from is not None and not (args.surface_from / "views.csv").is_file():
         raise BestviewError(f"--surface-from {args.surface_from}: no views.csv there; expected the output folder "
                             "of a `bestview plan --method grid` run")
-    scenario = load_scenario(args.scenario)
+    overlay = overlay_of({"planner.method": args.method, "planner.cost.function": args.cost,
+                          "planner.bo.alpha": args.alpha, "planner.bo.thesis_mode": True if args.thesis else None,
+                          "seed": args.seed})
+    scenario = load_scenario(args.scenario, [overlay], "the command line")
     planner = scenario.planner
-    bo = dataclasses.replace(planner.bo, thesis_mode=planner.bo.thesis_mode or args.thesis,
-                             alpha=planner.bo.alpha if args.alpha is None else args.alpha)
-    cost = dataclasses.replace(planner.cost, function=args.cost or planner.cost.function)
-    planner = dataclasses.replace(planner, bo=bo, cost=cost, method=args.method or planner.method)
-    scenario = dataclasses.replace(scenario, planner=planner, seed=scenario.seed if args.seed is None else args.seed)
     count = workers(args)
     pool = None
     if args.ray:

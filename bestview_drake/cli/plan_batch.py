@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from bestview_drake.cli.args import add_parallel_options, nonnegative_int, output_dir, workers
+from bestview_drake.scenario.planner import METHODS
 
 
 def add_plan_batch_parser(commands) -> argparse.ArgumentParser:
@@ -13,7 +14,7 @@ def add_plan_batch_parser(commands) -> argparse.ArgumentParser:
     batch = commands.add_parser("plan-batch", help="many offline plans: a local process pool or a Ray cluster")
     batch.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
     batch.add_argument("--out", type=Path, required=True, help="output folder (one sub-folder per scenario, batch.csv)")
-    batch.add_argument("--method", choices=("bo", "grid", "random"), default=None,
+    batch.add_argument("--method", choices=METHODS, default=None,
                        help="search method (default: each scenario's planner.method)")
     batch.add_argument("--seed", type=nonnegative_int, default=None, help="seed (default: each scenario's)")
     add_parallel_options(batch)

@@ -39,9 +39,7 @@ def add_sense_parser(commands) -> argparse.ArgumentParser:
 
 
 def run_sense(args: argparse.Namespace) -> int:
-    import dataclasses
-
-    from bestview_drake.config import load_scenario
+    from bestview_drake.scenario import load_scenario, overlay_of
     from bestview_drake.geometry.viewpoints import pose_to_xyz_quat, wrap_angle
     from bestview_drake.io.pointclouds import save_ply, save_scan_pose
     from bestview_drake.planning.reachability import reachability_checker
@@ -50,13 +48,9 @@ def run_sense(args: argparse.Namespace) -> int:
     from bestview_drake.views import view_sphere
 
     with output_dir(args.out) as out:
-        scenario = load_scenario(args.scenario)
-        if args.noise is not None:
-            noise = dataclasses.replace(scenario.sensor.noise, enabled=args.noise)
-            scenario = dataclasses.replace(scenario, sensor=dataclasses.replace(scenario.sensor, noise=noise))
+        overlay = overlay_of({"sensor.noise.enabled": args.noise, "view_sphere.roll_deg": args.roll})
+        scenario = load_scenario(args.scenario, [overlay], "the command line")
         sphere = view_sphere(scenario)
-        if args.roll is not None:
-            sphere = dataclasses.replace(sphere, roll=math.radians(args.roll))
         phi, theta = math.radians(args.phi), wrap_angle(math.radians(args.theta))
         X_WS = sphere.sensor_pose(phi, theta)
         diagram = make_station(scenario)
