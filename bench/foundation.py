@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bestview_drake.config import load_scenario
+from bestview_drake.scenario import load_scenario
 from bestview_drake.geometry.viewpoints import sphere_grid
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.planning.reachability import reachability_checker
@@ -195,7 +195,7 @@ def _rss_mb() -> float:
 
 def _mesh_steps(scenario_path: Path, cache_dir: Path, cold: bool, queue) -> None:
     """In a fresh process: times (s) and peak memory (MB above the imports) of the mesh steps."""
-    from bestview_drake.config import load_scenario
+    from bestview_drake.scenario import load_scenario
     from bestview_drake.station.convex_pieces import convex_pieces
     from bestview_drake.station.drake_meshes import drake_obj
     from bestview_drake.station.panda import panda_urdf

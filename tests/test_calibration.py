@@ -40,7 +40,7 @@ from bestview_drake.calibration.solve import (
     pose_error,
 )
 from bestview_drake.calibration.target import TagSpec, tag_corners, tag_image, write_board_model
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.errors import ScenarioError
 from bestview_drake.paths import MODELS_DIR
 from bestview_drake.sensing.realsense import intrinsics

@@ -17,7 +17,7 @@ from bestview_drake.calibration.solve import METHODS, REFINED, pose_error, rotat
 from bestview_drake.calibration.target import tag_corners
 from bestview_drake.calibration.workflow import calibrate_observations, simulate_observations
 from bestview_drake.cli import main
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 
 CONFIG = CalibrationConfig()  # 15 poses, 0.3 px corner noise, the D415's 1280 x 720
 

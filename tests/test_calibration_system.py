@@ -12,7 +12,7 @@ from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.simulation import twin_cell
 from bestview_drake.calibration.solve import HandEyeSample, calibrate, pose_error
 from bestview_drake.calibration.workflow import calibrate_observations, simulate_observations
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.station.builder import make_station
 from bestview_drake.systems.calibrator import Calibrator, EndEffectorPose
 

@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from bestview_drake.cli import main
-from bestview_drake.config import load_scenario
+from bestview_drake.scenario import load_scenario
 from bestview_drake.errors import BestviewError, PointCloudError
 from bestview_drake.io.pointclouds import load_scan_pose, save_ply, save_scan_pose
 from bestview_drake.paths import SCENES_DIR
@@ -132,7 +132,7 @@ def test_sense_then_match_without_viewpoint_gives_the_true_pose(demo_yaml, tmp_p
     assert main(["match", "--model", scenario.part.file, "--model-units", scenario.part.units, "--scene", str(ply),
                  "--json"]) == 0
     X_WP = np.array(json.loads(capsys.readouterr().out)["X_CP"])
-    from bestview_drake.config import pose
+    from bestview_drake.scenario import pose
 
     X_WP_true = pose(scenario.part.X_WP).GetAsMatrix4()
     assert metrics.rotation_error_deg(X_WP[:3, :3], X_WP_true[:3, :3]) < 2.0

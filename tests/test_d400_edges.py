@@ -104,7 +104,7 @@ def test_the_d400_model_shows_its_stereo_form_in_the_statistics():
 
 
 def test_edge_effects_off_with_the_noise_switch_in_the_station():
-    from bestview_drake.config import load_scenario
+    from bestview_drake.scenario import load_scenario
     from bestview_drake.paths import SCENES_DIR
     from bestview_drake.station.builder import d400_effects
     import dataclasses

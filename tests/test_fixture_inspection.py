@@ -19,7 +19,7 @@ import trimesh
 from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.cli.inspect import EXIT_STATUS
 from bestview_drake.online.config import FixtureConfig
 from bestview_drake.online.manual_plan import write_manual_plan

@@ -18,7 +18,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from bestview_drake.cli import main
-from bestview_drake.config import load_scenario
+from bestview_drake.scenario import load_scenario
 from bestview_drake.hardware.interfaces import CameraIntrinsics, Capture, Execution, depth_points
 from bestview_drake.hardware.record import MANIFEST, Recording
 from bestview_drake.hardware.replay import ReplayCell, ReplayError
@@ -168,7 +168,7 @@ def test_an_inspection_replayed_gives_the_same_verdict(demo, tmp_path):
     from bestview_drake.planning.reachability import reachability_checker
     from pydrake.common.schema import Transform
 
-    from bestview_drake.config import pose
+    from bestview_drake.scenario import pose
     from bestview_drake.twin.truth import TruthConfig
 
     inspection = demo.inspection

@@ -11,7 +11,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from bestview_drake.cli import main
-from bestview_drake.config import load_scenario
+from bestview_drake.scenario import load_scenario
 from bestview_drake.errors import BestviewError, MeshError, PointCloudError, ScenarioError
 from bestview_drake.io.pointclouds import save_ply
 from bestview_drake.paths import SCENES_DIR

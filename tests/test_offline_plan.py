@@ -9,7 +9,7 @@ import tempfile
 import numpy as np
 import pytest
 
-from bestview_drake.config import load_scenario
+from bestview_drake.scenario import load_scenario
 from bestview_drake.io.views_csv import DETECTABLE_COLUMNS, load_views_csv, objective
 from bestview_drake.offline import run as offline_run
 from bestview_drake.optimization.bo import BoConfig

@@ -14,7 +14,7 @@ from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.cli import main
-from bestview_drake.config import dump_scenario, load_scenario, pose
+from bestview_drake.scenario import dump_scenario, load_scenario, pose
 from bestview_drake.online.manual_plan import write_manual_plan
 from bestview_drake.online.motion import interpolate_path, segment_valid
 from bestview_drake.online.planning_scene import PlanningScene

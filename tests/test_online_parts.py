@@ -8,7 +8,7 @@ import pytest
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from bestview_drake.config import load_scenario
+from bestview_drake.scenario import load_scenario
 from bestview_drake.errors import BestviewError, ScenarioError
 from bestview_drake.io.views_csv import ViewRecord, save_views_csv
 from bestview_drake.online.config import (

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.twin.truth import load_truth
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.reconstruction.acquisition import commanded_X_BE

@@ -11,7 +11,7 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.cli import main
-from bestview_drake.config import dump_scenario, load_scenario
+from bestview_drake.scenario import dump_scenario, load_scenario
 from bestview_drake.errors import MeshError, ScenarioError
 from bestview_drake.reconstruction.acquisition import path_slots, spherical_path
 from bestview_drake.reconstruction.config import (

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.online.truth import load_truth
 from bestview_drake.paths import REPO_DIR
 from bestview_drake.suite.generate import SUITE_DIR, SUITE_FILE, SuiteError, generate, load_suite

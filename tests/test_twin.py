@@ -18,7 +18,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from bestview_drake.calibration.config import CalibrationConfig
 from bestview_drake.calibration.io import CalibrationFile, pose_record, save_calibration
 from bestview_drake.cli import main
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.online.twin import SimCell
 from bestview_drake.planning.reachability import reachability_checker

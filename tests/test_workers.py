@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from bestview_drake.cli import main
-from bestview_drake.config import load_scenario
+from bestview_drake.scenario import load_scenario
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.views_csv import load_views_csv
 from bestview_drake.offline.batch import jobs_for, plan_batch

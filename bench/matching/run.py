@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from parts import write_scenarios  # noqa: E402
 
-from bestview_drake.config import load_scenario, pose  # noqa: E402
+from bestview_drake.scenario import load_scenario, pose  # noqa: E402
 from bestview_drake.geometry.viewpoints import sphere_grid  # noqa: E402
 from bestview_drake.io.meshes import load_mesh  # noqa: E402
 from bestview_drake.paths import SCENES_DIR  # noqa: E402

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception import metrics
@@ -56,7 +56,7 @@ OPENCV = ("OpenCV PPF, region of interest, 1280 x 720", "opencv", (1280, 720), T
 _FIRST_CALL = """
 import sys, time, numpy as np
 from pathlib import Path
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception.matcher import match_surface, nominal_roi

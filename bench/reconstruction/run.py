@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RigidTransform
 
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.io.views_csv import load_views_csv
 from bestview_drake.offline.compare import best_correct
 from bestview_drake.online.truth import load_truth, twin_scenario

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from bestview_drake.config import load_scenario
+from bestview_drake.scenario import load_scenario
 from bestview_drake.suite.check import SceneChecker
 from bestview_drake.suite.generate import SUITE_DIR, SUITE_FILE, load_suite
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bestview_drake.config import load_scenario
+from bestview_drake.scenario import load_scenario
 from bestview_drake.io.views_csv import load_views_csv
 from bestview_drake.offline.compare import best_correct, evaluations_to_reach
 from bestview_drake.offline.run import plan

@@ -101,7 +101,7 @@ def _calibrate(args: argparse.Namespace, config, out: Path) -> int:
     """The calibration of `run_calibrate`, its outputs written into `out` (the temporary --out)."""
     from bestview_drake.calibration.io import calibration_file, load_recorded, save_calibration, save_recorded
     from bestview_drake.calibration.workflow import acquire, calibrate_observations
-    from bestview_drake.config import load_scenario, pose
+    from bestview_drake.scenario import load_scenario, pose
 
     X_ES_true = None
     if args.record is not None and not args.simulate:

@@ -93,7 +93,7 @@ def run_reconstruct(args: argparse.Namespace) -> int:
         if X_ES is None:
             if scenario is None:
                 raise BestviewError("recorded scans need --calibration (or a scenario whose sensor.X_ES to use)")
-            from bestview_drake.config import pose
+            from bestview_drake.scenario import pose
 
             X_ES = pose(scenario.sensor.X_ES)
 

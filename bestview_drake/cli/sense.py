@@ -96,7 +96,7 @@ def _hpr_scan(scenario, diagram, q, X_WS) -> np.ndarray:
 
     A point-cloud scene (a reconstruction) is used as its points; mesh scenes are sampled.
     """
-    from bestview_drake.config import pose
+    from bestview_drake.scenario import pose
     from bestview_drake.io.meshes import load_mesh
     from bestview_drake.reconstruction.meshing import is_point_cloud_file, load_cloud
     from bestview_drake.sensing.hpr import hpr_view, sample_surface_uniform

@@ -35,7 +35,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
-from bestview_drake.config import Scenario, pose
+from bestview_drake.scenario import Scenario, pose
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.offline.evaluation import detectable_errors, seen_surface
 from bestview_drake.perception.matcher import Match

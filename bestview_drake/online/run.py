@@ -18,7 +18,7 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
-from bestview_drake.config import Scenario
+from bestview_drake.scenario import Scenario
 from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.io.atomic import write_text_atomic
 from bestview_drake.online.config import InspectionConfig, check_inspection_config

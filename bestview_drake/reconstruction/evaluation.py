@@ -16,7 +16,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from bestview_drake.config import Scenario, pose
+from bestview_drake.scenario import Scenario, pose
 from bestview_drake.io.meshes import load_mesh
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from bestview_drake.config import Scenario, pose
+from bestview_drake.scenario import Scenario, pose
 from bestview_drake.geometry.viewpoints import sphere_grid
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.sensing.scan import take_scan
