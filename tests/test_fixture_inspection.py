@@ -21,7 +21,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.cli.inspect import EXIT_STATUS
-from bestview_drake.online.config import FixtureConfig
+from bestview_drake.scenario.inspection import FixtureConfig
 from bestview_drake.online.manual_plan import write_manual_plan
 from bestview_drake.online.measure import exact_symmetries, fixture_support, nominal_evidence
 from bestview_drake.online.planning_scene import PlanningScene
@@ -165,7 +165,7 @@ def test_a_free_match_on_the_fixture_is_told_from_the_part():
 def test_the_deviation_is_taken_from_the_nominal_pose_an_exactly_symmetric_part_cannot_be_told_from():
     """A 60 x 40 x 30 mm box maps onto itself under the half turns about its axes: one turned a half
     turn about z is at its nominal pose; a keyed one is not (its key breaks the symmetry)."""
-    from bestview_drake.perception.config import MatcherConfig
+    from bestview_drake.scenario.matching import MatcherConfig
     from bestview_drake.perception.sampling import sample_oriented
 
     box = trimesh.creation.box([0.06, 0.04, 0.03])
@@ -353,7 +353,7 @@ def test_free_space_rules_out_the_nominal_pose_of_a_keyed_cylinder_turned_with_i
     At its nominal pose, and moved within the tolerances (whose edges uncover slivers of the
     cylinder behind the key), it is not."""
     from bestview_drake.online.measure import CONTRADICTED_SHARE, free_space_test
-    from bestview_drake.perception.config import MatcherConfig
+    from bestview_drake.scenario.matching import MatcherConfig
 
     p_PD, n_PD, key = _keyed_cylinder(0.0)
     model = types.SimpleNamespace(p_PD=p_PD, n_PD=n_PD, p_PO=np.array([0.0, 0.0, 0.025]), diameter_m=0.07)

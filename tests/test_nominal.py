@@ -9,7 +9,7 @@ import trimesh
 from bestview_drake.cli import main
 from bestview_drake.io.pointclouds import save_ply
 from bestview_drake.paths import SCENES_DIR
-from bestview_drake.perception.config import MatcherConfig
+from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.matcher import match_near, match_surface
 from bestview_drake.perception.model import load_model
 from bestview_drake.perception.noise import DepthNoise, inlier_distance_m, measure_noise

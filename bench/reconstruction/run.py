@@ -38,7 +38,7 @@ from bestview_drake.offline.compare import best_correct
 from bestview_drake.online.truth import load_truth, twin_scenario
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.reconstruction.acquisition import commanded_X_BE
-from bestview_drake.reconstruction.config import IcpConfig
+from bestview_drake.scenario.reconstruction import IcpConfig
 from bestview_drake.reconstruction.evaluation import scene_mesh_in_world, surface_error, true_scene_mesh
 from bestview_drake.reconstruction.merging import SensorScan, merge_scans
 from bestview_drake.reconstruction.workflow import part_samples_in_base, scan_cell, twin

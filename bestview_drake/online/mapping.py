@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bestview_drake.geometry.voxels import merge_voxels
-from bestview_drake.online.config import InspectionConfig
+from bestview_drake.scenario.inspection import InspectionConfig
 from bestview_drake.online.motion import interpolate_path
 from bestview_drake.online.occupancy import OccupancyMap, fill_shadows
 from bestview_drake.online.planning_scene import PlanningScene

@@ -25,7 +25,7 @@ from typing import Callable
 import numpy as np
 
 from bestview_drake.hardware.interfaces import interpolate_path  # the robot's joint-space line, defined with it
-from bestview_drake.online.config import PLANNERS, MotionConfig
+from bestview_drake.scenario.inspection import PLANNERS, MotionConfig
 
 _log = logging.getLogger(__name__)
 

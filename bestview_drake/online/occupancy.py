@@ -21,7 +21,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from bestview_drake.io.atomic import atomic_path
-from bestview_drake.online.config import OctomapConfig
+from bestview_drake.scenario.inspection import OctomapConfig
 
 _log = logging.getLogger(__name__)
 

@@ -28,7 +28,7 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from bestview_drake.errors import MeshError
 from bestview_drake.io.atomic import atomic_path
-from bestview_drake.perception.config import MatcherConfig
+from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.symmetry import near_symmetries
 from bestview_drake.perception.ppf import PpfTable, train_ppf
 from bestview_drake.perception.sampling import sample_oriented

@@ -30,7 +30,7 @@ import numba
 import numpy as np
 
 from bestview_drake.geometry.poses import apply, invert, rotation_angle
-from bestview_drake.perception.config import MatcherConfig
+from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.scene import Roi
 

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from bestview_drake.perception.backends.base import Backend
-from bestview_drake.perception.config import BACKENDS, MatcherConfig, MatchingError
+from bestview_drake.errors import MatchingError
+from bestview_drake.scenario.matching import BACKENDS, MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 
 

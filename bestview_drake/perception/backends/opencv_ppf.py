@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from bestview_drake.perception.backends.base import Hypothesis
-from bestview_drake.perception.config import MatcherConfig
+from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.nominal import Nominal
 from bestview_drake.perception.scene import SceneCloud

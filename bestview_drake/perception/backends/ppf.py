@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from bestview_drake.perception.backends.base import Hypothesis
-from bestview_drake.perception.config import MatcherConfig
+from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.nominal import Nominal, vote_mask
 from bestview_drake.perception.poses import cluster_poses
