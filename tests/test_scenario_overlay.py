@@ -93,6 +93,8 @@ def test_overlay_of_writes_typed_values_in_their_yaml_form(box_scenario):
     scenario = load_scenario(box_scenario(), [overlay], "the test")
     assert pose(scenario.robot.X_WB).IsNearlyEqualTo(X_WB, 1e-12)
     assert scenario.view_sphere.center == [0.6, 0.0, 0.15] and scenario.planner.grid_n_phi == 5
+    moved = apply_overlay(scenario, {"view_sphere": {"radius": np.float64(0.55)}}, "the test")
+    assert moved.view_sphere.radius == 0.55 and moved.view_sphere.center == [0.6, 0.0, 0.15]
 
 
 def test_a_tagged_rotation_is_replaced_not_merged():

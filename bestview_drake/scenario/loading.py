@@ -102,7 +102,7 @@ def load_scenario(path: str | Path, overlays: Sequence[Mapping] = (), where: str
     if not overlays:
         return scenario
     for overlay in overlays:
-        data = merge_yaml(data, overlay)
+        data = merge_yaml(data, _yaml_value(overlay))
     return _load(data, path, f"{path} with {where}")
 
 
@@ -112,11 +112,12 @@ def apply_overlay(scenario: Scenario, overlay: Mapping, where: str) -> Scenario:
 
     Args:
         scenario: a scenario from `load_scenario` (its `source` names the file).
-        overlay: e.g. {"planner": {"method": "grid"}, "seed": 3}.
+        overlay: e.g. {"planner": {"method": "grid"}, "seed": 3}; numpy values and typed objects
+            (a schema Transform) are written in their YAML form.
         where: what the overlay is, for the messages ("the command line").
     """
     data = parse_yaml(dump_scenario(scenario), scenario.source, error=ScenarioError)
-    return _load(merge_yaml(data, overlay), Path(scenario.source), f"{scenario.source} with {where}")
+    return _load(merge_yaml(data, _yaml_value(overlay)), Path(scenario.source), f"{scenario.source} with {where}")
 
 
 def overlay_of(fields: Mapping[str, object]) -> dict:
