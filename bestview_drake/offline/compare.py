@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from bestview_drake.errors import BestviewError
-from bestview_drake.offline.records import ViewRecord, load_views_csv, objective
+from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective
 
 
 def best_correct(records: list[ViewRecord]) -> ViewRecord | None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from bestview_drake.io.views_csv import (  # noqa: F401 (re-exported until offline.run imports them from io.views_csv)
+from bestview_drake.io.views_csv import (  # noqa: F401 (re-exported until tests/test_bad_input_cli.py imports them from io.views_csv)
     COLUMNS,
     DETECTABLE_COLUMNS,
     ViewRecord,

@@ -29,6 +29,7 @@ from pydrake.systems.framework import DiagramBuilder
 from bestview_drake.config import Scenario, pose
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import atomic_dir, check_output_dir, write_text_atomic
+from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective, ranked, save_views_csv
 from bestview_drake.offline.config import METHODS
 from bestview_drake.offline.evaluation import judge, view_record
 from bestview_drake.offline.evaluator import (
@@ -36,7 +37,6 @@ from bestview_drake.offline.evaluator import (
 )
 from bestview_drake.offline.policies import BoPolicy, grid_policy, random_policy
 from bestview_drake.offline.proxy import candidate_forecast
-from bestview_drake.offline.records import ViewRecord, load_views_csv, objective, ranked, save_views_csv
 from bestview_drake.offline.report import FIGURES, write_report
 from bestview_drake.offline.workers import LocalPool, check_workers
 from bestview_drake.planning.reachability import reachability_checker
@@ -248,16 +248,15 @@ def _timing_summary(stage_times: dict, timings: dict, run, pool, wall_s: float) 
 
 def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord], checker, meshcat=None) -> None:
     """The Meshcat scene of the plan (views by score, best frustum) as a page that opens offline."""
-    from pydrake.common.eigen_geometry import Quaternion
     from pydrake.geometry import Meshcat
-    from pydrake.math import RigidTransform
 
+    from bestview_drake.geometry.transforms import xyz_quat_transform
     from bestview_drake.offline.meshcat_view import show_plan
 
     best = next((r for r in records if r.reach == 1 and r.correct), None)
     q_best = None
     if best is not None:
-        X_WS = RigidTransform(Quaternion(best.qw, best.qx, best.qy, best.qz), [best.x, best.y, best.z])
+        X_WS = xyz_quat_transform([best.x, best.y, best.z], [best.qx, best.qy, best.qz, best.qw])
         q_best = checker.check(X_WS).q
     meshcat = meshcat or Meshcat()
     show_plan(meshcat, scenario, records, q_best)

@@ -1,1 +1,7 @@
+"""Planning on the station's plant.
 
+    ik.py                  the one IK program: the sensor frame at X_WS (tolerances, joint limits,
+                           minimum distance, SNOPT's iteration cap)
+    reachability.py        whether a sensor pose is reachable, and why not
+    reachability_cache.py  reachability answers kept across runs
+"""
