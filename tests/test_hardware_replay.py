@@ -190,6 +190,17 @@ def test_an_inspection_replayed_gives_the_same_verdict(demo, tmp_path):
     assert dataclasses.replace(b.octomap, time_s=0.0) == dataclasses.replace(a.octomap, time_s=0.0)
     steps = json.loads((tmp_path / "rec" / MANIFEST).read_text())["steps"]
     assert sum(s["step"] == "capture" for s in steps) >= 2 and all(s["command"] == "execute" for s in steps if s["step"] == "move")
+    # The command replays it too (exit status 1: fail); --truth is the twin's, not a recording's.
+    from bestview_drake.config import dump_scenario
+    from bestview_drake.online.verdict import load_verdict_json
+
+    (tmp_path / "cell.yaml").write_text(dump_scenario(scenario))
+    command = ["inspect", str(tmp_path / "cell.yaml"), "--plan", str(tmp_path / "plan"), "--replay", str(tmp_path / "rec"),
+               "--no-meshcat"]
+    assert main([*command, "--out", str(tmp_path / "cli")]) == 1
+    assert load_verdict_json(tmp_path / "cli" / "verdict.json").deviation.distance_mm == pytest.approx(
+        a.deviation.distance_mm, abs=1e-9)
+    assert main([*command, "--truth", str(SCENES_DIR / "demo_truth.yaml"), "--out", str(tmp_path / "cli2")]) == 2
     # Another plan asks for another motion than the recording holds.
     write_manual_plan(scenario, [(45, -116, 0.30)], tmp_path / "other", reachability_checker(scenario))
     with pytest.raises(ReplayError, match="goal: the workflow commanded"):

@@ -1,6 +1,8 @@
 """The `bestview inspect` subcommand: the online inspection against the digital twin.
 
     bestview inspect SCENARIO --plan out/demo --truth scenes/demo_truth.yaml --out out/inspect
+    bestview inspect SCENARIO --plan out/demo --truth scenes/demo_truth.yaml --record out/rec --out out/inspect
+    bestview inspect SCENARIO --plan out/demo --replay out/rec --out out/inspect2
 
 reads the plan's views (OUT/views.csv of `bestview plan`), builds the twin of the real cell (the
 scenario plus the truth file: the part's actual pose, unknown obstacles), maps the cell with the
@@ -10,6 +12,10 @@ part is measured relative to the assembly), matches the part near its nominal po
 verdict with both deviations (fixture-referenced and in the base frame) and their uncertainty. Outputs in --out: verdict.json, scan.ply,
 octomap.bt and, with Meshcat (the default), replay.html, a page that replays the motion and the
 scans offline.
+
+With --record DIR the twin's motions and captures are recorded into DIR (hardware/record.py);
+--replay DIR inspects such a recording instead of the twin (hardware/replay.py: the same plan must
+ask for the recorded motions).
 
 Exit status: 0 pass, 1 fail, 3 undetermined, 4 missing (nothing that is the part near its nominal
 pose); 2 for bad input (as every subcommand).
@@ -23,6 +29,7 @@ import time
 from pathlib import Path
 
 from bestview_drake.cli.args import duration, in_place, nonnegative_int, output_dir, port
+from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import check_output_dir
 
 _log = logging.getLogger(__name__)
@@ -42,6 +49,11 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--truth", type=Path, default=None,
                         help="truth YAML of the real cell (part pose, obstacles); default: the cell as designed")
     parser.add_argument("--out", type=Path, default=Path("out/inspect"), help="output folder (default out/inspect)")
+    parser.add_argument("--record", type=Path, default=None, metavar="DIR",
+                        help="record the twin's motions and captures into DIR (for --replay)")
+    parser.add_argument("--replay", type=Path, default=None, metavar="DIR",
+                        help="inspect a recorded cell (a folder of --record) instead of the twin; the same plan "
+                        "must ask for the recorded motions")
     parser.add_argument("--seed", type=nonnegative_int, default=None, help="seed of the planner (default: the scenario's)")
     parser.add_argument("--no-meshcat", dest="meshcat", action="store_false",
                         help="no Meshcat (and no replay.html)")
@@ -55,16 +67,23 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
 def run_inspect(args: argparse.Namespace) -> int:
     from bestview_drake.scenario import load_scenario, overlay_of
     from bestview_drake.online.reader import load_plan
-    from bestview_drake.online.run import run_inspection
+    from bestview_drake.online.run import replay_inspection, run_inspection
     from bestview_drake.twin.truth import load_truth
 
     check_output_dir(args.out)
+    if args.replay is not None and (args.truth is not None or args.record is not None):
+        raise BestviewError("inspect --replay DIR inspects a recording: --truth and --record are for the twin")
+    if args.record is not None:
+        check_output_dir(args.record, "--record")
     scenario = load_scenario(args.scenario, [overlay_of({"seed": args.seed})], "the command line")
     truth = load_truth(args.truth) if args.truth is not None else None
     load_plan(args.plan)  # a missing or broken views.csv is an input error before any work
     with output_dir(args.out) as out:
         meshcat = _meshcat(args.port) if args.meshcat else None
-        run = run_inspection(scenario, args.plan, truth, out, meshcat)
+        if args.replay is not None:
+            run = replay_inspection(scenario, args.plan, args.replay, out, meshcat)
+        else:
+            run = run_inspection(scenario, args.plan, truth, out, meshcat, record=args.record)
     files = {name: in_place(path, out, args.out) for name, path in run.files.items()}
     verdict = run.inspection.verdict
     for attempt in verdict.attempts:
