@@ -1,0 +1,168 @@
+"""The Meshcat page: the controls added and read, and the drawings (thin wiring, no maths).
+
+Meshcat has no text element, so the page's messages (the view's answer, a bad setting, the
+plan's progress, the verdict) are labels of buttons at the foot of the control panel, one line
+each, wrapped at `LINE_CHARS`; clicking one does nothing.
+
+Paths drawn (besides the station's own /drake/visualizer):
+
+    /gui/frustum        the camera's frustum at the view (green reachable, red not)
+    /gui/scan           the simulated scan (blue points)
+    /gui/match          the part's samples at the matched pose (yellow correct, magenta wrong)
+    /gui/candidates     the planner's grid (grey unchecked, green / red, viridis scored)
+    /gui/plan           the plan's views, viridis by objective
+    /inspection/...     the inspection's OctoMap and scan (`online.display`), /gui/path its path
+"""
+
+from __future__ import annotations
+
+import logging
+import textwrap
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams, Rgba
+from pydrake.perception import BaseField, Fields, PointCloud
+
+from bestview_drake.gui.controls import BUTTONS, Slider
+
+_log = logging.getLogger(__name__)
+
+#: Characters per message line (the panel is about 300 px wide).
+LINE_CHARS = 44
+#: Message lines start with this (a button name must be unique: lines are numbered too).
+MESSAGE_MARK = "\u2139"
+#: Clouds drawn with more points are thinned to this many.
+MAX_POINTS = 30000
+
+SCAN_COLOR = Rgba(0.15, 0.45, 1.0, 1.0)
+CORRECT_COLOR = Rgba(1.0, 0.85, 0.0, 1.0)
+WRONG_COLOR = Rgba(0.9, 0.0, 0.9, 1.0)
+REACHABLE_COLOR = Rgba(0.1, 0.8, 0.2, 1.0)
+UNREACHABLE_COLOR = Rgba(0.9, 0.1, 0.1, 1.0)
+PATH_COLOR = Rgba(1.0, 0.5, 0.0, 1.0)
+
+
+def open_meshcat(port: int | None = None) -> Meshcat:
+    """A Meshcat server (on `port`, else the first free one of 7000-7099)."""
+    params = MeshcatParams()
+    if port is not None:
+        params.port = port
+    return Meshcat(params)
+
+
+class Page:
+    """The page's controls and messages on a Meshcat.
+
+    Args:
+        meshcat: the server the page is on.
+    """
+
+    def __init__(self, meshcat: Meshcat):
+        self.meshcat = meshcat
+        self._sliders: dict[str, Slider] = {}
+        self._clicks: dict[str, int] = {}
+        self._messages: list[str] = []
+
+    # Controls.
+
+    def set_sliders(self, sliders: list[Slider]) -> None:
+        """Adds the sliders not on the page yet and removes those no longer asked for (in order)."""
+        wanted = {s.name for s in sliders}
+        for name in [n for n in self._sliders if n not in wanted]:
+            self.meshcat.DeleteSlider(name)
+            del self._sliders[name]
+        for slider in sliders:
+            if slider.name not in self._sliders:
+                self.meshcat.AddSlider(slider.name, slider.min, slider.max, slider.step, slider.value)
+                self._sliders[slider.name] = slider
+
+    def add_buttons(self) -> None:
+        """The buttons (`controls.BUTTONS`), below the sliders."""
+        for name in BUTTONS:
+            self.meshcat.AddButton(name)
+            self._clicks[name] = 0
+
+    def values(self) -> dict[str, float]:
+        """Every slider's value, by name."""
+        return {name: self.meshcat.GetSliderValue(name) for name in self._sliders}
+
+    def set_values(self, values: dict[str, float]) -> None:
+        """Moves the page's sliders that `values` names (a value outside a slider's span is
+        clamped there by Meshcat)."""
+        for name, value in values.items():
+            if name in self._sliders:
+                self.meshcat.SetSliderValue(name, float(value))
+
+    def clicked(self) -> list[str]:
+        """The buttons clicked since the last call, in `BUTTONS` order."""
+        found = []
+        for name in BUTTONS:
+            clicks = self.meshcat.GetButtonClicks(name)
+            if clicks > self._clicks[name]:
+                found.append(name)
+            self._clicks[name] = clicks
+        return found
+
+    # Messages.
+
+    def say(self, lines: list[str]) -> None:
+        """Replaces the messages by these lines (each wrapped at LINE_CHARS)."""
+        wrapped = []
+        for line in lines:
+            wrapped += textwrap.wrap(line, LINE_CHARS, subsequent_indent="  ") or [""]
+        labels = [f"{MESSAGE_MARK}{i + 1:02d} {text}" for i, text in enumerate(wrapped)]
+        if labels == self._messages:
+            return
+        for label in self._messages:
+            self.meshcat.DeleteButton(label)
+        for label in labels:
+            self.meshcat.AddButton(label)
+        self._messages = labels
+
+    @property
+    def messages(self) -> list[str]:
+        """The lines shown, without their marks."""
+        return [label.split(" ", 1)[1] for label in self._messages]
+
+    # Drawings.
+
+    def frustum(self, start: np.ndarray, end: np.ndarray, reachable: bool) -> None:
+        """The camera's frustum edges, (3, K) start and end points."""
+        self.meshcat.SetLineSegments("/gui/frustum", start, end, 3.0, REACHABLE_COLOR if reachable else UNREACHABLE_COLOR)
+
+    def points(self, path: str, p_WQ: np.ndarray | None, color: Rgba, size: float = 0.003) -> None:
+        """(N, 3) points at `path` (none: deleted)."""
+        if p_WQ is None or not len(p_WQ):
+            self.meshcat.Delete(path)
+            return
+        p_WQ = np.asarray(p_WQ, dtype=float)
+        if len(p_WQ) > MAX_POINTS:
+            p_WQ = p_WQ[:: int(np.ceil(len(p_WQ) / MAX_POINTS))]
+        cloud = PointCloud(len(p_WQ))
+        cloud.mutable_xyzs()[:] = p_WQ.T
+        self.meshcat.SetObject(path, cloud, point_size=size, rgba=color)
+
+    def colored_points(self, path: str, p_WQ: np.ndarray, rgb: np.ndarray, size: float) -> None:
+        """(N, 3) points with (N, 3) colours in [0, 1] at `path` (none: deleted)."""
+        if not len(p_WQ):
+            self.meshcat.Delete(path)
+            return
+        cloud = PointCloud(len(p_WQ), Fields(BaseField.kXYZs | BaseField.kRGBs))
+        cloud.mutable_xyzs()[:] = np.asarray(p_WQ, dtype=float).T
+        cloud.mutable_rgbs()[:] = (255 * np.clip(rgb, 0, 1).T).astype(np.uint8)
+        self.meshcat.SetObject(path, cloud, point_size=size)
+
+    def path(self, p_WP: np.ndarray) -> None:
+        """A polyline through (N, 3) points at /gui/path."""
+        if len(p_WP) < 2:
+            self.meshcat.Delete("/gui/path")
+            return
+        self.meshcat.SetLine("/gui/path", np.asarray(p_WP, dtype=float).T, 4.0, PATH_COLOR)
+
+    def look_at(self, p_WC: np.ndarray) -> None:
+        """The page's camera on a point from the front left, above."""
+        self.meshcat.SetCameraPose(p_WC + np.array([-0.9, -1.2, 0.9]), p_WC)
+
+    def delete(self, path: str) -> None:
+        self.meshcat.Delete(path)
+
