@@ -9,6 +9,7 @@
     bestview match --model MESH --scene PLY   the part's pose in a scan, its score and the time          (match.py)
     bestview inspect   SCENARIO --plan --out  the online inspection: pass / fail                          (inspect.py)
     bestview reconstruct SCENARIO --auto ...  the scene as a point cloud from scans (twin or recorded)    (reconstruct.py)
+    bestview gui       SCENARIO               the cell, views and plans in the browser, with controls    (gui.py)
 
 A command parses its flags, builds the scenario (or config) with the flags' overrides, calls its
 workflow and reports; `args.py` holds what the commands share (typed flags, the --out check).
@@ -27,6 +28,7 @@ import sys
 from bestview_drake.cli.args import Parser
 from bestview_drake.cli.calibrate import add_calibrate_parser
 from bestview_drake.cli.compare import add_compare_parser
+from bestview_drake.cli.gui import add_gui_parser
 from bestview_drake.cli.inspect import add_inspect_parser
 from bestview_drake.cli.match import add_match_parser
 from bestview_drake.cli.plan import add_plan_parser
@@ -67,6 +69,6 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (add_view_parser, add_sense_parser, add_calibrate_parser, add_match_parser, add_plan_parser,
-                add_plan_batch_parser, add_compare_parser, add_inspect_parser, add_reconstruct_parser):
+                add_plan_batch_parser, add_compare_parser, add_inspect_parser, add_reconstruct_parser, add_gui_parser):
         add(commands)
     return parser
