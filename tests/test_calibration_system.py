@@ -10,8 +10,9 @@ from bestview_drake.calibration.config import CalibrationConfig, with_overrides
 from bestview_drake.calibration.detection import detect_tag, rng_for_image
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.simulation import twin_cell
-from bestview_drake.calibration.solve import HandEyeSample, calibrate, pose_error
-from bestview_drake.calibration.workflow import calibrate_observations, simulate_observations
+from bestview_drake.calibration.solve import HandEyeSample, calibrate
+from bestview_drake.calibration.workflow import calibrate_observations, calibration_cores, simulate_observations
+from bestview_drake.geometry.poses import pose_error
 from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.station.builder import make_station
 from bestview_drake.systems.calibrator import Calibrator, EndEffectorPose
@@ -31,10 +32,8 @@ def simulated(scenario):
 
 
 def _calibrator(simulated) -> Calibrator:
-    return Calibrator(
-        simulated.intrinsics, CONFIG.target.tag_id, CONFIG.target.size_m, pose(CONFIG.X_SC),
-        pixel_noise_px=CONFIG.detection.pixel_noise_px, seed=CONFIG.seed,
-    )
+    detect, solve = calibration_cores(simulated.intrinsics, CONFIG, pose(CONFIG.X_SC))
+    return Calibrator(simulated.intrinsics.width, simulated.intrinsics.height, detect, solve, label="tag 0")
 
 
 def _rgba(image: np.ndarray) -> ImageRgba8U:

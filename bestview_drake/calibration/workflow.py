@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -26,11 +27,11 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.sensors import ImageRgba8U
 
 from bestview_drake.calibration.config import CalibrationConfig
-from bestview_drake.calibration.detection import CameraIntrinsics
+from bestview_drake.calibration.detection import CameraIntrinsics, detect_tag, rng_for_image
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.observation import Observation
 from bestview_drake.calibration.poses import PlannedPose, plan_poses
-from bestview_drake.calibration.solve import CalibrationResult
+from bestview_drake.calibration.solve import CalibrationResult, HandEyeSample, calibrate
 from bestview_drake.config import Scenario, pose
 from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.systems.calibrator import Calibrator
@@ -55,14 +56,36 @@ class Acquired:
     X_ES_true: RigidTransform | None = None
 
 
+def calibration_cores(intrinsics: CameraIntrinsics, config: CalibrationConfig, X_SC: RigidTransform
+                      ) -> tuple[Callable, Callable]:
+    """The Calibrator's two cores bound to a calibration's settings: (detect, solve).
+
+    detect(rgb) is `detection.detect_tag` (config.target, config.detection.pixel_noise_px, the
+    noise drawn from config.seed and the image, `detection.rng_for_image`); solve(captures,
+    skipped) is `solve.calibrate` (config.solve) of the captures' (name, X_BE, detection).
+    """
+    target = config.target
+
+    def detect(rgb: np.ndarray):
+        return detect_tag(rgb, intrinsics, target.tag_id, target.size_m, config.detection.pixel_noise_px,
+                          rng_for_image(config.seed, rgb))
+
+    def solve(captures: tuple, skipped: tuple) -> CalibrationResult:
+        samples = [HandEyeSample(name, X_BE, found.X_CT, found.corners_px) for name, X_BE, found in captures]
+        return calibrate(samples, intrinsics, target.size_m, X_SC, min_poses=config.solve.min_poses,
+                         min_rotation_deg=config.solve.min_rotation_deg, skipped=tuple(skipped))
+
+    return detect, solve
+
+
 def calibration_diagram(intrinsics: CameraIntrinsics, config: CalibrationConfig, X_SC: RigidTransform) -> Diagram:
-    """The calibration's diagram: the Calibrator (config.target, config.detection, config.seed,
-    config.solve) with its inputs exported as `camera.color_image`, `robot.X_BE` and
-    `capture.name`, and its outputs as `calibrator.detections` and `calibrator.calibration`."""
+    """The calibration's diagram: the Calibrator around `calibration_cores`, its inputs exported as
+    `camera.color_image`, `robot.X_BE` and `capture.name`, its outputs as
+    `calibrator.detections` and `calibrator.calibration`."""
     builder = DiagramBuilder()
+    detect, solve = calibration_cores(intrinsics, config, X_SC)
     calibrator = builder.AddNamedSystem("calibrator", Calibrator(
-        intrinsics, config.target.tag_id, config.target.size_m, X_SC, pixel_noise_px=config.detection.pixel_noise_px,
-        min_poses=config.solve.min_poses, min_rotation_deg=config.solve.min_rotation_deg, seed=config.seed))
+        intrinsics.width, intrinsics.height, detect, solve, label=f"tag {config.target.tag_id}"))
     builder.ExportInput(calibrator.GetInputPort("color_image"), "camera.color_image")
     builder.ExportInput(calibrator.GetInputPort("X_BE"), "robot.X_BE")
     builder.ExportInput(calibrator.GetInputPort("name"), "capture.name")

@@ -1,15 +1,18 @@
 """LeafSystems of the hand-eye calibration: the end-effector pose, and the Calibrator.
 
-The Calibrator wraps `calibration.detection` and `calibration.solve`: it detects the tag in the
-current colour image and, at each capture, records the detection with the current end-effector
-pose in its abstract state; its `calibration` output solves AX = XB from the captures. It is the
-loop of `bestview calibrate` (`calibration.workflow.calibration_diagram`), whether the images come
-from a cell's Camera (the twin, a replay) or from recorded files.
+The Calibrator is a thin system around the calibration's two pure cores, which it is given
+(`calibration.workflow.calibration_cores`: `calibration.detection.detect_tag` and
+`calibration.solve.calibrate`, bound to the settings): it detects the tag in the current colour
+image and, at each capture, records the detection with the current end-effector pose in its
+abstract state; its `calibration` output solves AX = XB from the captures. It is the loop of
+`bestview calibrate` (`calibration.workflow.calibration_diagram`), whether the images come from a
+cell's Camera (the twin, a replay) or from recorded files.
 """
 
 from __future__ import annotations
 
 import logging
+from typing import Callable
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -17,9 +20,6 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
-
-from bestview_drake.calibration.detection import CameraIntrinsics, TagDetection, detect_tag, rng_for_image
-from bestview_drake.calibration.solve import HandEyeSample, calibrate
 
 _log = logging.getLogger(__name__)
 
@@ -56,39 +56,38 @@ class Calibrator(LeafSystem):
     """Detects the AprilTag, captures (X_BE, detection) pairs, and solves the sensor mounting.
 
     Args:
-        intrinsics: the colour camera's.
-        tag_id, tag_size_m: the tag36h11 id and the side of its black square, metres.
-        X_SC: the colour camera C in the sensor frame S (equation 5.3); identity in simulation.
-        pixel_noise_px: simulated noise on each corner coordinate, pixels (seeded by `seed` and
-            the image, as in `calibration.workflow`).
-        min_poses, min_rotation_deg: see `solve.check_samples`.
-        seed: the noise's seed.
+        width, height: the colour image's size, pixels.
+        detect: the tag's detection in an (H, W, 3) uint8 RGB image (an object with `X_CT`, the
+            tag in the colour camera, and `corners_px`), or None where the tag is not seen; the
+            core `calibration.detection.detect_tag`, its pixel noise seeded by the image.
+        solve: (captures, skipped) -> the calibration: captures a tuple of (name, X_BE,
+            detection), skipped the names of the images without the tag; raises (a
+            CalibrationError) while they are too few or too similar; the core
+            `calibration.solve.calibrate`. `calibration.workflow.calibration_cores` binds both
+            to a calibration's settings.
+        label: what the tag is called in the warning of an image without it.
 
     Ports:
         inputs: `color_image` (ImageRgba8U), `X_BE` (RigidTransform, end effector in the base),
             `name` (str, optional: the capture's name, e.g. its image file's stem; default
             capture_NNN).
-        outputs: `detections` (tuple of TagDetection in the current image; empty when the tag is
-            not seen), `calibration` (CalibrationResult from the captures; evaluating it raises
-            CalibrationError while they are too few or too similar).
+        outputs: `detections` (tuple of the detections in the current image; empty when the tag
+            is not seen), `calibration` (solve's result from the captures; evaluating it raises
+            while they are too few or too similar).
 
     Capture with a forced unrestricted update (`ExecuteForcedEvents` on the system or a diagram
     holding it): the current detection and X_BE are appended to the abstract state; an image
     without the tag is skipped with a warning and listed in the result's `skipped`.
     """
 
-    def __init__(self, intrinsics: CameraIntrinsics, tag_id: int, tag_size_m: float,
-                 X_SC: RigidTransform = RigidTransform(), *, pixel_noise_px: float = 0.0,
-                 min_poses: int = 3, min_rotation_deg: float = 5.0, seed: int = 0):
+    def __init__(self, width: int, height: int, detect: Callable[[np.ndarray], object],
+                 solve: Callable[[tuple, tuple], object], *, label: str = "the tag"):
         super().__init__()
-        self._intrinsics, self._tag_id, self._size = intrinsics, tag_id, tag_size_m
-        self._X_SC, self._noise, self._seed = X_SC, pixel_noise_px, seed
-        self._min_poses, self._min_rotation_deg = min_poses, min_rotation_deg
-        self._image = self.DeclareAbstractInputPort(
-            "color_image", AbstractValue.Make(ImageRgba8U(intrinsics.width, intrinsics.height)))
+        self._detect, self._solve, self._label = detect, solve, label
+        self._image = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U(width, height)))
         self._X_BE = self.DeclareAbstractInputPort("X_BE", AbstractValue.Make(RigidTransform()))
         self._name = self.DeclareAbstractInputPort("name", AbstractValue.Make(""))
-        # State: (samples, skipped names), both tuples.
+        # State: (captures: (name, X_BE, detection) each, skipped names), both tuples.
         self._captures = self.DeclareAbstractState(AbstractValue.Make(((), ())))
         self._detections = self.DeclareAbstractOutputPort(
             "detections", lambda: AbstractValue.Make(()), self._calc_detections,
@@ -99,26 +98,22 @@ class Calibrator(LeafSystem):
         self.DeclareForcedUnrestrictedUpdateEvent(self._capture)
 
     def _calc_detections(self, context, output):
-        rgb = np.ascontiguousarray(self._image.Eval(context).data[:, :, :3])
-        found = detect_tag(rgb, self._intrinsics, self._tag_id, self._size, self._noise, rng_for_image(self._seed, rgb))
+        found = self._detect(np.ascontiguousarray(self._image.Eval(context).data[:, :, :3]))
         output.set_value(() if found is None else (found,))
 
     def _capture(self, context, state) -> EventStatus:
-        samples, skipped = context.get_abstract_state(self._captures).get_value()
+        captures, skipped = context.get_abstract_state(self._captures).get_value()
         name = self._name.Eval(context) if self._name.HasValue(context) else ""
-        name = name or f"capture_{len(samples) + len(skipped):03d}"
-        detections: tuple[TagDetection, ...] = self._detections.Eval(context)
+        name = name or f"capture_{len(captures) + len(skipped):03d}"
+        detections = self._detections.Eval(context)
         if detections:
-            sample = HandEyeSample(name, self._X_BE.Eval(context), detections[0].X_CT, detections[0].corners_px)
-            value = (samples + (sample,), skipped)
+            value = (captures + ((name, self._X_BE.Eval(context), detections[0]),), skipped)
         else:
-            _log.warning("tag %d not visible in image %s: skipped", self._tag_id, name)
-            value = (samples, skipped + (name,))
+            _log.warning("%s not visible in image %s: skipped", self._label, name)
+            value = (captures, skipped + (name,))
         state.get_mutable_abstract_state(self._captures).set_value(value)
         return EventStatus.Succeeded()
 
     def _calc_calibration(self, context, output):
-        samples, skipped = context.get_abstract_state(self._captures).get_value()
-        output.set_value(calibrate(
-            list(samples), self._intrinsics, self._size, self._X_SC, min_poses=self._min_poses,
-            min_rotation_deg=self._min_rotation_deg, skipped=skipped))
+        captures, skipped = context.get_abstract_state(self._captures).get_value()
+        output.set_value(self._solve(captures, skipped))
