@@ -37,12 +37,12 @@ from bestview_drake.calibration.solve import (
     HandEyeSample,
     calibrate,
     check_samples,
-    pose_error,
 )
 from bestview_drake.calibration.target import TagSpec, tag_corners, tag_image, write_board_model
-from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.errors import ScenarioError
+from bestview_drake.geometry.poses import pose_error
 from bestview_drake.paths import MODELS_DIR
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.sensing.realsense import intrinsics
 
 CAMERA = CameraIntrinsics.pinhole(1280, 720, intrinsics(1280, 720, 69.4, 42.5))

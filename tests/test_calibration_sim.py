@@ -13,10 +13,11 @@ from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.io import load_calibrated_X_ES, load_recorded, save_recorded
 from bestview_drake.calibration.poses import PlannedPose
 from bestview_drake.calibration.simulation import observe, twin
-from bestview_drake.calibration.solve import METHODS, REFINED, pose_error, rotation_diversity_deg
+from bestview_drake.calibration.solve import METHODS, REFINED, rotation_diversity_deg
 from bestview_drake.calibration.target import tag_corners
 from bestview_drake.calibration.workflow import calibrate_observations, simulate_observations
 from bestview_drake.cli import main
+from bestview_drake.geometry.poses import pose_error
 from bestview_drake.scenario import load_scenario, pose
 
 CONFIG = CalibrationConfig()  # 15 poses, 0.3 px corner noise, the D415's 1280 x 720

@@ -27,11 +27,12 @@ import numpy as np
 from bestview_drake.calibration.config import CalibrationConfig, with_overrides
 from bestview_drake.calibration.detection import detect_corners, estimate_tag_pose
 from bestview_drake.calibration.errors import CalibrationError
-from bestview_drake.calibration.solve import METHODS, REFINED, HandEyeSample, calibrate, pose_error
+from bestview_drake.calibration.solve import METHODS, REFINED, HandEyeSample, calibrate
 from bestview_drake.calibration.workflow import simulate_observations
-from bestview_drake.scenario import load_scenario, pose
+from bestview_drake.geometry.poses import pose_error
 from bestview_drake.io.atomic import write_text_atomic
 from bestview_drake.paths import SCENES_DIR
+from bestview_drake.scenario import load_scenario, pose
 
 _log = logging.getLogger("bench.calibration")
 

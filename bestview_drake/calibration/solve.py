@@ -39,7 +39,6 @@ from scipy.spatial.transform import Rotation
 from bestview_drake.calibration.detection import CameraIntrinsics
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.target import tag_corners
-from bestview_drake.geometry.poses import pose_error  # noqa: F401 (the calibration's tests use it from here)
 
 _log = logging.getLogger(__name__)
 

@@ -11,15 +11,7 @@ from __future__ import annotations
 
 import math
 
-from bestview_drake.io.views_csv import (  # noqa: F401 (re-exported until tests/test_bad_input_cli.py imports them from io.views_csv)
-    COLUMNS,
-    DETECTABLE_COLUMNS,
-    ViewRecord,
-    load_views_csv,
-    objective,
-    ranked,
-    save_views_csv,
-)
+from bestview_drake.io.views_csv import ViewRecord, objective
 
 
 # A correct match scoring less than this is "low": the online inspection's default `min_score`
