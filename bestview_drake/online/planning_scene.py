@@ -70,6 +70,12 @@ class PlanningScene:
         self._robot_spheres = _bounding_spheres(self._plant, inspector, self._robot_ids)
 
     @property
+    def station(self):
+        """The known cell's station (render-free), for other queries on it (IK: a
+        `ReachabilityChecker` with its own context, which the OctoMap's boxes do not enter)."""
+        return self._diagram
+
+    @property
     def obstacle_count(self) -> int:
         """How many obstacle boxes are registered."""
         return len(self._obstacle_ids)

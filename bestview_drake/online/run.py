@@ -59,12 +59,13 @@ def inspect_cell(scenario: Scenario, plan_dir: str | Path, robot: Robot, camera:
         cache_dir: the station's cache folder.
     """
     from bestview_drake.online.planning_scene import PlanningScene
-    from bestview_drake.planning.reachability import reachability_checker
+    from bestview_drake.planning.reachability import ReachabilityChecker
 
     config = inspection_config(scenario)
     views = load_plan(plan_dir)
     scene = PlanningScene(scenario, config.motion.margin_m, cache_dir)
-    checker = reachability_checker(scenario, cache_dir)
+    # One station of the known cell: the planning scene's collision queries and the IK share it.
+    checker = ReachabilityChecker(scene.station, scenario.reachability, scenario.robot.q_home, scenario.seed)
     model = part_model(scenario)
 
     on_map = on_scan = None
