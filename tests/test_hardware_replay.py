@@ -9,7 +9,6 @@ give the same verdict, the same mounting, the same cloud.
 
 import dataclasses
 import json
-import logging
 import math
 
 import cv2

@@ -35,8 +35,8 @@ from bestview_drake.io.meshes import load_mesh
 from bestview_drake.io.pointclouds import save_ply
 from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.reconstruction.acquisition import ScanPose, acquire, manual_poses, spherical_path
-from bestview_drake.reconstruction.config import ReconstructionConfig, ReconstructionError, check_reconstruction_config
-from bestview_drake.reconstruction.merging import MergedCloud, SensorScan, check_scan, merge_scans
+from bestview_drake.reconstruction.config import ReconstructionConfig, check_reconstruction_config
+from bestview_drake.reconstruction.merging import MergedCloud, SensorScan, merge_scans
 from bestview_drake.reconstruction.scans_io import POSES_CSV, save_scans
 from bestview_drake.twin.sim import SimCell
 

@@ -6,14 +6,14 @@ true mounting; the D400 effects at the truth's values; the truth's seed), the ar
 kinematic errors (a URDF) and the drawn errors. The three workflows use it alike:
 
     the robot reports q          and X_BE = FK_model(q)          (`ArmModel`, the exact Panda)
-    its links are at             q + joint offsets               (`RealCell.link_positions`)
+    its links are at             q + joint offsets               (`errors.joint_offsets_rad`)
     on the true arm              FK_true                         (`RealCell.robot_urdf`)
     the camera is at             X_WB FK_true(q + offsets) X_ES_true   (the station renders there)
-    the sensor gives             p_SQ with the depth scale and bias   (`RealCell.sensor_cloud`,
-                                 on a depth image `RealCell.sensor_depth`)
+    the sensor gives             depth with its scale and bias   (`RealCell.sensor_depth`)
 
 so that a back end that turns the sensor's cloud into the world with the reported pose
 (X_WB FK_model(q) X_ES, the scenario's X_ES) sees the part move in the base frame as in a real cell.
+`twin.sim.SimCell` runs the cell's station as the Robot and Camera of the hardware seam.
 
 Layering: below the workflows (online/, calibration/, reconstruction/), above station/; the truth
 file's schema is twin/truth.py, the errors' draws twin/error_model.py.
@@ -33,7 +33,7 @@ from pydrake.math import RigidTransform
 
 from bestview_drake.config import FixedModelConfig, NoiseConfig, Scenario, pose
 from bestview_drake.io.atomic import atomic_path, write_text_atomic
-from bestview_drake.twin.error_model import CellErrors, measured_depth, part_scale
+from bestview_drake.twin.error_model import CellErrors, part_scale
 from bestview_drake.twin.truth import (
     ABSENT_PART_DEPTH_M, TruthConfig, TruthError, actual_part_pose, calibrated_X_ES, cell_errors, check_truth,
     truth_seed,
@@ -82,21 +82,11 @@ class RealCell:
 
         return ArmModel(pose(self.nominal.robot.X_WB), self.cache_dir)
 
-    def link_positions(self, q: np.ndarray) -> np.ndarray:
-        """Where the links are, (7,) radians, when the robot reports q (7,): q + the joint offsets."""
-        return np.asarray(q, dtype=float) + self.errors.joint_offsets_rad
-
-    def sensor_cloud(self, p_WQ: np.ndarray, X_WS: RigidTransform) -> np.ndarray:
-        """The cloud the sensor gives, (N, 3) in its frame S, metres: the rendered points p_WQ
-        (N, 3, world) seen from the true sensor pose X_WS, with the depth scale and bias."""
-        X_SW = X_WS.inverse().GetAsMatrix4()
-        p_SQ = np.asarray(p_WQ, dtype=float) @ X_SW[:3, :3].T + X_SW[:3, 3]
-        return measured_depth(p_SQ, self.errors.depth_scale, self.errors.depth_bias_m)
-
     def sensor_depth(self, depth: np.ndarray) -> np.ndarray:
         """The depth image the sensor gives, (H, W) float32 metres: the rendered depth (H, W) with
         the depth scale and bias, z' = (1 + scale) z + bias where there is a return (z > 0,
-        finite), as `sensor_cloud` moves each point along its ray; elsewhere as it is."""
+        finite), which moves each point along its pixel's ray (`error_model.measured_depth`);
+        elsewhere as it is."""
         depth = np.array(depth, dtype=np.float32)
         scale, bias = self.errors.depth_scale, self.errors.depth_bias_m
         if scale == 0.0 and bias == 0.0:
