@@ -224,6 +224,10 @@ def test_a_calibration_replayed_gives_the_same_mounting(demo_yaml, tmp_path, cap
     assert main(["calibrate", str(demo_yaml), "--replay", str(tmp_path / "rec"), "--poses", "7",
                  "--render-size", "640", "360", "--out", str(tmp_path / "more")]) == 2
     assert "recording.json: steps: the recording ends after 12 steps" in capsys.readouterr().err
+    # --record records the twin, not a replay.
+    assert main(["calibrate", str(demo_yaml), "--replay", str(tmp_path / "rec"), "--record", str(tmp_path / "again"),
+                 "--out", str(tmp_path / "again_out")]) == 2
+    assert "--record: records the twin; give --simulate too" in capsys.readouterr().err
 
 
 def test_a_reconstruction_replayed_gives_the_same_cloud(demo_yaml, tmp_path):
@@ -239,3 +243,5 @@ def test_a_reconstruction_replayed_gives_the_same_cloud(demo_yaml, tmp_path):
     summaries = [json.loads((tmp_path / d / "summary.json").read_text()) for d in ("twin", "replay")]
     assert summaries[1]["error_vs_true_surface"] == summaries[0]["error_vs_true_surface"]
     assert summaries[1]["mode"].startswith("replay of ") and summaries[0]["mode"] == "twin, automatic path"
+    assert main(["reconstruct", str(demo_yaml), *common, "--replay", str(tmp_path / "rec"), "--record",
+                 str(tmp_path / "again"), "--out", str(tmp_path / "again_out")]) == 2
