@@ -23,8 +23,8 @@ import logging
 from pathlib import Path
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.errors import BestviewError
 from bestview_drake.hardware.interfaces import CameraIntrinsics, Capture, Execution
