@@ -1,8 +1,8 @@
 """The Meshcat page: the controls added and read, and the drawings (thin wiring, no maths).
 
 Meshcat has no text element, so the page's messages (the view's answer, a bad setting, the
-plan's progress, the verdict) are labels of buttons at the foot of the control panel, one line
-each, wrapped at `LINE_CHARS`; clicking one does nothing.
+plan's progress, the verdict) are a sign in the scene (`sign.py`: a textured quad above the cell,
+turned towards the page's camera), redrawn when they change.
 
 Paths drawn (besides the station's own /drake/visualizer):
 
@@ -11,26 +11,31 @@ Paths drawn (besides the station's own /drake/visualizer):
     /gui/match          the part's samples at the matched pose (yellow correct, magenta wrong)
     /gui/candidates     the planner's grid (grey unchecked, green / red, viridis scored)
     /gui/plan           the plan's views, viridis by objective
-    /inspection/...     the inspection's OctoMap and scan (`online.display`), /gui/path its path
+    /gui/sign           the messages
+    /gui/inspection     the inspection's OctoMap (occupied voxels, obstacle boxes) and last scan
+    /gui/path           the inspection's path (the sensor's positions after each move)
 """
 
 from __future__ import annotations
 
 import logging
-import textwrap
+import tempfile
+from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatParams, Rgba
+from pydrake.geometry import Box, Mesh, Meshcat, MeshcatParams, Rgba
+from pydrake.math import RigidTransform
 from pydrake.perception import BaseField, Fields, PointCloud
 
 from bestview_drake.gui.controls import BUTTONS, Slider
+from bestview_drake.gui.sign import sign_pose, write_sign
 
 _log = logging.getLogger(__name__)
 
-#: Characters per message line (the panel is about 300 px wide).
-LINE_CHARS = 44
-#: Message lines start with this (a button name must be unique: lines are numbered too).
-MESSAGE_MARK = "\u2139"
+#: Where the sign stands: above the sphere's centre, metres.
+SIGN_OFFSET_W = np.array([0.0, 0.0, 0.75])
+#: The page camera's eye, from the point it looks at (metres).
+EYE_OFFSET_W = np.array([-1.0, -1.35, 1.0])
 #: Clouds drawn with more points are thinned to this many.
 MAX_POINTS = 30000
 
@@ -40,6 +45,9 @@ WRONG_COLOR = Rgba(0.9, 0.0, 0.9, 1.0)
 REACHABLE_COLOR = Rgba(0.1, 0.8, 0.2, 1.0)
 UNREACHABLE_COLOR = Rgba(0.9, 0.1, 0.1, 1.0)
 PATH_COLOR = Rgba(1.0, 0.5, 0.0, 1.0)
+OCCUPIED_COLOR = Rgba(0.55, 0.55, 0.55, 0.6)
+OBSTACLE_COLOR = Rgba(0.9, 0.15, 0.1, 0.5)
+INSPECTION_SCAN_COLOR = Rgba(0.0, 0.75, 0.75, 1.0)
 
 
 def open_meshcat(port: int | None = None) -> Meshcat:
@@ -62,6 +70,9 @@ class Page:
         self._sliders: dict[str, Slider] = {}
         self._clicks: dict[str, int] = {}
         self._messages: list[str] = []
+        self._folder = Path(tempfile.mkdtemp(prefix="bestview-gui-"))
+        self._signs = 0
+        self._p_WC = np.zeros(3)
 
     # Controls.
 
@@ -106,23 +117,22 @@ class Page:
     # Messages.
 
     def say(self, lines: list[str]) -> None:
-        """Replaces the messages by these lines (each wrapped at LINE_CHARS)."""
-        wrapped = []
-        for line in lines:
-            wrapped += textwrap.wrap(line, LINE_CHARS, subsequent_indent="  ") or [""]
-        labels = [f"{MESSAGE_MARK}{i + 1:02d} {text}" for i, text in enumerate(wrapped)]
-        if labels == self._messages:
+        """Shows these lines on the sign (redrawn only when they change)."""
+        if lines == self._messages:
             return
-        for label in self._messages:
-            self.meshcat.DeleteButton(label)
-        for label in labels:
-            self.meshcat.AddButton(label)
-        self._messages = labels
+        self._signs += 1
+        obj = write_sign(self._folder, f"sign_{self._signs}", lines)
+        self.meshcat.SetObject("/gui/sign", Mesh(str(obj)))
+        p_WG = self._p_WC + SIGN_OFFSET_W
+        self.meshcat.SetTransform("/gui/sign", sign_pose(p_WG, self._p_WC + EYE_OFFSET_W))
+        for old in self._folder.glob(f"sign_{self._signs - 1}.*"):
+            old.unlink()
+        self._messages = list(lines)
 
     @property
     def messages(self) -> list[str]:
-        """The lines shown, without their marks."""
-        return [label.split(" ", 1)[1] for label in self._messages]
+        """The lines shown."""
+        return list(self._messages)
 
     # Drawings.
 
@@ -159,9 +169,19 @@ class Page:
             return
         self.meshcat.SetLine("/gui/path", np.asarray(p_WP, dtype=float).T, 4.0, PATH_COLOR)
 
+    def obstacle_map(self, occupied_W: np.ndarray, resolution_m: float, lower_W: np.ndarray, upper_W: np.ndarray) -> None:
+        """The inspection's OctoMap: occupied voxel centres (grey points), obstacle boxes (red)."""
+        self.meshcat.Delete("/gui/inspection/octomap")
+        self.points("/gui/inspection/octomap/occupied", occupied_W, OCCUPIED_COLOR, resolution_m / 2)
+        for index, (lo, hi) in enumerate(zip(lower_W, upper_W)):
+            path = f"/gui/inspection/octomap/obstacles/box_{index}"
+            self.meshcat.SetObject(path, Box(*(hi - lo)), OBSTACLE_COLOR)
+            self.meshcat.SetTransform(path, RigidTransform((lo + hi) / 2))
+
     def look_at(self, p_WC: np.ndarray) -> None:
-        """The page's camera on a point from the front left, above."""
-        self.meshcat.SetCameraPose(p_WC + np.array([-0.9, -1.2, 0.9]), p_WC)
+        """The page's camera on a point from the front left, above (the sign above it)."""
+        self._p_WC = np.asarray(p_WC, dtype=float)
+        self.meshcat.SetCameraPose(self._p_WC + EYE_OFFSET_W, self._p_WC)
 
     def delete(self, path: str) -> None:
         self.meshcat.Delete(path)

@@ -17,7 +17,6 @@ A BestviewError anywhere in a step is a message on the page, never a dead server
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import time
@@ -31,14 +30,14 @@ from bestview_drake.geometry.viewpoints import sphere_grid
 from bestview_drake.gui import controls as ui
 from bestview_drake.gui.candidates import Candidates, candidate_colors
 from bestview_drake.gui.jobs import Job, start_inspection, start_plan
-from bestview_drake.gui.page import CORRECT_COLOR, SCAN_COLOR, WRONG_COLOR, Page
+from bestview_drake.gui.page import CORRECT_COLOR, INSPECTION_SCAN_COLOR, SCAN_COLOR, WRONG_COLOR, Page
 from bestview_drake.gui.session import Cell, Look
-from bestview_drake.gui.settings import Settings, apply_settings, changed_groups, save_scenario, settings_of
+from bestview_drake.gui.settings import apply_settings, changed_groups, save_scenario, settings_of
 from bestview_drake.io.views_csv import ViewRecord, objective
 from bestview_drake.offline.meshcat_view import frustum_segments
 from bestview_drake.planning.reachability import COLLISION, JOINT_LIMITS, OUT_OF_WORKSPACE
 from bestview_drake.scenario import Scenario
-from bestview_drake.views import ViewSphere, view_sphere
+from bestview_drake.views import view_sphere
 
 _log = logging.getLogger(__name__)
 
@@ -101,12 +100,13 @@ class GuiServer:
         self.update_times_s: list[float] = []  # control change -> page drawn, per view update
         self._lines: dict[str, str] = {}
         self._plan_job: Job | None = None
-        self._plan_pool = None
+        self._plan_budget = 0
         self._inspect_job: Job | None = None
         self._ranked: list[ViewRecord] = []
         self._rank = -1
         self._plan_dir: Path | None = options.plan_dir
         self.cell = Cell(scenario, meshcat, options.reach_cache)
+        _log.info("renderer and matcher warmed up in %.2f s", self.cell.warm_up())
         self.sphere = view_sphere(scenario)
         self.candidates = self._grid()
         self.look: Look | None = None
@@ -144,8 +144,11 @@ class GuiServer:
         self._say()
 
     def close(self) -> None:
-        """Keeps the reachability answers; waits for nothing (the jobs are daemon threads)."""
+        """Keeps the reachability answers; ends a plan or inspection still running."""
         self.cell.close()
+        for job in (self._plan_job, self._inspect_job):
+            if job is not None:
+                job.stop()
 
     # Controls.
 
@@ -182,6 +185,7 @@ class GuiServer:
             self.cell.close()
             self.page.delete("/drake/visualizer")
             self.cell = Cell(scenario, self.page.meshcat, self.options.reach_cache)
+            self.cell.warm_up()
         self.sphere = view_sphere(scenario)
         if self.settings.sphere.center is None:
             self.page.set_values({ui.CENTER_X: self.sphere.p_WC[0], ui.CENTER_Y: self.sphere.p_WC[1],
@@ -214,11 +218,11 @@ class GuiServer:
         camera = self.cell.camera
         start, end = frustum_segments(X_WS, camera.K, camera.width, camera.height, depth=min(0.3, v.radius_m))
         self.page.frustum(start, end, look.reach.reachable)
-        self.page.points("/gui/scan", look.p_WQ, SCAN_COLOR, 0.003)
+        self.page.points("/gui/scan", look.p_WQ, SCAN_COLOR, 0.002)
         if look.match is not None and look.match.found:
             X = look.match.X_CP
             p_WM = self.cell.model.p_PD @ X[:3, :3].T + X[:3, 3]
-            self.page.points("/gui/match", p_WM, CORRECT_COLOR if look.outcome.correct else WRONG_COLOR, 0.004)
+            self.page.points("/gui/match", p_WM, CORRECT_COLOR if look.outcome.correct else WRONG_COLOR, 0.005)
         else:
             self.page.delete("/gui/match")
         index = self.candidates.nearest(math.radians(v.phi_deg), math.radians(v.theta_deg))
@@ -278,7 +282,7 @@ class GuiServer:
             self._lines["plan"] = "plan not started: fix the bad setting first"
             return
         out = self.options.out_dir / f"plan_{method}"
-        self._plan_job, self._plan_pool = start_plan(self.scenario, method, out, self.options.workers)
+        self._plan_job, self._plan_budget = start_plan(self.scenario, method, out, self.options.workers)
         self._plan_dir = None
         self._lines["plan"] = f"{self._plan_job.name}: started, writing {out}"
         _log.info("plan %s started into %s", method, out)
@@ -336,16 +340,14 @@ class GuiServer:
         job = self._plan_job
         if job is not None:
             if not job.done:
-                pool = self._plan_pool
-                self._lines["plan"] = (f"{job.name}: {pool.evaluated}/{pool.budget} views, "
+                self._lines["plan"] = (f"{job.name}: {job.progress.value}/{self._plan_budget} views, "
                                        f"{time.monotonic() - job.started:.0f} s")
             else:
                 self._plan_job = None
                 if job.error:
-                    self._lines["plan"] = f"{job.name} failed: {job.error}"
+                    self._lines["plan"] = f"plan failed: {job.error}"
                 else:
-                    result = job.result
-                    self._show_plan(result.records, result.csv.parent)
+                    self._load_plan(job.result.out_dir)
                     self._lines["plan"] = f"{job.name} done in {job.elapsed_s:.0f} s; " + self._lines["plan"]
         job = self._inspect_job
         if job is not None and job.done:
@@ -355,17 +357,13 @@ class GuiServer:
             else:
                 self._show_inspection(job.result)
 
-    def _show_inspection(self, result) -> None:
-        from bestview_drake.online.display import show_obstacle_map, show_scan
-
-        inspection = result.run.inspection
-        show_obstacle_map(self.page.meshcat, inspection.obstacle_map)
-        if inspection.capture is not None:
-            show_scan(self.page.meshcat, "last", inspection.capture.p_WQ)
-        self.page.path(result.p_WS_path)
-        if inspection.executions:
-            self.cell.show(inspection.executions[-1].q)
-        self._lines["inspection"] = f"inspection ({result.out_dir}): {inspection.verdict.summary()}"
+    def _show_inspection(self, answer) -> None:
+        self.page.obstacle_map(answer.occupied_W, answer.resolution_m, answer.lower_W, answer.upper_W)
+        self.page.points("/gui/inspection/scan", answer.p_WQ, INSPECTION_SCAN_COLOR, 0.002)
+        self.page.path(answer.p_WS_path)
+        if answer.q is not None:
+            self.cell.show(answer.q)
+        self._lines["inspection"] = f"inspection ({answer.out_dir}): {answer.summary}"
 
     # Saving.
 

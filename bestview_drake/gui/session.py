@@ -88,6 +88,17 @@ class Cell:
         self._plant.SetPositions(self._plant.GetMyMutableContextFromRoot(self.context), self._panda, q)
         self.station.ForcedPublish(self.context)
 
+    def warm_up(self) -> float:
+        """Renders and matches the home view once (the renderer's and the matcher's first calls
+        are slow: compiled code loaded, buffers made), so the page's first update is not;
+        returns the seconds it took."""
+        tic = time.perf_counter()
+        self.show()
+        xyzs = self.station.GetOutputPort("camera.point_cloud").Eval(self.context).xyzs()
+        p_WV = self.station.GetOutputPort("camera.body_pose_in_world").Eval(self.context).translation()
+        match_surface(self.model, xyzs.T, None, p_WV, self.scenario.matching, self._roi, self._backend)
+        return time.perf_counter() - tic
+
     def reach(self, X_WS: RigidTransform) -> Reachability:
         """The project's reachability check of X_WS, through the disk cache."""
         answer = self.cache.get(X_WS)

@@ -82,9 +82,11 @@ class Settings:
 
 
 def cell_pose_of(X_WA: RigidTransform) -> CellPose:
-    """The controls' part of a scene pose: its translation and yaw."""
+    """The controls' part of a scene pose: its translation and yaw, rounded to 1e-9 (m, deg): the
+    rounding noise of a rotation written as roll-pitch-yaw and read back is no setting."""
     p = X_WA.translation()
-    return CellPose(float(p[0]), float(p[1]), float(p[2]), math.degrees(RollPitchYaw(X_WA.rotation()).yaw_angle()))
+    yaw_deg = math.degrees(RollPitchYaw(X_WA.rotation()).yaw_angle())
+    return CellPose(*(round(float(v), 9) + 0.0 for v in (p[0], p[1], p[2], yaw_deg)))
 
 
 def scene_pose(cell: CellPose, X_WA_old: RigidTransform) -> RigidTransform:
