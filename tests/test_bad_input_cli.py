@@ -247,13 +247,13 @@ def test_a_scan_in_millimetres_read_as_metres_is_named(tmp_path, capsys):
 
 
 BAD_NUMBERS = {
-    "view --n-phi -3": (["view", "{s}", "--n-phi", "-3"], ["--n-phi", "an integer >= 1", "-3"]),
-    "view --n-theta 0": (["view", "{s}", "--n-theta", "0"], ["--n-theta", "an integer >= 1"]),
+    "view --n-phi -3": (["view", "{s}", "--n-phi", "-3"], ["--n-phi", "a positive integer (>= 1)", "-3"]),
+    "view --n-theta 0": (["view", "{s}", "--n-theta", "0"], ["--n-theta", "a positive integer (>= 1)"]),
     "sense --roll nan": (["sense", "{s}", "--phi", "30", "--theta", "0", "--roll", "nan", "--out", "{o}"],
                          ["--roll", "a finite number", "nan"]),
     "sense --phi inf": (["sense", "{s}", "--phi", "inf", "--theta", "0", "--out", "{o}"], ["--phi", "a finite number"]),
     "plan --alpha nan": (["plan", "{s}", "--alpha", "nan", "--out", "{o}"], ["--alpha", "a finite number"]),
-    "plan --workers 0": (["plan", "{s}", "--workers", "0", "--out", "{o}"], ["--workers", "an integer >= 1"]),
+    "plan --workers 0": (["plan", "{s}", "--workers", "0", "--out", "{o}"], ["--workers", "a positive integer (>= 1)"]),
     "plan --seed -1": (["plan", "{s}", "--seed", "-1", "--out", "{o}"], ["--seed", "an integer >= 0"]),
     "match --viewpoint nan": (["match", "--model", "{s}", "--scene", "{s}", "--viewpoint", "0", "nan", "0"],
                               ["--viewpoint", "a finite number"]),

@@ -77,7 +77,7 @@ def positive_int(text: str) -> int:
     """An integer >= 1."""
     value = integer(text)
     if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a positive integer (>= 1), got {text!r}")
     return value
 
 
