@@ -2,17 +2,23 @@
 save round trip, the sign), the control loop on a Meshcat (a slider moves the robot and the
 scan, a bad setting is a message and the server lives on, a grid plan and its ranked views, the
 save button), and the page in headless Chromium (it loads; a view change changes the screenshot
-where the robot and the scan are; a bad setting turns the sign red)."""
+where the robot and the scan are; a bad setting turns the sign red).
+
+    BESTVIEW_GUI_SCREENSHOT=docs/gui.png .venv/bin/python -m pytest -q tests/test_gui.py -k browser
+
+writes the README's picture (the page at a view that sees the part)."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 from scipy import ndimage
 
 from bestview_drake.errors import ScenarioError
@@ -126,7 +132,7 @@ def test_candidate_colours():
 
 def test_sign():
     image, used = sign_image(["view phi 55.0: reachable", "candidates: 3 reachable"])
-    assert image.size == (1024, 512) and 0 < used < 512 and image.getpixel((1000, 500)) == WHITE
+    assert image.size == (1024, 1024) and 0 < used < 1024 and image.getpixel((1000, 500)) == WHITE
     assert sign_image(["bad setting: x"])[0].getpixel((1000, 500)) == ERROR_RED
     X = sign_pose(np.zeros(3), np.array([-1.0, -1.0, 1.0])).rotation().matrix()
     assert np.allclose(X[:, 0], np.array([-1.0, -1.0, 1.0]) / math.sqrt(3)) and X[2, 2] > 0.8
@@ -142,6 +148,8 @@ def server(demo, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("gui")
     gui = GuiServer(demo, open_meshcat(), ServerOptions(out_dir=out, reach_cache=False))
+    gui._button(ui.PLAN_GRID)  # the button's action (a click is counted by the browser): the plan
+    # of the 3 x 4 grid runs in its process while the tests below use the page
     yield gui
     gui.close()
 
@@ -197,33 +205,15 @@ def test_a_bad_setting_is_a_message_and_the_server_lives_on(server):
     assert not any(m.startswith("bad setting") for m in server.messages)
 
 
-def test_moving_the_cell_rebuilds_it_and_the_candidates(server):
-    before = server.cell
-    x = server.settings.cell.x
-    server.page.meshcat.SetSliderValue(ui.SCENE_X, x + 0.02)
-    server.step()
-    assert server.cell is not before
-    assert pose(server.scenario.scene.X_WA).translation()[0] == pytest.approx(x + 0.02)
-    assert server.settings.sphere.center is None  # the centre follows the part
-    assert server.sphere.p_WC[0] == pytest.approx(server.page.meshcat.GetSliderValue(ui.CENTER_X), abs=1e-3)
-    server.page.meshcat.SetSliderValue(ui.SCENE_X, x)
-    server.step()
-
-
 def test_grid_plan_then_step_through_its_ranked_views(server):
-    server.page.meshcat.SetSliderValue(ui.VIEW_PHI, VIEW_A[0])  # any change of view is fine
     meshcat = server.page.meshcat
-    plan_scenario = server.scenario
-    server.scenario = load_scenario(plan_scenario.source, [{"planner": {"grid_n_phi": 2, "grid_n_theta": 3}}])
-    server._button(ui.PLAN_GRID)  # the button's action (a click is counted by the browser)
-    server.scenario = plan_scenario
-    job = server._plan_job
+    job = server._plan_job  # started with the server (the fixture)
     assert job.wait(120) and job.error is None, job.error
     server.step()
     assert any(m.startswith("plan: grid done") for m in server.messages), server.messages
     assert (server.options.out_dir / "plan_grid" / "views.csv").is_file()
     ranked = server._ranked
-    assert ranked, "the demo's 2 x 3 grid has reachable views"
+    assert ranked and all(r.reach == 1 for r in ranked)
     server._button(ui.NEXT_VIEW)
     server.step()
     assert meshcat.GetSliderValue(ui.VIEW_PHI) == pytest.approx(ranked[0].phi_deg, abs=0.25)
@@ -285,13 +275,18 @@ def _shot(screenshot, server, path: Path, ok) -> np.ndarray:
 @pytest.mark.browser
 def test_page_in_a_browser(server, screenshot, tmp_path):
     _view(server, *VIEW_A)
-    has_scan = lambda image: _masks(image)["scan"].sum() > 500  # noqa: E731
-    a = _shot(screenshot, server, tmp_path / "a.png", has_scan)
+    def ready(image):  # the scan and the sign drawn (its texture arrives over HTTP, after the mesh)
+        masks = _masks(image)
+        return masks["scan"].sum() > 500 and masks["bright"].sum() > 40000
+
+    a = _shot(screenshot, server, tmp_path / "a.png", ready)
     masks_a = _masks(a)
-    assert masks_a["scan"].sum() > 500 and masks_a["bright"].sum() > 5000, {k: int(v.sum()) for k, v in masks_a.items()}
+    if os.environ.get("BESTVIEW_GUI_SCREENSHOT"):  # the README's picture: docs/gui.png
+        Image.fromarray(a).save(os.environ["BESTVIEW_GUI_SCREENSHOT"])
+    assert ready(a), {k: int(v.sum()) for k, v in masks_a.items()}  # the page loaded: robot, sign, scan
 
     _view(server, *VIEW_B)
-    b = _shot(screenshot, server, tmp_path / "b.png", has_scan)
+    b = _shot(screenshot, server, tmp_path / "b.png", ready)
     masks_b = _masks(b)
     changed = np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 40
     # Where the robot, the scan, the sign and the frustum are in either screenshot.
@@ -312,6 +307,17 @@ def test_page_in_a_browser(server, screenshot, tmp_path):
     server.page.meshcat.SetSliderValue(ui.PHI_MIN, 5.0)
     server.step()
     assert not server.messages[0].startswith("bad setting")
+
+
+def test_moving_the_cell_rebuilds_it_and_the_candidates(server):
+    before = server.cell
+    x = server.settings.cell.x
+    server.page.meshcat.SetSliderValue(ui.SCENE_X, x + 0.02)
+    server.step()
+    assert server.cell is not before
+    assert pose(server.scenario.scene.X_WA).translation()[0] == pytest.approx(x + 0.02)
+    assert server.settings.sphere.center is None  # the centre follows the part
+    assert server.sphere.p_WC[0] == pytest.approx(server.page.meshcat.GetSliderValue(ui.CENTER_X), abs=1e-3)
 
 
 def test_command_line_serves_and_stops(demo_yaml, tmp_path, capsys):

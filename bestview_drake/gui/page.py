@@ -32,8 +32,8 @@ from bestview_drake.gui.sign import sign_pose, write_sign
 
 _log = logging.getLogger(__name__)
 
-#: Where the sign stands: above the sphere's centre, metres.
-SIGN_OFFSET_W = np.array([0.0, 0.0, 0.75])
+#: Where the sign stands: behind the sphere's centre as the page's camera sees it, and above, metres.
+SIGN_OFFSET_W = np.array([0.45, 0.6, 0.5])
 #: The page camera's eye, from the point it looks at (metres).
 EYE_OFFSET_W = np.array([-1.0, -1.35, 1.0])
 #: Clouds drawn with more points are thinned to this many.

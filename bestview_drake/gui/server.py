@@ -45,6 +45,8 @@ _log = logging.getLogger(__name__)
 POLL_S = 0.1
 #: Seconds per step spent checking the candidates' reachability.
 CHECK_BUDGET_S = 0.15
+#: A view this close to a candidate (radians) is that candidate: half the view sliders' step.
+ON_GRID_RAD = math.radians(0.5 * ui.VIEW_STEP)
 
 #: What each unreachable reason means, for the page.
 REASONS = {
@@ -225,8 +227,8 @@ class GuiServer:
             self.page.points("/gui/match", p_WM, CORRECT_COLOR if look.outcome.correct else WRONG_COLOR, 0.005)
         else:
             self.page.delete("/gui/match")
-        index = self.candidates.nearest(math.radians(v.phi_deg), math.radians(v.theta_deg))
-        if index is not None and self._on_grid(v):
+        index = self.candidates.nearest(math.radians(v.phi_deg), math.radians(v.theta_deg), ON_GRID_RAD)
+        if index is not None and self._on_grid(v.roll_deg, v.radius_m):
             if look.outcome is not None:
                 self.candidates.set_score(index, look.outcome.objective_score)
             else:
@@ -238,10 +240,11 @@ class GuiServer:
         _log.info("view phi %.1f theta %.1f: %s in %.2f s (%s)", v.phi_deg, v.theta_deg, look.reach.reason, total, stages)
         self._lines["view"] = _view_line(v, look, total)
 
-    def _on_grid(self, v) -> bool:
-        """Whether the view is at the grid's roll and radius (the candidates' own)."""
-        return (math.isclose(math.radians(v.roll_deg), self.sphere.roll, abs_tol=1e-9)
-                and math.isclose(v.radius_m, self.sphere.rho, abs_tol=1e-9))
+    def _on_grid(self, roll_deg: float, radius_m: float) -> bool:
+        """Whether a view is at the grid's roll and radius (the candidates' own; NaN: a file
+        written before the 4-D columns, at the grid's)."""
+        return ((math.isnan(roll_deg) or abs(math.radians(roll_deg) - self.sphere.roll) <= ON_GRID_RAD)
+                and (math.isnan(radius_m) or abs(radius_m - self.sphere.rho) <= 1e-6))
 
     # The candidates.
 
@@ -303,10 +306,19 @@ class GuiServer:
             status = np.full(len(scored), 3)
             p = np.array([[r.x, r.y, r.z] for r in scored])
             self.page.colored_points("/gui/plan", p, candidate_colors(status, values), 0.022)
+        for record in records:  # a plan of the page's grid scores its candidates
+            index = self.candidates.nearest(math.radians(record.phi_deg), math.radians(record.theta_deg))
+            if index is None or not self._on_grid(record.roll_deg, record.radius_m):
+                continue
+            if record.reach == 1:
+                self.candidates.set_score(index, objective(record))
+            else:
+                self.candidates.set_reach(index, False, record.reason)
+        self._draw_candidates()
         best = self._ranked[0] if self._ranked else None
-        self._lines["plan"] = (f"plan {plan_dir}: {len(records)} views, {len(self._ranked)} reachable"
+        self._lines["plan"] = (f"plan {Path(plan_dir).name}: {len(records)} views, {len(self._ranked)} reachable"
                                + (f"; best phi {best.phi_deg:.1f}, theta {best.theta_deg:.1f}, objective "
-                                  f"{objective(best):.3f}" if best else "") + "; 'next ranked view' steps through them")
+                                  f"{objective(best):.3f}" if best else ""))
 
     def _step_ranked(self, step: int) -> None:
         if not self._ranked:
@@ -363,7 +375,8 @@ class GuiServer:
         self.page.path(answer.p_WS_path)
         if answer.q is not None:
             self.cell.show(answer.q)
-        self._lines["inspection"] = f"inspection ({answer.out_dir}): {answer.summary}"
+        self._lines["inspection"] = f"inspection: {answer.summary}"
+        _log.info("inspection written to %s: %s", answer.out_dir, answer.summary)
 
     # Saving.
 
@@ -381,7 +394,7 @@ class GuiServer:
     # Messages.
 
     def _say(self) -> None:
-        order = ("error", "view", "candidates", "ranked", "plan", "inspection", "saved", "server")
+        order = ("error", "view", "inspection", "ranked", "plan", "candidates", "saved", "server")
         self.page.say([self._lines[k] for k in order if k in self._lines])
 
     @property

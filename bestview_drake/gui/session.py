@@ -94,9 +94,13 @@ class Cell:
         returns the seconds it took."""
         tic = time.perf_counter()
         self.show()
-        xyzs = self.station.GetOutputPort("camera.point_cloud").Eval(self.context).xyzs()
-        p_WV = self.station.GetOutputPort("camera.body_pose_in_world").Eval(self.context).translation()
-        match_surface(self.model, xyzs.T, None, p_WV, self.scenario.matching, self._roi, self._backend)
+        self.station.GetOutputPort("camera.point_cloud").Eval(self.context)
+        # The part's own samples at its nominal pose, seen from above it: every stage of the
+        # matcher runs (the home view may not see the part at all).
+        X = self.X_WP
+        p_WM = self.model.p_PD @ X[:3, :3].T + X[:3, 3]
+        p_WV = p_WM.mean(axis=0) + np.array([0.0, 0.0, 0.5])
+        match_surface(self.model, p_WM, None, p_WV, self.scenario.matching, self._roi, self._backend)
         return time.perf_counter() - tic
 
     def reach(self, X_WS: RigidTransform) -> Reachability:
