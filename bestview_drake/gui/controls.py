@@ -106,7 +106,7 @@ def read_settings(values: dict[str, float], previous: Settings, shown_center: tu
     """
     def get(name: str, default: float) -> float:
         # Meshcat rounds a slider's value to its step: a value within half a step is the setting.
-        value = float(values.get(name, default))
+        value = round(float(values.get(name, default)), 9)  # 0.7000000000000001 is 0.7
         return default if abs(value - default) <= 0.5 * STEPS.get(name, 0.0) + 1e-12 else value
 
     v, c, s = previous.view, previous.cell, previous.sphere

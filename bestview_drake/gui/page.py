@@ -33,9 +33,9 @@ from bestview_drake.gui.sign import sign_pose, write_sign
 _log = logging.getLogger(__name__)
 
 #: Where the sign stands: behind the sphere's centre as the page's camera sees it, and above, metres.
-SIGN_OFFSET_W = np.array([0.45, 0.6, 0.5])
+SIGN_OFFSET_W = np.array([0.35, 0.5, 0.5])
 #: The page camera's eye, from the point it looks at (metres).
-EYE_OFFSET_W = np.array([-1.0, -1.35, 1.0])
+EYE_OFFSET_W = np.array([-0.8, -1.1, 0.8])
 #: Clouds drawn with more points are thinned to this many.
 MAX_POINTS = 30000
 

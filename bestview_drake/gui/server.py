@@ -106,6 +106,7 @@ class GuiServer:
         self._inspect_job: Job | None = None
         self._ranked: list[ViewRecord] = []
         self._rank = -1
+        self._ranked_view: tuple[float, float] | None = None
         self._plan_dir: Path | None = options.plan_dir
         self.cell = Cell(scenario, meshcat, options.reach_cache)
         _log.info("renderer and matcher warmed up in %.2f s", self.cell.warm_up())
@@ -238,7 +239,11 @@ class GuiServer:
         self.update_times_s.append(total)
         stages = ", ".join(f"{k} {t:.2f}" for k, t in look.times_s.items())
         _log.info("view phi %.1f theta %.1f: %s in %.2f s (%s)", v.phi_deg, v.theta_deg, look.reach.reason, total, stages)
-        self._lines["view"] = _view_line(v, look, total)
+        self._lines["view"] = _view_line(v, look, total, self.sphere.dimensions > 2)
+        if self._ranked_view is not None and max(abs(v.phi_deg - self._ranked_view[0]),
+                                                 abs(v.theta_deg - self._ranked_view[1])) > ui.VIEW_STEP:
+            self._ranked_view = None  # the view left the ranked one
+            self._lines.pop("ranked", None)
 
     def _on_grid(self, roll_deg: float, radius_m: float) -> bool:
         """Whether a view is at the grid's roll and radius (the candidates' own; NaN: a file
@@ -332,6 +337,7 @@ class GuiServer:
         if not math.isnan(record.radius_m):
             values[ui.VIEW_RADIUS] = record.radius_m
         self.page.set_values(values)
+        self._ranked_view = (record.phi_deg, record.theta_deg)
         self._lines["ranked"] = (f"ranked view #{self._rank + 1} of {len(self._ranked)}: phi {record.phi_deg:.1f}, "
                                  f"theta {record.theta_deg:.1f}, plan objective {objective(record):.3f}")
 
@@ -403,8 +409,10 @@ class GuiServer:
         return self.page.messages
 
 
-def _view_line(v, look: Look, total_s: float) -> str:
+def _view_line(v, look: Look, total_s: float, four_d: bool = False) -> str:
     where = f"view phi {v.phi_deg:.1f}, theta {v.theta_deg:.1f}"
+    if four_d:
+        where += f", roll {v.roll_deg:.0f}, radius {v.radius_m:.3f} m"
     if not look.reach.reachable:
         return f"{where}: unreachable: {REASONS.get(look.reach.reason, look.reach.reason)} ({total_s:.2f} s)"
     o = look.outcome

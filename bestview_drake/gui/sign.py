@@ -18,7 +18,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 #: Characters per line, the font's size and the line height in texture pixels.
 LINE_CHARS, FONT_PX, LINE_PX, MARGIN_PX, WIDTH_PX, HEIGHT_PX = 54, 30, 36, 14, 1024, 1024
 #: The sign's width in the scene, metres.
-WIDTH_M = 1.2
+WIDTH_M = 1.6
 WHITE, ERROR_RED = (255, 255, 255, 235), (255, 205, 205, 235)
 ERROR_PREFIXES = ("bad setting", "error", "plan failed", "inspection failed", "not saved")
 
