@@ -47,15 +47,6 @@ SIDEWAYS = {
     ("calibration", "twin"),
 }
 
-#: (importer, imported) modules allowed to import up, each a debt to pay: the Calibrator LeafSystem
-#: wraps the calibration's tag detection and hand-eye solve, which use the hardware seam's
-#: CameraIntrinsics (a layer above systems/). Its one user is `bestview calibrate`'s diagram; it
-#: belongs in calibration/ (or the two cores and CameraIntrinsics below systems/).
-UPWARD = {
-    (f"{PACKAGE}.systems.calibrator", f"{PACKAGE}.calibration.detection"),
-    (f"{PACKAGE}.systems.calibrator", f"{PACKAGE}.calibration.solve"),
-}
-
 LEVEL = {name: i for i, names in enumerate(LAYERS) for name in names}
 
 
@@ -112,8 +103,6 @@ def violations(rule) -> list[str]:
 
 def upward(importer: str, imported: str) -> str:
     a, b = layer_of(importer), layer_of(imported)
-    if (importer, imported) in UPWARD:
-        return ""
     if a in LEVEL and b in LEVEL and LEVEL[b] > LEVEL[a]:  # an unknown layer fails its own test
         return f"layer {b!r} ({LEVEL[b]}) is above {a!r} ({LEVEL[a]})"
     return ""
@@ -135,7 +124,6 @@ def test_table_is_consistent():
     assert WORKFLOWS <= set(LEVEL)
     assert len({LEVEL[w] for w in WORKFLOWS}) == 1, "the workflows share one layer"
     assert all(a in WORKFLOWS and b in WORKFLOWS for a, b in SIDEWAYS)
-    assert all(a in MODULES and b in MODULES for a, b in UPWARD), "an exception for a module that is gone"
 
 
 def test_no_import_goes_up():
