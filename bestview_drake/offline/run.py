@@ -26,11 +26,9 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from bestview_drake.config import Scenario, pose
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import atomic_dir, check_output_dir, write_text_atomic
 from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective, ranked, save_views_csv
-from bestview_drake.offline.config import METHODS
 from bestview_drake.offline.evaluation import judge, view_record
 from bestview_drake.offline.evaluator import (
     STAGES, Detectability, add_view_pipeline, part_model, peak_rss_mb, stage_models, view_detectable,
@@ -41,6 +39,8 @@ from bestview_drake.offline.report import FIGURES, write_report
 from bestview_drake.offline.workers import LocalPool, check_workers
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.planning.reachability_cache import cache_for
+from bestview_drake.scenario import Scenario, pose
+from bestview_drake.scenario.planner import METHODS
 from bestview_drake.systems.view_controller import ViewController
 from bestview_drake.views import view_sphere
 
