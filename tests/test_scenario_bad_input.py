@@ -38,6 +38,8 @@ def _part_pose(box_scenario, pose_text: str, name: str = "bad.yaml"):
      "part.X_WP.rotation.axis", "non-zero axis"),
     ("{translation: [.nan, 0.0, 0.1]}", "part.X_WP.translation[0]", "nan"),
     ("{translation: [0.6, 0.0, 0.1], rotation: {deg: [0, 0, 30]}}", "part.X_WP.rotation", "without a tag"),
+    ("{translation: [0.6, 0.0, 0.1], rotation: !Quaternion {w: 1, x: 0, y: 0, z: 0}}", "part.X_WP.rotation",
+     "got !Quaternion {"),
 ])
 def test_a_bad_pose_names_the_file_and_the_field(box_scenario, tmp_path, capsys, pose_text, field, words):
     path = _part_pose(box_scenario, pose_text)

@@ -246,7 +246,8 @@ def _check_transform(value: object, path: str | Path, dotted: str, error: type) 
             raise error(f"{path}: {dotted}.rotation: expected {_ROTATION_FORMS} (the tag names the form), "
                         f"got {dict(rotation)!r} without a tag")
     if not isinstance(rotation, TaggedMapping) or rotation.tag not in _ROTATIONS:
-        got = "a list (a rotation matrix is not read)" if isinstance(rotation, list) else repr(rotation)
+        got = ("a list (a rotation matrix is not read)" if isinstance(rotation, list)
+               else f"{rotation.tag} {dict(rotation)!r}" if isinstance(rotation, TaggedMapping) else repr(rotation))
         raise error(f"{path}: {dotted}.rotation: expected {_ROTATION_FORMS}, got {got}")
     unknown = set(rotation) - _ROTATIONS[rotation.tag]
     if unknown:
