@@ -2,7 +2,7 @@
 
 Meshcat has no text element, so the page's messages (the view's answer, a bad setting, the
 plan's progress, the verdict) are a sign in the scene (`sign.py`: a textured quad above the cell,
-turned towards the page's camera), redrawn when they change.
+parallel to the page camera's image), redrawn when they change.
 
 Paths drawn (besides the station's own /drake/visualizer):
 
@@ -32,8 +32,9 @@ from bestview_drake.gui.sign import sign_pose, write_sign
 
 _log = logging.getLogger(__name__)
 
-#: Where the sign stands: behind the sphere's centre as the page's camera sees it, and above, metres.
-SIGN_OFFSET_W = np.array([0.35, 0.5, 0.5])
+#: Where the sign stands: right of the sphere's centre as the page's camera sees it (the robot is
+#: on the left) and a little above, metres.
+SIGN_OFFSET_W = np.array([0.78, -0.57, 0.42])
 #: The page camera's eye, from the point it looks at (metres).
 EYE_OFFSET_W = np.array([-0.8, -1.1, 0.8])
 #: Clouds drawn with more points are thinned to this many.
@@ -124,7 +125,7 @@ class Page:
         obj = write_sign(self._folder, f"sign_{self._signs}", lines)
         self.meshcat.SetObject("/gui/sign", Mesh(str(obj)))
         p_WG = self._p_WC + SIGN_OFFSET_W
-        self.meshcat.SetTransform("/gui/sign", sign_pose(p_WG, self._p_WC + EYE_OFFSET_W))
+        self.meshcat.SetTransform("/gui/sign", sign_pose(p_WG, EYE_OFFSET_W))
         for old in self._folder.glob(f"sign_{self._signs - 1}.*"):
             old.unlink()
         self._messages = list(lines)

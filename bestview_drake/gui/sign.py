@@ -1,6 +1,6 @@
 """The page's messages as a sign in the 3D scene: Meshcat has no text element (and its control
 panel starts closed), so the lines are drawn into a texture (Pillow) on a quad mesh (OBJ + MTL +
-PNG) that Meshcat shows like any textured mesh, turned towards the page's camera.
+PNG) that Meshcat shows like any textured mesh, parallel to the page camera's image.
 
 The sign is white, and light red while a message starts with `ERROR_PREFIXES` (a bad setting,
 a failed run), so a bad setting shows at a glance.
@@ -18,7 +18,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 #: Characters per line, the font's size and the line height in texture pixels.
 LINE_CHARS, FONT_PX, LINE_PX, MARGIN_PX, WIDTH_PX, HEIGHT_PX = 54, 30, 36, 14, 1024, 1024
 #: The sign's width in the scene, metres.
-WIDTH_M = 1.6
+WIDTH_M = 1.4
 WHITE, ERROR_RED = (255, 255, 255, 235), (255, 205, 205, 235)
 ERROR_PREFIXES = ("bad setting", "error", "plan failed", "inspection failed", "not saved")
 
@@ -67,11 +67,13 @@ def write_sign(folder: Path, stem: str, lines: list[str]) -> Path:
     return obj
 
 
-def sign_pose(p_WG: np.ndarray, p_Weye: np.ndarray) -> RigidTransform:
-    """X_WG of a sign at p_WG whose +x (its face) points at the eye and whose +z is as near the
-    world's up as that allows: the text reads upright from the eye."""
-    x = np.asarray(p_Weye, dtype=float) - np.asarray(p_WG, dtype=float)
-    x /= np.linalg.norm(x)
+def sign_pose(p_WG: np.ndarray, facing_W: np.ndarray) -> RigidTransform:
+    """X_WG of a sign at p_WG whose +x (its face) points along facing_W (from the point the page's
+    camera looks at to its eye: the sign then lies parallel to the image, a rectangle wherever it
+    is in the picture) and whose +z is as near the world's up as that allows: the text reads
+    upright."""
+    x = np.asarray(facing_W, dtype=float)
+    x = x / np.linalg.norm(x)
     z = np.array([0.0, 0.0, 1.0]) - x[2] * x
     z /= np.linalg.norm(z)
     y = np.cross(z, x)
