@@ -11,6 +11,7 @@ writes the README's picture (the page at a view that sees the part)."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import urllib.request
@@ -323,6 +324,27 @@ def test_moving_the_cell_rebuilds_it_and_the_candidates(server):
     assert pose(server.scenario.scene.X_WA).translation()[0] == pytest.approx(x + 0.02)
     assert server.settings.sphere.center is None  # the centre follows the part
     assert server.sphere.p_WC[0] == pytest.approx(server.page.meshcat.GetSliderValue(ui.CENTER_X), abs=1e-3)
+
+
+def test_stop_button_ends_the_loop(server):
+    server._button(ui.STOP)
+    server.serve(max_seconds=30)  # returns at once
+    assert server.stopped and "server stopped" in server.messages
+
+
+def test_inspection_path_from_its_recording(demo, tmp_path):
+    from bestview_drake.gui.jobs import recorded_path
+
+    X_BE = np.eye(4)
+    X_BE[:3, 3] = [0.3, 0.0, 0.5]
+    moved = X_BE.copy()
+    moved[:3, 3] = [0.4, 0.1, 0.4]
+    manifest = tmp_path / "recording.json"
+    manifest.write_text(json.dumps({"initial": {"X_BE": X_BE.tolist()}, "steps": [
+        {"step": "move", "X_BE": moved.tolist()}, {"step": "capture"}]}))
+    X_ES = pose(demo.sensor.X_ES).GetAsMatrix4()
+    path = recorded_path(manifest, demo)  # the demo's base is at the world origin
+    assert np.allclose(path, [(X_BE @ X_ES)[:3, 3], (moved @ X_ES)[:3, 3]])
 
 
 def test_command_line_serves_and_stops(demo_yaml, tmp_path, capsys):

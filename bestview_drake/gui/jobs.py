@@ -131,22 +131,25 @@ class PlanAnswer:
     summary: dict
 
 
-def start_plan(scenario: Scenario, method: str, out_dir: Path, workers: int = 1) -> tuple[Job, int]:
-    """`offline.run.plan` into out_dir in a process; returns the job (its result a PlanAnswer,
-    its `progress` the views evaluated) and the plan's budget (the most views it renders)."""
+def start_plan(scenario: Scenario, method: str, out_dir: Path, workers: int = 1,
+               reach_cache: bool = True) -> tuple[Job, int]:
+    """`offline.run.plan` into out_dir in a process (`reach_cache`: its reachability_cache);
+    returns the job (its result a PlanAnswer, its `progress` the views evaluated) and the plan's
+    budget (the most views it renders)."""
     from bestview_drake.offline.run import budget_of
 
-    job = Job(f"plan: {method}", _plan, dump_scenario(scenario), scenario.source, method, str(out_dir), workers)
+    job = Job(f"plan: {method}", _plan, dump_scenario(scenario), scenario.source, method, str(out_dir), workers,
+              reach_cache)
     return job, budget_of(scenario, method)
 
 
-def _plan(progress, text: str, source: str, method: str, out_dir: str, workers: int) -> PlanAnswer:
+def _plan(progress, text: str, source: str, method: str, out_dir: str, workers: int, reach_cache: bool) -> PlanAnswer:
     from bestview_drake.offline.run import plan
 
     scenario = scenario_from_text(text, source)
     pool = CountingPool(scenario, workers, progress)
     try:
-        result = plan(scenario, method, Path(out_dir), progress=False, pool=pool, reachability_cache=True)
+        result = plan(scenario, method, Path(out_dir), progress=False, pool=pool, reachability_cache=reach_cache)
     finally:
         pool.close()
     return PlanAnswer(Path(out_dir), result.summary)

@@ -12,7 +12,8 @@
         jobs         progress shown; a finished plan drawn and its ranked views made steppable,
                      a finished inspection's OctoMap, path and verdict drawn
 
-A BestviewError anywhere in a step is a message on the page, never a dead server.
+A BestviewError anywhere in a step is a message on the page, never a dead server (any other
+exception too, with its traceback in the log).
 """
 
 from __future__ import annotations
@@ -131,6 +132,8 @@ class GuiServer:
             tic = time.monotonic()
             self.step()
             time.sleep(max(0.0, min(POLL_S - (time.monotonic() - tic), deadline - time.monotonic())))
+        self._lines["server"] = "server stopped"
+        self._say()
         self.close()
 
     def step(self) -> None:
@@ -144,6 +147,9 @@ class GuiServer:
         except BestviewError as e:
             self._lines["error"] = f"error: {e}"
             _log.warning("%s", e)
+        except Exception as e:  # a bug must not take the page down with it: logged, shown, served on
+            _log.exception("the step failed")
+            self._lines["error"] = f"error: {type(e).__name__}: {e} (the log has the traceback)"
         self._say()
 
     def close(self) -> None:
@@ -199,7 +205,6 @@ class GuiServer:
     def _button(self, name: str) -> None:
         if name == ui.STOP:
             self.stopped = True
-            self._lines["server"] = "server stopped"
         elif name in (ui.PLAN_BO, ui.PLAN_GRID):
             self._start_plan("bo" if name == ui.PLAN_BO else "grid")
         elif name in (ui.NEXT_VIEW, ui.PREVIOUS_VIEW):
@@ -290,7 +295,8 @@ class GuiServer:
             self._lines["plan"] = "plan not started: fix the bad setting first"
             return
         out = self.options.out_dir / f"plan_{method}"
-        self._plan_job, self._plan_budget = start_plan(self.scenario, method, out, self.options.workers)
+        self._plan_job, self._plan_budget = start_plan(self.scenario, method, out, self.options.workers,
+                                                       self.options.reach_cache)
         self._plan_dir = None
         self._lines["plan"] = f"{self._plan_job.name}: started, writing {out}"
         _log.info("plan %s started into %s", method, out)
