@@ -347,10 +347,11 @@ def test_inspection_path_from_its_recording(demo, tmp_path):
     assert np.allclose(path, [(X_BE @ X_ES)[:3, 3], (moved @ X_ES)[:3, 3]])
 
 
-def test_command_line_serves_and_stops(demo_yaml, tmp_path, capsys):
+def test_command_line_serves_and_stops(demo_yaml, server, tmp_path, capsys):
     from bestview_drake.cli import main
 
-    status = main(["gui", str(demo_yaml), "--no-browser", "--max-seconds", "0", "--out", str(tmp_path / "gui"),
-                   "--no-reach-cache"])
+    plan = server.options.out_dir / "plan_grid"  # the fixture's plan, browsed from its best view
+    status = main(["gui", str(demo_yaml), "--no-browser", "--max-seconds", "0.5", "--out", str(tmp_path / "gui"),
+                   "--plan", str(plan), "--no-reach-cache"])
     assert status == 0 and "Meshcat: http" in capsys.readouterr().out
     assert main(["gui", str(demo_yaml), "--no-browser", "--truth", str(tmp_path / "missing.yaml")]) == 2

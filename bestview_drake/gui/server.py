@@ -118,6 +118,7 @@ class GuiServer:
         self.page.add_buttons()
         if self._plan_dir is not None:
             self._load_plan(self._plan_dir)
+            self._step_ranked(1)  # the first step shows the plan's best view
         self.page.look_at(self.sphere.p_WC)
         self._update_view()
         self._draw_candidates()
