@@ -30,8 +30,9 @@ from bestview_drake.online.sequence import inspect, part_model
 from bestview_drake.online.twin import SimCell
 from bestview_drake.online.verdict import (
     ABSENT, BASE, FAIL, FIXTURE, MISSING, PASS, STATUSES, UNDETERMINED, Attempt, FixtureSummary, MapSummary,
-    Verdict, deviation, judge, load_verdict_json, nearest_equivalent, pose_list, save_verdict_json,
+    Verdict, deviation, judge, load_verdict_json, nearest_equivalent, save_verdict_json,
 )
+from bestview_drake.geometry.poses import pose_list
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception.fixture import RegistrationSettings, fixture_model, register_fixture
 from bestview_drake.planning.reachability import reachability_checker

@@ -21,7 +21,8 @@ from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.sequence import inspect, part_model
 from bestview_drake.online.twin import SimCell
-from bestview_drake.online.verdict import ABSENT, BLOCKED, FAIL, MATCHED, MISSING, PASS, load_verdict_json, pose_matrix
+from bestview_drake.geometry.poses import pose_matrix
+from bestview_drake.online.verdict import ABSENT, BLOCKED, FAIL, MATCHED, MISSING, PASS, load_verdict_json
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception.metrics import rotation_error_deg
 from bestview_drake.planning.reachability import reachability_checker

@@ -19,8 +19,9 @@ from bestview_drake.online.mapping import scan_pieces
 from bestview_drake.online.motion import FOUND, GOAL_BLOCKED, START_INVALID, interpolate_path, plan_motion, segment_valid
 from bestview_drake.online.occupancy import OccupancyMap, cut_cloud, fill_shadows
 from bestview_drake.online.reader import load_plan
+from bestview_drake.geometry.poses import pose_list, pose_matrix
 from bestview_drake.online.verdict import (
-    Attempt, MapSummary, Verdict, deviation, load_verdict_json, pose_list, pose_matrix, save_verdict_json, within_tolerance,
+    Attempt, MapSummary, Verdict, deviation, load_verdict_json, save_verdict_json, within_tolerance,
 )
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception.fixture import RegistrationSettings

@@ -103,7 +103,7 @@ class _Scene:
     """What a worker holds for one scene: the scenario, its plan, planning scene, checker, model."""
 
     def __init__(self, name: str):
-        from bestview_drake.config import load_scenario
+        from bestview_drake.scenario import load_scenario
         from bestview_drake.online.manual_plan import write_manual_plan
         from bestview_drake.online.planning_scene import PlanningScene
         from bestview_drake.online.reader import load_plan
@@ -135,7 +135,7 @@ def _start_worker() -> None:
 
 def truth_of(scene: _Scene, level: str, case: str, seed: int):
     """The trial's truth and its true deviation (distance mm, angle deg; NaN when absent)."""
-    from bestview_drake.config import pose
+    from bestview_drake.scenario import pose
     from bestview_drake.twin.truth import ErrorsConfig, TruthConfig
 
     truth = TruthConfig(errors=ErrorsConfig(level=level), seed=seed)

@@ -35,7 +35,7 @@ import numpy as np
 from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform
 
-from bestview_drake.config import load_scenario, pose
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.io.atomic import write_text_atomic
 from bestview_drake.online.manual_plan import write_manual_plan
 from bestview_drake.online.planning_scene import PlanningScene

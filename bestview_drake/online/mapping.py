@@ -23,12 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from bestview_drake.geometry.voxels import merge_voxels
-from bestview_drake.scenario.inspection import InspectionConfig
+from bestview_drake.hardware.interfaces import Camera, Execution, Robot
 from bestview_drake.online.motion import interpolate_path
 from bestview_drake.online.occupancy import OccupancyMap, fill_shadows
 from bestview_drake.online.planning_scene import PlanningScene
-from bestview_drake.online.twin import Camera, Execution, Robot
 from bestview_drake.online.verdict import MapSummary
+from bestview_drake.scenario.inspection import InspectionConfig
 
 _log = logging.getLogger(__name__)
 

@@ -37,8 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from bestview_drake.config import Scenario, pose
-from bestview_drake.online.config import FixtureConfig
+from bestview_drake.geometry.poses import apply
 from bestview_drake.online.verdict import BASE, FIXTURE
 from bestview_drake.perception.fixture import (
     FixtureFit, fit_covariance, information_matrix, pose_in_reported, register_fixture, scene_fixture,
@@ -47,10 +46,11 @@ from bestview_drake.perception.fixture import (
 from bestview_drake.perception.matcher import Match, match_near, match_surface, nominal_roi
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import inlier_distance_m
-from bestview_drake.perception.poses import apply
 from bestview_drake.perception.scene import scan_noise, voxel_down
 from bestview_drake.perception.score import pose_constraint
 from bestview_drake.perception.visibility import seen_through, visible_from
+from bestview_drake.scenario import Scenario, pose
+from bestview_drake.scenario.inspection import FixtureConfig
 
 _log = logging.getLogger(__name__)
 

@@ -35,19 +35,19 @@ from typing import Callable
 
 import numpy as np
 
-from bestview_drake.config import Scenario
-from bestview_drake.online.config import InspectionConfig
+from bestview_drake.geometry.poses import apply, pose_list
+from bestview_drake.hardware.interfaces import Camera, Capture, Execution, Robot
 from bestview_drake.online.mapping import ObstacleMap, build_obstacle_map
 from bestview_drake.online.motion import plan_motion
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import PlannedView
-from bestview_drake.online.twin import Camera, Capture, Execution, Robot
 from bestview_drake.online.verdict import (
     ABSENT, BLOCKED, FAIL, FIXTURE, LOW_SCORE, MATCHED, MISSING, NO_PATH, STOPPED, UNDETERMINED, UNREACHABLE,
-    Attempt, FixtureSummary, Verdict, deviation, judge, nearest_equivalent, pose_list,
+    Attempt, FixtureSummary, Verdict, deviation, judge, nearest_equivalent,
 )
 from bestview_drake.perception.matcher import far_in_pose
-from bestview_drake.perception.poses import apply
+from bestview_drake.scenario import Scenario
+from bestview_drake.scenario.inspection import InspectionConfig
 
 _log = logging.getLogger(__name__)
 

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from bestview_drake.errors import BestviewError
+from bestview_drake.geometry.poses import invert, rotation_angle_axis
 from bestview_drake.io.atomic import write_text_atomic
 
 PASS = "pass"
@@ -103,7 +104,7 @@ def deviation(X_WP_nominal: np.ndarray, X_WP_estimated: np.ndarray, covariance: 
 
     X_WPn = np.asarray(X_WP_nominal, dtype=float)
     X_WPe = np.asarray(X_WP_estimated, dtype=float)
-    X_PnPe = np.linalg.inv(X_WPn) @ X_WPe
+    X_PnPe = invert(X_WPn) @ X_WPe
     p = 1000.0 * X_PnPe[:3, 3]
     angle, axis = rotation_angle_axis(X_PnPe[:3, :3])
     result = Deviation([float(v) for v in p], float(np.linalg.norm(p)), float(np.degrees(angle)), [float(v) for v in axis])
@@ -131,19 +132,10 @@ def nearest_equivalent(X_WP_nominal: np.ndarray, X_WP_estimated: np.ndarray, sym
     X_WPn, X_WPe = np.asarray(X_WP_nominal, dtype=float), np.asarray(X_WP_estimated, dtype=float)
 
     def gap(X):
-        X_rel = np.linalg.inv(X) @ X_WPe
+        X_rel = invert(X) @ X_WPe
         return round(rotation_angle_axis(X_rel[:3, :3])[0], 9), float(np.linalg.norm(X_rel[:3, 3]))
 
     return min([X_WPn] + [X_WPn @ np.asarray(S, dtype=float) for S in symmetries], key=gap)
-
-
-def rotation_angle_axis(R: np.ndarray) -> tuple[float, np.ndarray]:
-    """(angle in radians in [0, pi], unit axis (3,)) of a 3x3 rotation; axis z for the identity."""
-    from scipy.spatial.transform import Rotation
-
-    rotvec = Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
-    angle = float(np.linalg.norm(rotvec))
-    return angle, (rotvec / angle if angle > 1e-12 else np.array([0.0, 0.0, 1.0]))
 
 
 def within_tolerance(dev: Deviation, translation_mm: float, rotation_deg: float) -> bool:
@@ -321,27 +313,6 @@ class Verdict:
         elif self.fixture is not None and self.fixture.status == "fallback":
             line += f"; fixture not used: {self.fixture.reason}"
         return line
-
-
-def pose_list(X: np.ndarray) -> list[float]:
-    """[x, y, z, qx, qy, qz, qw] of a (4, 4) pose (qw >= 0)."""
-    from scipy.spatial.transform import Rotation
-
-    X = np.asarray(X, dtype=float)
-    quat = Rotation.from_matrix(X[:3, :3]).as_quat()  # x, y, z, w
-    if quat[3] < 0:
-        quat = -quat
-    return [float(v) for v in (*X[:3, 3], *quat)]
-
-
-def pose_matrix(values: list[float]) -> np.ndarray:
-    """The (4, 4) pose of [x, y, z, qx, qy, qz, qw]."""
-    from scipy.spatial.transform import Rotation
-
-    X = np.eye(4)
-    X[:3, :3] = Rotation.from_quat(values[3:7]).as_matrix()
-    X[:3, 3] = values[:3]
-    return X
 
 
 def save_verdict_json(path: str | Path, verdict: Verdict) -> Path:
