@@ -175,15 +175,16 @@ class GuiServer:
         if not groups:
             return
         tic = time.perf_counter()
+        self._lines.pop("error", None)  # an earlier failure's message stays until the next change
         self.settings = new
         if groups & {"cell", "sphere"}:
             try:
                 scenario = apply_settings(self.base, new)
             except BestviewError as e:
-                self._lines["error"] = f"bad setting: {e}"
+                self._lines["bad"] = f"bad setting: {e}"
                 _log.warning("bad setting: %s", e)
                 return
-            self._lines.pop("error", None)
+            self._lines.pop("bad", None)
             self._set_scenario(scenario, "cell" in groups)
         self._update_view(tic)  # a bad cell or sphere setting leaves the last good one in place
 
@@ -204,6 +205,7 @@ class GuiServer:
         self._draw_candidates()
 
     def _button(self, name: str) -> None:
+        self._lines.pop("error", None)
         if name == ui.STOP:
             self.stopped = True
         elif name in (ui.PLAN_BO, ui.PLAN_GRID):
@@ -292,7 +294,7 @@ class GuiServer:
         if self._plan_job is not None and not self._plan_job.done:
             self._lines["plan"] = f"{self._plan_job.name} is still running"
             return
-        if "error" in self._lines:
+        if "bad" in self._lines:
             self._lines["plan"] = "plan not started: fix the bad setting first"
             return
         out = self.options.out_dir / f"plan_{method}"
@@ -396,7 +398,7 @@ class GuiServer:
     def save(self) -> Path | None:
         """Writes the scenario of the current settings (`options.save_file`); None when a
         setting is bad (the message says so)."""
-        if "error" in self._lines:
+        if "bad" in self._lines:
             self._lines["saved"] = "not saved: fix the bad setting first"
             return None
         path = save_scenario(self.options.save_file, self.scenario)
@@ -407,7 +409,7 @@ class GuiServer:
     # Messages.
 
     def _say(self) -> None:
-        order = ("error", "view", "inspection", "ranked", "plan", "candidates", "saved", "server")
+        order = ("bad", "error", "view", "inspection", "ranked", "plan", "candidates", "saved", "server")
         self.page.say([self._lines[k] for k in order if k in self._lines])
 
     @property
