@@ -88,7 +88,8 @@ def test_controls_to_overlay(demo):
     names = [s.name for s in ui.sliders(settings, ui.Space((-90.0, 90.0), (0.3, 0.6)), shown, (0.16, 10.0))]
     assert ui.VIEW_ROLL in names and ui.VIEW_RADIUS in names  # the 4-D view space
     four_d = dataclasses.replace(settings, sphere=dataclasses.replace(settings.sphere, radius_range=(0.35, 0.6)))
-    values = {**ui.slider_values(four_d, shown), ui.VIEW_ROLL: 30.0, ui.VIEW_RADIUS: 0.45, ui.RADIUS_MAX: 0.7000000000000001}
+    values = {**ui.slider_values(four_d, shown), ui.VIEW_ROLL: 30.0, ui.VIEW_RADIUS: 0.45,
+              ui.RADIUS_MAX: 0.7000000000000001}
     new = ui.read_settings(values, four_d, shown)
     assert (new.view.roll_deg, new.view.radius_m, new.sphere.radius_range) == (30.0, 0.45, (0.35, 0.7))
     assert overlay(new, demo)["view_sphere"]["radius_range"] == [0.35, 0.7]

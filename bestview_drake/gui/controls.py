@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 from bestview_drake.gui.settings import CellPose, Settings, SphereSettings, ViewSettings
 
-VIEW_PHI, VIEW_THETA, VIEW_ROLL, VIEW_RADIUS = "view phi (deg)", "view theta (deg)", "view roll (deg)", "view radius (m)"
+VIEW_PHI, VIEW_THETA = "view phi (deg)", "view theta (deg)"
+VIEW_ROLL, VIEW_RADIUS = "view roll (deg)", "view radius (m)"
 SCENE_X, SCENE_Y, SCENE_Z, SCENE_YAW = "scene x (m)", "scene y (m)", "scene z (m)", "scene yaw (deg)"
 CENTER_X, CENTER_Y, CENTER_Z = "sphere centre x (m)", "sphere centre y (m)", "sphere centre z (m)"
 RADIUS = "sphere radius (m)"

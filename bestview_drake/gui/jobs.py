@@ -204,7 +204,8 @@ def _inspect(progress, text: str, source: str, plan_dir: str, truth_file: str | 
     return InspectionAnswer(
         Path(out_dir), inspection.verdict.summary(), inspection.verdict.status,
         occupancy.voxel_centres(occupancy.occupied_voxels()), occupancy.resolution_m,
-        np.asarray(inspection.obstacle_map.lower_W).reshape(-1, 3), np.asarray(inspection.obstacle_map.upper_W).reshape(-1, 3),
+        np.asarray(inspection.obstacle_map.lower_W).reshape(-1, 3),
+        np.asarray(inspection.obstacle_map.upper_W).reshape(-1, 3),
         path, np.zeros((0, 3)) if capture is None else np.asarray(capture.p_WQ),
         inspection.executions[-1].q if inspection.executions else None)
 

@@ -139,7 +139,8 @@ class Page:
 
     def frustum(self, start: np.ndarray, end: np.ndarray, reachable: bool) -> None:
         """The camera's frustum edges, (3, K) start and end points."""
-        self.meshcat.SetLineSegments("/gui/frustum", start, end, 3.0, REACHABLE_COLOR if reachable else UNREACHABLE_COLOR)
+        color = REACHABLE_COLOR if reachable else UNREACHABLE_COLOR
+        self.meshcat.SetLineSegments("/gui/frustum", start, end, 3.0, color)
 
     def points(self, path: str, p_WQ: np.ndarray | None, color: Rgba, size: float = 0.003) -> None:
         """(N, 3) points at `path` (none: deleted)."""
@@ -170,7 +171,8 @@ class Page:
             return
         self.meshcat.SetLine("/gui/path", np.asarray(p_WP, dtype=float).T, 4.0, PATH_COLOR)
 
-    def obstacle_map(self, occupied_W: np.ndarray, resolution_m: float, lower_W: np.ndarray, upper_W: np.ndarray) -> None:
+    def obstacle_map(self, occupied_W: np.ndarray, resolution_m: float, lower_W: np.ndarray,
+                     upper_W: np.ndarray) -> None:
         """The inspection's OctoMap: occupied voxel centres (grey points), obstacle boxes (red)."""
         self.meshcat.Delete("/gui/inspection/octomap")
         self.points("/gui/inspection/octomap/occupied", occupied_W, OCCUPIED_COLOR, resolution_m / 2)

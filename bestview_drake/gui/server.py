@@ -246,7 +246,8 @@ class GuiServer:
         total = time.perf_counter() - tic
         self.update_times_s.append(total)
         stages = ", ".join(f"{k} {t:.2f}" for k, t in look.times_s.items())
-        _log.info("view phi %.1f theta %.1f: %s in %.2f s (%s)", v.phi_deg, v.theta_deg, look.reach.reason, total, stages)
+        _log.info("view phi %.1f theta %.1f: %s in %.2f s (%s)", v.phi_deg, v.theta_deg, look.reach.reason, total,
+                  stages)
         self._lines["view"] = _view_line(v, look, total, self.sphere.dimensions > 2)
         if self._ranked_view is not None and max(abs(v.phi_deg - self._ranked_view[0]),
                                                  abs(v.theta_deg - self._ranked_view[1])) > ui.VIEW_STEP:

@@ -109,7 +109,8 @@ def settings_of(scenario: Scenario, view: ViewSettings | None = None) -> Setting
     radius_range = tuple(float(r) for r in sphere.radius_range) if sphere.radius_range else None
     if view is None:
         roll = (float(np.mean(sphere.roll_range_deg)) if sphere.roll_range_deg else float(sphere.roll_deg))
-        view = ViewSettings(float(np.mean(sphere.phi_deg)), float(np.mean(sphere.theta_deg)), roll, float(sphere.radius))
+        view = ViewSettings(float(np.mean(sphere.phi_deg)), float(np.mean(sphere.theta_deg)), roll,
+                            float(sphere.radius))
     return Settings(
         cell_pose_of(pose(scenario.scene.X_WA)),
         SphereSettings(center, float(sphere.radius), tuple(map(float, sphere.phi_deg)),
