@@ -1,7 +1,7 @@
 """The Meshcat page: the controls added and read, and the drawings (thin wiring, no maths).
 
 Meshcat has no text element, so the page's messages (the view's answer, a bad setting, the
-plan's progress, the verdict) are a sign in the scene (`sign.py`: a textured quad above the cell,
+plan's progress, the verdict) are a sign in the scene (`sign.py`: a textured quad right of the cell,
 parallel to the page camera's image), redrawn when they change.
 
 Paths drawn (besides the station's own /drake/visualizer):
