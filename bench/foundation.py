@@ -23,8 +23,8 @@ from __future__ import annotations
 import argparse
 import collections
 import logging
-import os
 import multiprocessing
+import os
 import platform
 import resource
 import sys
@@ -35,10 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from bestview_drake.scenario import load_scenario
 from bestview_drake.geometry.viewpoints import sphere_grid
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.planning.reachability import reachability_checker
+from bestview_drake.scenario import load_scenario
 from bestview_drake.station.builder import make_station
 from bestview_drake.views import view_sphere
 

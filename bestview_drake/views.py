@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RigidTransform
 
-from bestview_drake.scenario import Scenario, pose
 from bestview_drake.geometry.viewpoints import SphereLimits, sensor_pose
 from bestview_drake.io.meshes import load_mesh
+from bestview_drake.scenario import Scenario, pose
 
 
 @dataclass(frozen=True)

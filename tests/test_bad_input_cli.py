@@ -101,8 +101,8 @@ import textwrap  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from bestview_drake.io.atomic import atomic_dir  # noqa: E402
-from bestview_drake.offline import run as offline_run  # noqa: E402
 from bestview_drake.io.views_csv import ViewRecord, save_views_csv  # noqa: E402
+from bestview_drake.offline import run as offline_run  # noqa: E402
 from bestview_drake.station import builder  # noqa: E402
 
 SMALL_GRID = "planner: {grid_n_phi: 2, grid_n_theta: 2}\n"

@@ -8,13 +8,12 @@ import pytest
 from bestview_drake.geometry.viewpoints import SphereLimits, angles, direction
 from bestview_drake.optimization.bo import (
     BoConfig,
+    FeasibilityMemory,
     budget_spent,
     candidate_views,
     fibonacci_sphere,
     initial_state,
-    FeasibilityMemory,
     observe,
-    propose,
     propose_batch,
     ucb_kappa,
 )

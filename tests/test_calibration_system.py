@@ -14,7 +14,6 @@ from bestview_drake.calibration.solve import HandEyeSample, calibrate
 from bestview_drake.calibration.workflow import calibrate_observations, calibration_cores, simulate_observations
 from bestview_drake.geometry.poses import pose_error
 from bestview_drake.scenario import load_scenario, pose
-from bestview_drake.station.builder import make_station
 from bestview_drake.systems.calibrator import Calibrator, EndEffectorPose
 
 # Small and quick: 6 poses at 640 x 360; these tests check the systems, not the accuracy.

@@ -9,15 +9,15 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from bestview_drake.cli import main
-from bestview_drake.scenario import load_scenario
 from bestview_drake.errors import BestviewError, PointCloudError
 from bestview_drake.io.pointclouds import load_scan_pose, save_ply, save_scan_pose
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception import metrics
 from bestview_drake.perception.cloud_model import cloud_normals, load_cloud_model, orient_outward
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.matcher import match_surface
 from bestview_drake.perception.model import load_model
+from bestview_drake.scenario import load_scenario
+from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.sensing.hpr import sample_surface_uniform
 from tests.test_matching import _posed, _table, raycast_depth, scan_points
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from bestview_drake.scenario import dump_scenario, load_scenario, pose
 from bestview_drake.errors import BestviewError, ScenarioError
+from bestview_drake.scenario import dump_scenario, load_scenario, pose
 from bestview_drake.station.builder import make_station
 from tests.conftest import write_box
 

@@ -6,7 +6,13 @@ import pytest
 
 from bestview_drake.sensing import depth_stats
 from bestview_drake.sensing.d400 import (
-    D400Effects, apply_d400_effects, mix_edge_disparities, occlusion_shadow, quantise_disparity, rng_for_image)
+    D400Effects,
+    apply_d400_effects,
+    mix_edge_disparities,
+    occlusion_shadow,
+    quantise_disparity,
+    rng_for_image,
+)
 
 W, H = 1280, 720
 FX, B = 924.2, 0.055
@@ -104,10 +110,11 @@ def test_the_d400_model_shows_its_stereo_form_in_the_statistics():
 
 
 def test_edge_effects_off_with_the_noise_switch_in_the_station():
-    from bestview_drake.scenario import load_scenario
-    from bestview_drake.paths import SCENES_DIR
-    from bestview_drake.station.builder import d400_effects
     import dataclasses
+
+    from bestview_drake.paths import SCENES_DIR
+    from bestview_drake.scenario import load_scenario
+    from bestview_drake.station.builder import d400_effects
 
     scenario = load_scenario(SCENES_DIR / "demo.yaml")
     on = d400_effects(scenario)

@@ -11,7 +11,6 @@ import csv
 import math
 
 import numpy as np
-
 from scipy.spatial import cKDTree
 
 from bestview_drake.io.views_csv import COLUMNS, DETECTABLE_COLUMNS, ViewRecord, load_views_csv, save_views_csv

@@ -19,27 +19,41 @@ import trimesh
 from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.cli.inspect import EXIT_STATUS
-from bestview_drake.scenario.inspection import FixtureConfig
+from bestview_drake.geometry.poses import pose_list
 from bestview_drake.online.manual_plan import write_manual_plan
 from bestview_drake.online.measure import exact_symmetries, fixture_support, nominal_evidence
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.sequence import inspect, part_model
-from bestview_drake.online.twin import SimCell
 from bestview_drake.online.verdict import (
-    ABSENT, BASE, FAIL, FIXTURE, MISSING, PASS, STATUSES, UNDETERMINED, Attempt, FixtureSummary, MapSummary,
-    Verdict, deviation, judge, load_verdict_json, nearest_equivalent, save_verdict_json,
+    ABSENT,
+    BASE,
+    FAIL,
+    FIXTURE,
+    MISSING,
+    PASS,
+    STATUSES,
+    UNDETERMINED,
+    Attempt,
+    FixtureSummary,
+    MapSummary,
+    Verdict,
+    deviation,
+    judge,
+    load_verdict_json,
+    nearest_equivalent,
+    save_verdict_json,
 )
-from bestview_drake.geometry.poses import pose_list
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception.fixture import RegistrationSettings, fixture_model, register_fixture
 from bestview_drake.planning.reachability import reachability_checker
+from bestview_drake.scenario import load_scenario, pose
+from bestview_drake.scenario.inspection import FixtureConfig
 from bestview_drake.twin.cell import real_cell
+from bestview_drake.twin.sim import SimCell
 from bestview_drake.twin.truth import ErrorsConfig, TruthConfig
 from tests.conftest import write_box
-
 
 # The core.
 
@@ -166,8 +180,8 @@ def test_a_free_match_on_the_fixture_is_told_from_the_part():
 def test_the_deviation_is_taken_from_the_nominal_pose_an_exactly_symmetric_part_cannot_be_told_from():
     """A 60 x 40 x 30 mm box maps onto itself under the half turns about its axes: one turned a half
     turn about z is at its nominal pose; a keyed one is not (its key breaks the symmetry)."""
-    from bestview_drake.scenario.matching import MatcherConfig
     from bestview_drake.perception.sampling import sample_oriented
+    from bestview_drake.scenario.matching import MatcherConfig
 
     box = trimesh.creation.box([0.06, 0.04, 0.03])
     p, n = sample_oriented(box, 0.002, 0)

@@ -17,11 +17,11 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from bestview_drake.cli import main
-from bestview_drake.scenario import load_scenario
 from bestview_drake.hardware.interfaces import CameraIntrinsics, Capture, Execution, depth_points
 from bestview_drake.hardware.record import MANIFEST, Recording
 from bestview_drake.hardware.replay import ReplayCell, ReplayError
 from bestview_drake.paths import SCENES_DIR
+from bestview_drake.scenario import load_scenario
 
 INTRINSICS = CameraIntrinsics.pinhole(6, 4, np.array([[5.0, 0, 2.5], [0, 5.0, 1.5], [0, 0, 1]]))
 
@@ -162,11 +162,11 @@ def demo():
 
 
 def test_an_inspection_replayed_gives_the_same_verdict(demo, tmp_path):
+    from pydrake.common.schema import Transform
+
     from bestview_drake.online.manual_plan import write_manual_plan
     from bestview_drake.online.run import replay_inspection, run_inspection
     from bestview_drake.planning.reachability import reachability_checker
-    from pydrake.common.schema import Transform
-
     from bestview_drake.scenario import pose
     from bestview_drake.twin.truth import TruthConfig
 
@@ -190,8 +190,8 @@ def test_an_inspection_replayed_gives_the_same_verdict(demo, tmp_path):
     steps = json.loads((tmp_path / "rec" / MANIFEST).read_text())["steps"]
     assert sum(s["step"] == "capture" for s in steps) >= 2 and all(s["command"] == "execute" for s in steps if s["step"] == "move")
     # The command replays it too (exit status 1: fail); --truth is the twin's, not a recording's.
-    from bestview_drake.scenario import dump_scenario
     from bestview_drake.online.verdict import load_verdict_json
+    from bestview_drake.scenario import dump_scenario
 
     (tmp_path / "cell.yaml").write_text(dump_scenario(scenario))
     command = ["inspect", str(tmp_path / "cell.yaml"), "--plan", str(tmp_path / "plan"), "--replay", str(tmp_path / "rec"),

@@ -7,9 +7,9 @@ import pytest
 import trimesh
 
 from bestview_drake.offline.evaluation import Outcome
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.matcher import far_in_pose, match_surface
 from bestview_drake.perception.model import load_model
+from bestview_drake.scenario.matching import MatcherConfig
 from tests.test_matching import X_CP, _posed, _table, raycast_depth, scan_points
 
 

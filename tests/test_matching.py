@@ -11,17 +11,17 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from bestview_drake.cli import main
-from bestview_drake.scenario import load_scenario
-from bestview_drake.errors import BestviewError, MeshError, PointCloudError, ScenarioError
+from bestview_drake.errors import BestviewError, MatchingError, MeshError, PointCloudError, ScenarioError
 from bestview_drake.io.pointclouds import save_ply
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception import metrics
 from bestview_drake.perception.backends import make_backend
-from bestview_drake.perception.config import MatcherConfig, MatchingError, check_matcher_config
 from bestview_drake.perception.matcher import match_surface, nominal_roi
 from bestview_drake.perception.model import build_model, load_model
 from bestview_drake.perception.ppf import local_frames, pair_features
 from bestview_drake.perception.sampling import thin_by_normals
+from bestview_drake.scenario import load_scenario
+from bestview_drake.scenario.matching import MatcherConfig, check_matcher_config
 
 K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
 WIDTH, HEIGHT = 640, 480

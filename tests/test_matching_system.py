@@ -9,9 +9,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource
 
 from bestview_drake.paths import SCENES_DIR
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.matcher import match_surface, nominal_roi
 from bestview_drake.perception.model import load_model
+from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.systems.surface_matcher import SurfaceMatcher
 from tests.test_matching import X_CP, _posed, _table, raycast_depth, scan_points
 

@@ -14,9 +14,9 @@ import pytest
 import trimesh
 
 from bestview_drake import cli
-from bestview_drake.scenario import load_scenario
 from bestview_drake.errors import MeshError
 from bestview_drake.io import meshes
+from bestview_drake.scenario import load_scenario
 from bestview_drake.station import convex_pieces as cp
 from bestview_drake.station import drake_meshes
 from bestview_drake.station.builder import make_station

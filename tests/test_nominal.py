@@ -9,13 +9,12 @@ import trimesh
 from bestview_drake.cli import main
 from bestview_drake.io.pointclouds import save_ply
 from bestview_drake.paths import SCENES_DIR
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.matcher import match_near, match_surface
 from bestview_drake.perception.model import load_model
 from bestview_drake.perception.noise import DepthNoise, inlier_distance_m, measure_noise
 from bestview_drake.perception.nominal import nominal_of
-from tests.test_matching import X_CP, _errors, _pose, _posed, _table, raycast_depth, scan_points
-from tests.test_matching import model, part  # noqa: F401 (the demo part and its model, fixtures)
+from bestview_drake.scenario.matching import MatcherConfig
+from tests.test_matching import X_CP, _errors, _pose, _posed, _table, model, part, raycast_depth, scan_points  # noqa: F401 (the demo part and its model, fixtures)
 
 #: The nominal pose is off the true one by 15 mm and about 15 degrees: a misplaced part, found.
 OFFSET = _pose([10.0, -8.0, 6.0], [0.012, -0.006, 0.006])

@@ -9,11 +9,12 @@ import tempfile
 import numpy as np
 import pytest
 
-from bestview_drake.scenario import load_scenario
 from bestview_drake.io.views_csv import DETECTABLE_COLUMNS, load_views_csv, objective
 from bestview_drake.offline import run as offline_run
+from bestview_drake.offline.report import FIGURES
 from bestview_drake.optimization.bo import BoConfig
 from bestview_drake.perception import matcher as matcher_module
+from bestview_drake.scenario import load_scenario
 from bestview_drake.systems import surface_matcher
 
 
@@ -100,7 +101,7 @@ def test_report_opens_in_chromium_with_every_figure(demo_yaml, tmp_path):
              "--dump-dom", result.report.resolve().as_uri()],
             capture_output=True, text=True, timeout=60,
         ).stdout
-    assert dom.count('data-state="loaded"') == len(offline_run.FIGURES) == 4
+    assert dom.count('data-state="loaded"') == len(FIGURES) == 4
     assert 'data-state="missing"' not in dom
     # The summary and the best view are tables of numbers, not a Python dict's repr (issue 16).
     assert '<table id="summary">' in dom and '<table id="best-view">' in dom and '<table id="best-views">' in dom
@@ -108,7 +109,7 @@ def test_report_opens_in_chromium_with_every_figure(demo_yaml, tmp_path):
     assert "float64" not in dom and "np." not in dom
     # A caption in words under every figure, naming the thesis figure it mirrors.
     captions = re.findall(r"<figcaption>(.*?)</figcaption>", dom, re.S)
-    assert len(captions) == len(offline_run.FIGURES)
+    assert len(captions) == len(FIGURES)
     for caption, thesis in zip(captions, ("6.12", "6.13", "6.17 to 6.19", "6.22")):
         assert thesis in caption and len(caption) > 80
 

@@ -8,27 +8,43 @@ import pytest
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from bestview_drake.scenario import load_scenario
-from bestview_drake.errors import BestviewError, ScenarioError
-from bestview_drake.io.views_csv import ViewRecord, save_views_csv
-from bestview_drake.online.config import (
-    FixtureConfig, InspectionConfig, InspectionConfigError, MotionConfig, OctomapConfig, check_inspection_config,
-)
+from bestview_drake.errors import BestviewError, InspectionConfigError, ScenarioError
+from bestview_drake.geometry.poses import pose_list, pose_matrix
 from bestview_drake.geometry.voxels import merge_voxels
+from bestview_drake.io.views_csv import ViewRecord, save_views_csv
 from bestview_drake.online.mapping import scan_pieces
-from bestview_drake.online.motion import FOUND, GOAL_BLOCKED, START_INVALID, interpolate_path, plan_motion, segment_valid
+from bestview_drake.online.motion import (
+    FOUND,
+    GOAL_BLOCKED,
+    START_INVALID,
+    interpolate_path,
+    plan_motion,
+    segment_valid,
+)
 from bestview_drake.online.occupancy import OccupancyMap, cut_cloud, fill_shadows
 from bestview_drake.online.reader import load_plan
-from bestview_drake.geometry.poses import pose_list, pose_matrix
 from bestview_drake.online.verdict import (
-    Attempt, MapSummary, Verdict, deviation, load_verdict_json, save_verdict_json, within_tolerance,
+    Attempt,
+    MapSummary,
+    Verdict,
+    deviation,
+    load_verdict_json,
+    save_verdict_json,
+    within_tolerance,
 )
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception.fixture import RegistrationSettings
+from bestview_drake.scenario import load_scenario
+from bestview_drake.scenario.inspection import (
+    FixtureConfig,
+    InspectionConfig,
+    MotionConfig,
+    OctomapConfig,
+    check_inspection_config,
+)
 from bestview_drake.systems.joint_path_player import JointPathPlayer
 from bestview_drake.twin.cell import twin_scenario
 from bestview_drake.twin.truth import ABSENT_PART_DEPTH_M, TruthError, load_truth
-
 
 # Config.
 

@@ -15,15 +15,20 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from bestview_drake.scenario import load_scenario, pose
-from bestview_drake.twin.truth import load_truth
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.reconstruction.acquisition import commanded_X_BE
-from bestview_drake.reconstruction.evaluation import surface_distances, surface_error, true_scene_mesh, scene_mesh_in_world
+from bestview_drake.reconstruction.evaluation import (
+    scene_mesh_in_world,
+    surface_distances,
+    surface_error,
+    true_scene_mesh,
+)
 from bestview_drake.reconstruction.merging import SensorScan, merge_scans
 from bestview_drake.reconstruction.scans_io import load_scans, save_scans
 from bestview_drake.reconstruction.workflow import part_samples_in_base, scan_cell, twin
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.sensing.hpr import sample_surface_uniform
+from bestview_drake.twin.truth import load_truth
 
 
 @pytest.fixture(scope="module")
@@ -104,12 +109,13 @@ def test_recorded_scans_reproduce_the_twin_reconstruction(cell, tmp_path):
 
 
 def test_a_scan_pose_blocked_by_an_unknown_obstacle_is_left_out(cell, caplog):
+    from pydrake.common.schema import Transform
+
     from bestview_drake.planning.reachability import reachability_checker
     from bestview_drake.reconstruction.acquisition import acquire, manual_poses
     from bestview_drake.twin.cell import real_cell
     from bestview_drake.twin.sim import SimCell
     from bestview_drake.twin.truth import ObstacleConfig, TruthConfig
-    from pydrake.common.schema import Transform
 
     first, second = cell["poses"][:2]
     box = ObstacleConfig(name="crate", box=[0.1, 0.1, 0.1], X_WO=Transform(RigidTransform(first.X_WS.translation())))

@@ -11,15 +11,10 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.cli import main
-from bestview_drake.scenario import dump_scenario, load_scenario
-from bestview_drake.errors import MeshError, ScenarioError
+from bestview_drake.errors import MeshError, ReconstructionError, ScenarioError
+from bestview_drake.geometry.normals import estimate_normals, orient_normals
+from bestview_drake.io.pointclouds import is_point_cloud_file, load_cloud, save_ply
 from bestview_drake.reconstruction.acquisition import path_slots, spherical_path
-from bestview_drake.reconstruction.config import (
-    PathConfig,
-    ReconstructionConfig,
-    ReconstructionError,
-    check_reconstruction_config,
-)
 from bestview_drake.reconstruction.merging import (
     SensorScan,
     check_scan,
@@ -28,8 +23,8 @@ from bestview_drake.reconstruction.merging import (
     voxel_average,
 )
 from bestview_drake.reconstruction.scans_io import load_scans, save_scans
-from bestview_drake.io.pointclouds import is_point_cloud_file, load_cloud, save_ply
-from bestview_drake.geometry.normals import estimate_normals, orient_normals
+from bestview_drake.scenario import dump_scenario, load_scenario
+from bestview_drake.scenario.reconstruction import PathConfig, ReconstructionConfig, check_reconstruction_config
 from bestview_drake.station.cloud_meshes import collision_boxes, poisson_mesh
 
 
@@ -217,9 +212,10 @@ def test_cloud_files_become_a_mesh_and_boxes(tmp_path: Path):
 
 
 def test_a_scenario_whose_scene_is_a_cloud(tmp_path: Path):
+    import trimesh
+
     from bestview_drake.sensing.scan import take_scan
     from bestview_drake.station.builder import make_station
-    import trimesh
 
     p, n = _box_cloud()
     save_ply(tmp_path / "scene.ply", p, n)

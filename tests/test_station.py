@@ -6,8 +6,8 @@ import pytest
 import trimesh
 from pydrake.math import RigidTransform, RotationMatrix
 
-from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.planning.reachability import COLLISION, OUT_OF_WORKSPACE, ReachabilityChecker
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.sensing.d400 import apply_d400_effects, depth_sigma_m, rng_for_image
 from bestview_drake.sensing.scan import take_scan
 from bestview_drake.station.builder import camera_model, d400_effects, make_station

@@ -1,7 +1,6 @@
 """The seen-fraction forecast: ray casting against the cell, facing, field of view, range."""
 
 import numpy as np
-import pytest
 import trimesh
 
 from bestview_drake.sensing.view_proxy import seen_fraction
@@ -39,9 +38,9 @@ def test_a_plate_between_camera_and_part_hides_it_and_range_and_fov_count():
 
 
 def test_the_demo_forecast_peaks_where_the_grid_finds_the_best_views(demo_yaml):
-    from bestview_drake.scenario import load_scenario
     from bestview_drake.offline.evaluator import part_model
     from bestview_drake.offline.proxy import candidate_forecast
+    from bestview_drake.scenario import load_scenario
     from bestview_drake.views import view_sphere
 
     scenario = load_scenario(demo_yaml)

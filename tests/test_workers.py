@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from bestview_drake.cli import main
-from bestview_drake.scenario import load_scenario
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.views_csv import load_views_csv
 from bestview_drake.offline.batch import jobs_for, plan_batch
 from bestview_drake.offline.run import plan
 from bestview_drake.offline.workers import LocalPool, WorkerLost, check_workers, connect_ray
+from bestview_drake.scenario import load_scenario
 
 SMALL = """\
 planner:

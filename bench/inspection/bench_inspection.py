@@ -103,12 +103,12 @@ class _Scene:
     """What a worker holds for one scene: the scenario, its plan, planning scene, checker, model."""
 
     def __init__(self, name: str):
-        from bestview_drake.scenario import load_scenario
         from bestview_drake.online.manual_plan import write_manual_plan
         from bestview_drake.online.planning_scene import PlanningScene
         from bestview_drake.online.reader import load_plan
         from bestview_drake.online.sequence import part_model
         from bestview_drake.planning.reachability import reachability_checker
+        from bestview_drake.scenario import load_scenario
 
         path, plan_views = SCENES[name]
         scenario = load_scenario(ROOT / path)
@@ -155,9 +155,9 @@ def truth_of(scene: _Scene, level: str, case: str, seed: int):
 def run_trial(task: tuple[str, str, int]) -> dict:
     """One trial (level, scene, t): the inspection's verdict, both references, the collisions."""
     from bestview_drake.online.sequence import inspect
-    from bestview_drake.online.twin import SimCell
     from bestview_drake.online.verdict import MISSING, judge
     from bestview_drake.twin.cell import real_cell
+    from bestview_drake.twin.sim import SimCell
 
     level, name, trial = task
     if name not in _scenes:

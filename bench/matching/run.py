@@ -37,7 +37,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from parts import write_scenarios  # noqa: E402
 
-from bestview_drake.scenario import load_scenario, pose  # noqa: E402
 from bestview_drake.geometry.viewpoints import sphere_grid  # noqa: E402
 from bestview_drake.io.meshes import load_mesh  # noqa: E402
 from bestview_drake.paths import SCENES_DIR  # noqa: E402
@@ -47,6 +46,7 @@ from bestview_drake.perception.matcher import match_surface, nominal_roi  # noqa
 from bestview_drake.perception.model import build_model  # noqa: E402
 from bestview_drake.perception.visibility import visible_in_depth  # noqa: E402
 from bestview_drake.planning.reachability import ReachabilityChecker  # noqa: E402
+from bestview_drake.scenario import load_scenario, pose  # noqa: E402
 from bestview_drake.sensing.scan import take_scan  # noqa: E402
 from bestview_drake.station.builder import camera_model, make_station  # noqa: E402
 from bestview_drake.views import view_sphere  # noqa: E402

@@ -34,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 
-from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception import metrics
@@ -42,6 +41,7 @@ from bestview_drake.perception.backends import make_backend
 from bestview_drake.perception.matcher import match_surface, nominal_roi
 from bestview_drake.perception.model import build_model
 from bestview_drake.planning.reachability import ReachabilityChecker
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.sensing.scan import take_scan
 from bestview_drake.station.builder import make_station
 from bestview_drake.views import view_sphere

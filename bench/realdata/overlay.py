@@ -26,12 +26,12 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bestview_drake.io import bop  # noqa: E402
 from bestview_drake.cli.match import depth_to_points  # noqa: E402
+from bestview_drake.io import bop  # noqa: E402
 from bestview_drake.perception import metrics  # noqa: E402
 from bestview_drake.perception.backends import make_backend  # noqa: E402
-from bestview_drake.scenario.matching import MatcherConfig  # noqa: E402
 from bestview_drake.perception.model import load_model  # noqa: E402
+from bestview_drake.scenario.matching import MatcherConfig  # noqa: E402
 
 _log = logging.getLogger("overlay")
 

@@ -57,16 +57,16 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from bestview_drake.io import bop
 from bestview_drake.cli.match import depth_to_points
+from bestview_drake.io import bop
 from bestview_drake.perception import metrics
 from bestview_drake.perception.backends import make_backend
-from bestview_drake.scenario.matching import BACKENDS, MatcherConfig
 from bestview_drake.perception.matcher import match_near, match_surface, nominal_roi
-from bestview_drake.perception.nominal import near_roi, nominal_of
 from bestview_drake.perception.model import load_model
+from bestview_drake.perception.nominal import near_roi, nominal_of
 from bestview_drake.perception.scene import prepare_scene
 from bestview_drake.perception.score import score_pose
+from bestview_drake.scenario.matching import BACKENDS, MatcherConfig
 
 _log = logging.getLogger("bench.realdata")
 

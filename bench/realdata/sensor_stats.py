@@ -97,9 +97,9 @@ def lmo_rerender(dataset: Path, frame: bop.BopFrame) -> np.ndarray:
 
 def demo_render(scenario_path: Path, phi_deg: float, theta_deg: float):
     """(ideal depth, K, the scenario's D400 effects) of the station's view, as `bestview sense` takes it."""
-    from bestview_drake.scenario import load_scenario
     from bestview_drake.geometry.viewpoints import wrap_angle
     from bestview_drake.planning.reachability import reachability_checker
+    from bestview_drake.scenario import load_scenario
     from bestview_drake.sensing.scan import take_scan
     from bestview_drake.station.builder import camera_model, d400_effects, make_station
     from bestview_drake.views import view_sphere

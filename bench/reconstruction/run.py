@@ -32,16 +32,16 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RigidTransform
 
-from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.io.views_csv import load_views_csv
 from bestview_drake.offline.compare import best_correct
 from bestview_drake.online.truth import load_truth, twin_scenario
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.reconstruction.acquisition import commanded_X_BE
-from bestview_drake.scenario.reconstruction import IcpConfig
 from bestview_drake.reconstruction.evaluation import scene_mesh_in_world, surface_error, true_scene_mesh
 from bestview_drake.reconstruction.merging import SensorScan, merge_scans
 from bestview_drake.reconstruction.workflow import part_samples_in_base, scan_cell, twin
+from bestview_drake.scenario import load_scenario, pose
+from bestview_drake.scenario.reconstruction import IcpConfig
 from bestview_drake.sensing.hpr import sample_surface_uniform
 
 _log = logging.getLogger("bench.reconstruction")

@@ -58,10 +58,10 @@ def _bestview(args: list[str], tree: Path | None = None, env: dict | None = None
 
 def per_view(views: int) -> dict:
     """Stage times of single views on one core (this process limited to one thread)."""
-    from bestview_drake.scenario import load_scenario
     from bestview_drake.geometry.viewpoints import sphere_grid
     from bestview_drake.offline.evaluator import ViewTask, ViewWorker
     from bestview_drake.offline.workers import limit_threads
+    from bestview_drake.scenario import load_scenario
     from bestview_drake.views import view_sphere
 
     limit_threads()

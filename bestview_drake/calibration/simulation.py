@@ -32,8 +32,8 @@ from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.observation import Observation
 from bestview_drake.calibration.poses import PlannedPose
 from bestview_drake.calibration.target import board_sdf
-from bestview_drake.scenario import FixedModelConfig, Scenario, pose
 from bestview_drake.hardware.interfaces import Camera, Robot
+from bestview_drake.scenario import FixedModelConfig, Scenario, pose
 from bestview_drake.station.builder import camera_model
 from bestview_drake.station.panda import default_cache_dir
 from bestview_drake.twin.cell import RealCell, real_cell

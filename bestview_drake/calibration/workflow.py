@@ -32,8 +32,8 @@ from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.observation import Observation
 from bestview_drake.calibration.poses import PlannedPose, plan_poses
 from bestview_drake.calibration.solve import CalibrationResult, HandEyeSample, calibrate
-from bestview_drake.config import Scenario, pose
 from bestview_drake.hardware.interfaces import Camera, Robot
+from bestview_drake.scenario import Scenario, pose
 from bestview_drake.systems.calibrator import Calibrator
 
 _log = logging.getLogger(__name__)

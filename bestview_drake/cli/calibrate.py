@@ -22,7 +22,14 @@ from pathlib import Path
 
 from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.cli.args import (
-    finite_float, in_place, nonnegative_float, nonnegative_int, output_dir, positive_float, positive_int)
+    finite_float,
+    in_place,
+    nonnegative_float,
+    nonnegative_int,
+    output_dir,
+    positive_float,
+    positive_int,
+)
 from bestview_drake.io.atomic import check_output_dir
 
 _log = logging.getLogger(__name__)
@@ -68,7 +75,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
     """Runs `bestview calibrate`; returns the exit status. Raises CalibrationError (a BestviewError)
     or ScenarioError for bad input."""
     from bestview_drake.calibration.config import (
-        CalibrationConfig, load_calibration_config, validate_calibration_config, with_overrides)
+        CalibrationConfig,
+        load_calibration_config,
+        validate_calibration_config,
+        with_overrides,
+    )
 
     check_output_dir(args.out)
     if args.record is not None:

@@ -65,9 +65,9 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run_inspect(args: argparse.Namespace) -> int:
-    from bestview_drake.scenario import load_scenario, overlay_of
     from bestview_drake.online.reader import load_plan
     from bestview_drake.online.run import replay_inspection, run_inspection
+    from bestview_drake.scenario import load_scenario, overlay_of
     from bestview_drake.twin.truth import load_truth
 
     check_output_dir(args.out)

@@ -42,8 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from bestview_drake.cli.args import finite_float, nonnegative_int, positive_float
-from bestview_drake.errors import PointCloudError
-from bestview_drake.perception.config import BACKENDS, MatcherConfig, MatchingError, check_matcher_config
+from bestview_drake.errors import MatchingError, PointCloudError
+from bestview_drake.scenario.matching import BACKENDS, MatcherConfig, check_matcher_config
 
 _UNITS = {"m": 1.0, "mm": 0.001}
 #: The plausible size of a scan, metres: the diagonal of the box holding 98 % of its points (1st to

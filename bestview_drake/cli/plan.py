@@ -38,9 +38,9 @@ def add_plan_parser(commands) -> argparse.ArgumentParser:
 
 
 def run_plan(args: argparse.Namespace) -> int:
-    from bestview_drake.scenario import load_scenario, overlay_of
     from bestview_drake.offline.run import plan
     from bestview_drake.offline.workers import RayPool, connect_ray
+    from bestview_drake.scenario import load_scenario, overlay_of
 
     check_output_dir(args.out)
     if args.surface_from is not None and not (args.surface_from / "views.csv").is_file():

@@ -65,8 +65,8 @@ def run_reconstruct(args: argparse.Namespace) -> int:
     from bestview_drake.calibration.io import load_calibrated_X_ES
     from bestview_drake.errors import ReconstructionError
     from bestview_drake.io.typed_yaml import load_typed_data
-    from bestview_drake.scenario import ReconstructionConfig, load_scenario, overlay_of
     from bestview_drake.reconstruction.workflow import reconstruct_recorded, reconstruct_replay, reconstruct_twin
+    from bestview_drake.scenario import ReconstructionConfig, load_scenario, overlay_of
 
     check_output_dir(args.out)
     if args.record is not None:

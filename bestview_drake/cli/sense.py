@@ -39,10 +39,11 @@ def add_sense_parser(commands) -> argparse.ArgumentParser:
 
 
 def run_sense(args: argparse.Namespace) -> int:
-    from bestview_drake.scenario import load_scenario, overlay_of
-    from bestview_drake.geometry.viewpoints import pose_to_xyz_quat, wrap_angle
+    from bestview_drake.geometry.transforms import xyz_quat
+    from bestview_drake.geometry.viewpoints import wrap_angle
     from bestview_drake.io.pointclouds import save_ply, save_scan_pose
     from bestview_drake.planning.reachability import reachability_checker
+    from bestview_drake.scenario import load_scenario, overlay_of
     from bestview_drake.sensing.scan import take_scan
     from bestview_drake.station.builder import make_station
     from bestview_drake.views import view_sphere
@@ -56,7 +57,7 @@ def run_sense(args: argparse.Namespace) -> int:
         diagram = make_station(scenario)
         checker = reachability_checker(scenario)
         reach = checker.check(X_WS)
-        xyzq = pose_to_xyz_quat(X_WS)
+        xyzq = xyz_quat(X_WS)
         print(
             f"view phi={args.phi:.1f} deg theta={math.degrees(theta):.1f} deg: sensor at "
             f"({xyzq[0]:.4f}, {xyzq[1]:.4f}, {xyzq[2]:.4f}) m; "
@@ -96,9 +97,9 @@ def _hpr_scan(scenario, diagram, q, X_WS) -> np.ndarray:
 
     A point-cloud scene (a reconstruction) is used as its points; mesh scenes are sampled.
     """
-    from bestview_drake.scenario import pose
     from bestview_drake.io.meshes import load_mesh
-    from bestview_drake.reconstruction.meshing import is_point_cloud_file, load_cloud
+    from bestview_drake.io.pointclouds import is_point_cloud_file, load_cloud
+    from bestview_drake.scenario import pose
     from bestview_drake.sensing.hpr import hpr_view, sample_surface_uniform
     from bestview_drake.station.builder import camera_model
 

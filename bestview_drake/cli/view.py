@@ -35,9 +35,9 @@ def run_view(args: argparse.Namespace) -> int:
     from pydrake.geometry import Meshcat, MeshcatParams, Rgba
     from pydrake.perception import PointCloud
 
-    from bestview_drake.scenario import load_scenario
     from bestview_drake.geometry.viewpoints import sphere_grid
     from bestview_drake.planning.reachability import reachability_checker
+    from bestview_drake.scenario import load_scenario
     from bestview_drake.station.builder import make_station
     from bestview_drake.views import view_sphere
 

@@ -27,8 +27,6 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
-from bestview_drake.geometry.transforms import xyz_quat as pose_to_xyz_quat  # noqa: F401 (until cli.sense and reconstruction.workflow import xyz_quat)
-
 
 @dataclass(frozen=True)
 class SphereLimits:

@@ -21,10 +21,10 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
-from bestview_drake.scenario import load_scenario, overlay_of
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import write_text_atomic
 from bestview_drake.offline.workers import WorkerLost, check_workers, limit_threads, single_thread_env
+from bestview_drake.scenario import load_scenario, overlay_of
 
 _log = logging.getLogger(__name__)
 

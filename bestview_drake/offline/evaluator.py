@@ -35,12 +35,12 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
-from bestview_drake.scenario import Scenario, pose
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.offline.evaluation import detectable_errors, seen_surface
 from bestview_drake.perception.matcher import Match
 from bestview_drake.perception.model import SurfaceModel, load_model
 from bestview_drake.planning.reachability import Reachability, reachability_checker
+from bestview_drake.scenario import Scenario, pose
 from bestview_drake.station.builder import make_station
 from bestview_drake.systems.surface_matcher import SurfaceMatcher
 

@@ -13,9 +13,9 @@ from pydrake.geometry import Meshcat, Rgba
 from pydrake.math import RigidTransform
 from pydrake.perception import PointCloud
 
-from bestview_drake.scenario import Scenario
 from bestview_drake.geometry.transforms import xyz_quat_transform
 from bestview_drake.io.views_csv import ViewRecord, ranked
+from bestview_drake.scenario import Scenario
 from bestview_drake.station.builder import camera_model, make_station
 from bestview_drake.views import view_sphere
 

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from bestview_drake.scenario import Scenario, pose
 from bestview_drake.perception.model import SurfaceModel, symmetry_distance_m
 from bestview_drake.perception.symmetry import telling_samples
+from bestview_drake.scenario import Scenario, pose
 from bestview_drake.sensing.view_proxy import seen_mask
 from bestview_drake.station.builder import camera_model
 from bestview_drake.station.drake_meshes import drake_obj

@@ -13,7 +13,6 @@ import math
 
 from bestview_drake.io.views_csv import ViewRecord, objective
 
-
 # A correct match scoring less than this is "low": the online inspection's default `min_score`
 # (online/config.py), under which it asks for the next view.
 LOW_SCORE = 0.2

@@ -31,11 +31,17 @@ from bestview_drake.io.atomic import atomic_dir, check_output_dir, write_text_at
 from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective, ranked, save_views_csv
 from bestview_drake.offline.evaluation import judge, view_record
 from bestview_drake.offline.evaluator import (
-    STAGES, Detectability, add_view_pipeline, part_model, peak_rss_mb, stage_models, view_detectable,
+    STAGES,
+    Detectability,
+    add_view_pipeline,
+    part_model,
+    peak_rss_mb,
+    stage_models,
+    view_detectable,
 )
 from bestview_drake.offline.policies import BoPolicy, grid_policy, random_policy
 from bestview_drake.offline.proxy import candidate_forecast
-from bestview_drake.offline.report import FIGURES, write_report
+from bestview_drake.offline.report import write_report
 from bestview_drake.offline.workers import LocalPool, check_workers
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.planning.reachability_cache import cache_for

@@ -30,9 +30,9 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 
-from bestview_drake.scenario import Scenario, dump_scenario, scenario_from_text
 from bestview_drake.errors import BestviewError
 from bestview_drake.offline.evaluator import ViewResult, ViewTask, ViewWorker
+from bestview_drake.scenario import Scenario, dump_scenario, scenario_from_text
 
 _log = logging.getLogger(__name__)
 

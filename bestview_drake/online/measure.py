@@ -40,7 +40,12 @@ from scipy.spatial import cKDTree
 from bestview_drake.geometry.poses import apply
 from bestview_drake.online.verdict import BASE, FIXTURE
 from bestview_drake.perception.fixture import (
-    FixtureFit, fit_covariance, information_matrix, pose_in_reported, register_fixture, scene_fixture,
+    FixtureFit,
+    fit_covariance,
+    information_matrix,
+    pose_in_reported,
+    register_fixture,
+    scene_fixture,
     tukey_weights,
 )
 from bestview_drake.perception.matcher import Match, match_near, match_surface, nominal_roi

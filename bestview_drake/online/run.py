@@ -18,13 +18,13 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
-from bestview_drake.scenario import Scenario
 from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.io.atomic import write_text_atomic
-from bestview_drake.online.config import InspectionConfig, check_inspection_config
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.sequence import Inspection, inspect, part_model
 from bestview_drake.online.verdict import save_verdict_json
+from bestview_drake.scenario import Scenario
+from bestview_drake.scenario.inspection import InspectionConfig, check_inspection_config
 from bestview_drake.twin.cell import real_cell
 from bestview_drake.twin.truth import TruthConfig
 

@@ -42,8 +42,23 @@ from bestview_drake.online.motion import plan_motion
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import PlannedView
 from bestview_drake.online.verdict import (
-    ABSENT, BLOCKED, FAIL, FIXTURE, LOW_SCORE, MATCHED, MISSING, NO_PATH, STOPPED, UNDETERMINED, UNREACHABLE,
-    Attempt, FixtureSummary, Verdict, deviation, judge, nearest_equivalent,
+    ABSENT,
+    BLOCKED,
+    FAIL,
+    FIXTURE,
+    LOW_SCORE,
+    MATCHED,
+    MISSING,
+    NO_PATH,
+    STOPPED,
+    UNDETERMINED,
+    UNREACHABLE,
+    Attempt,
+    FixtureSummary,
+    Verdict,
+    deviation,
+    judge,
+    nearest_equivalent,
 )
 from bestview_drake.perception.matcher import far_in_pose
 from bestview_drake.scenario import Scenario

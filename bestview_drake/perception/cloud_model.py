@@ -35,10 +35,10 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components, mini
 from scipy.spatial import cKDTree
 
 from bestview_drake.errors import PointCloudError
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel, cached_model, load_model, points_diameter, settings_key
 from bestview_drake.perception.ppf import train_ppf
 from bestview_drake.perception.sampling import thin_by_normals
+from bestview_drake.scenario.matching import MatcherConfig
 
 _log = logging.getLogger(__name__)
 

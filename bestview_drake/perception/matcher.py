@@ -27,13 +27,13 @@ import numpy as np
 from bestview_drake.geometry.poses import pose_error
 from bestview_drake.perception.backends import make_backend
 from bestview_drake.perception.backends.base import Backend, Hypothesis
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import DepthNoise
 from bestview_drake.perception.nominal import Nominal, near_roi, nominal_of
 from bestview_drake.perception.refine import icp_target, refine_pose
 from bestview_drake.perception.scene import Roi, SceneCloud, prepare_scene
 from bestview_drake.perception.score import score_pose
+from bestview_drake.scenario.matching import MatcherConfig
 
 _log = logging.getLogger(__name__)
 

@@ -11,7 +11,6 @@ and faces (in metres) and the settings that shape the model.
 from __future__ import annotations
 
 import dataclasses
-
 import hashlib
 import json
 import logging
@@ -28,10 +27,10 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from bestview_drake.errors import MeshError
 from bestview_drake.io.atomic import atomic_path
-from bestview_drake.scenario.matching import MatcherConfig
-from bestview_drake.perception.symmetry import near_symmetries
 from bestview_drake.perception.ppf import PpfTable, train_ppf
 from bestview_drake.perception.sampling import sample_oriented
+from bestview_drake.perception.symmetry import near_symmetries
+from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.sensing.hpr import sample_surface_uniform
 
 _log = logging.getLogger(__name__)

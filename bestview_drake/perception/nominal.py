@@ -30,9 +30,9 @@ import numba
 import numpy as np
 
 from bestview_drake.geometry.poses import apply, invert, rotation_angle
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.scene import Roi
+from bestview_drake.scenario.matching import MatcherConfig
 
 
 @dataclass(frozen=True)

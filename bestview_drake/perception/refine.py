@@ -20,10 +20,10 @@ import numpy as np
 import open3d as o3d
 
 from bestview_drake.geometry.poses import apply, invert
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import inlier_distance_m
 from bestview_drake.perception.scene import SceneCloud
+from bestview_drake.scenario.matching import MatcherConfig
 
 #: The correspondence distances of the coarse stages, x d.
 COARSE_STAGES_REL = (0.1, 0.04)

@@ -29,10 +29,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from bestview_drake.errors import PointCloudError
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.grid import cell_grid, column_runs, kernel_threads
 from bestview_drake.perception.noise import DepthNoise, measure_noise, normal_radius_m
 from bestview_drake.perception.sampling import thin_by_normals
+from bestview_drake.scenario.matching import MatcherConfig
 
 #: Fewer scene points than this cannot hold a match: the result is an empty match, score 0.
 MIN_SCENE_POINTS = 10

@@ -32,11 +32,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from bestview_drake.geometry.poses import apply
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import inlier_distance_m
 from bestview_drake.perception.scene import SceneCloud
 from bestview_drake.perception.visibility import seen_through, visible_from
+from bestview_drake.scenario.matching import MatcherConfig
 
 
 @dataclass(frozen=True)

@@ -33,9 +33,9 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram
 
-from bestview_drake.config import ReachabilityConfig
 from bestview_drake.geometry.poses import pose_error
 from bestview_drake.planning.ik import IkProgram
+from bestview_drake.scenario import ReachabilityConfig
 from bestview_drake.station.panda import ARM_JOINTS
 
 _log = logging.getLogger(__name__)

@@ -29,11 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform
 
+from bestview_drake.errors import ReconstructionError
 from bestview_drake.geometry.viewpoints import sensor_pose, sphere_frame, wrap_angle
 from bestview_drake.hardware.interfaces import Camera, Robot
-from bestview_drake.errors import ReconstructionError
-from bestview_drake.scenario.reconstruction import PathConfig
 from bestview_drake.reconstruction.merging import SensorScan, check_scan
+from bestview_drake.scenario.reconstruction import PathConfig
 
 _log = logging.getLogger(__name__)
 

@@ -16,8 +16,8 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from bestview_drake.scenario import Scenario, pose
 from bestview_drake.io.meshes import load_mesh
+from bestview_drake.scenario import Scenario, pose
 
 
 @dataclass(frozen=True)

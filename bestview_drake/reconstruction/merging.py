@@ -25,8 +25,8 @@ import numpy as np
 from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
 
-from bestview_drake.geometry.normals import estimate_normals, orient_normals
 from bestview_drake.errors import ReconstructionError
+from bestview_drake.geometry.normals import estimate_normals, orient_normals
 from bestview_drake.scenario.reconstruction import IcpConfig, ReconstructionConfig
 
 _log = logging.getLogger(__name__)

@@ -15,11 +15,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bestview_drake.errors import PointCloudError
+from bestview_drake.errors import PointCloudError, ReconstructionError
 from bestview_drake.io.meshes import UNIT_SCALES
 from bestview_drake.io.pointclouds import load_ply, save_ply
 from bestview_drake.io.robot_poses import load_robot_poses, save_robot_poses
-from bestview_drake.errors import ReconstructionError
 from bestview_drake.reconstruction.merging import SensorScan, check_scan
 
 POSES_CSV = "poses.csv"

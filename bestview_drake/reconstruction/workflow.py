@@ -28,16 +28,16 @@ import numpy as np
 from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform
 
-from bestview_drake.config import Scenario, dump_scenario, pose
-from bestview_drake.geometry.viewpoints import pose_to_xyz_quat
+from bestview_drake.geometry.transforms import xyz_quat
+from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.io.atomic import atomic_path, write_text_atomic
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.io.pointclouds import save_ply
-from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.reconstruction.acquisition import ScanPose, acquire, manual_poses, spherical_path
-from bestview_drake.reconstruction.config import ReconstructionConfig, check_reconstruction_config
 from bestview_drake.reconstruction.merging import MergedCloud, SensorScan, merge_scans
 from bestview_drake.reconstruction.scans_io import POSES_CSV, save_scans
+from bestview_drake.scenario import Scenario, dump_scenario, pose
+from bestview_drake.scenario.reconstruction import ReconstructionConfig, check_reconstruction_config
 from bestview_drake.twin.sim import SimCell
 
 _log = logging.getLogger(__name__)
@@ -141,7 +141,7 @@ def write_reconstruction(out_dir: Path, cloud: MergedCloud, scans: list[SensorSc
             + dump_scenario(reconstructed_scenario(scenario, files["scene"])),
         )
     if mesh:
-        from bestview_drake.reconstruction.meshing import cloud_obj
+        from bestview_drake.station.cloud_meshes import cloud_obj
         from bestview_drake.station.panda import default_cache_dir
 
         obj, _ = cloud_obj(files["scene"], units="m", field="scene.file", source=None, cache_dir=default_cache_dir())
@@ -160,7 +160,7 @@ def summary_of(cloud: MergedCloud, scans: list[SensorScan], config: Reconstructi
     scans_info = []
     for i, scan in enumerate(scans):
         info = {"name": scan.name, "points": cloud.points_per_scan[i],
-                "X_BE": dict(zip(("x", "y", "z", "qx", "qy", "qz", "qw"), map(float, pose_to_xyz_quat(scan.X_BE))))}
+                "X_BE": dict(zip(("x", "y", "z", "qx", "qy", "qz", "qw"), map(float, xyz_quat(scan.X_BE))))}
         if poses:
             info.update(phi_deg=poses[i].phi_deg, theta_deg=poses[i].theta_deg)
         scans_info.append(info)
@@ -172,7 +172,7 @@ def summary_of(cloud: MergedCloud, scans: list[SensorScan], config: Reconstructi
         "voxel_size_m": config.voxel_size_m,
         "part_points_cut": cloud.part_points_cut,
         "outliers_removed": cloud.outliers_removed,
-        "X_ES": dict(zip(("x", "y", "z", "qx", "qy", "qz", "qw"), map(float, pose_to_xyz_quat(X_ES)))),
+        "X_ES": dict(zip(("x", "y", "z", "qx", "qy", "qz", "qw"), map(float, xyz_quat(X_ES)))),
         "icp": [{"scan": c.name, "fitness": c.fitness, "rmse_mm": 1000 * c.rmse_m, "applied": c.applied,
                  "centroid_shift_mm": 1000 * c.shift_m} for c in cloud.icp],
         "config": yaml_dump_typed(config),
@@ -205,7 +205,7 @@ def reconstruct_cell(scenario: Scenario, config: ReconstructionConfig, robot: Ro
     cloud = merge_scans(scans, X_ES, config, part)
     summary = summary_of(cloud, scans, config, X_ES, f"{source}, {'automatic path' if auto else 'manual poses'}", poses)
     if true_cell is not None:
-        from bestview_drake.reconstruction.evaluation import surface_error, true_scene_mesh, scene_mesh_in_world
+        from bestview_drake.reconstruction.evaluation import scene_mesh_in_world, surface_error, true_scene_mesh
         from bestview_drake.sensing.hpr import sample_surface_uniform
 
         if true_cell.source:

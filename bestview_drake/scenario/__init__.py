@@ -31,7 +31,14 @@ from bestview_drake.scenario.cell import FixedModelConfig, PartConfig, Reachabil
 from bestview_drake.scenario.checks import Where, fail
 from bestview_drake.scenario.inspection import InspectionConfig
 from bestview_drake.scenario.loading import (
-    Scenario, apply_overlay, check_scenario, dump_scenario, load_scenario, overlay_of, pose, scenario_from_text,
+    Scenario,
+    apply_overlay,
+    check_scenario,
+    dump_scenario,
+    load_scenario,
+    overlay_of,
+    pose,
+    scenario_from_text,
 )
 from bestview_drake.scenario.matching import BACKENDS, MatcherConfig
 from bestview_drake.scenario.planner import ACQUISITIONS, COST_FUNCTIONS, METHODS, PlannerConfig

@@ -11,6 +11,7 @@ annotations as types.
 
 from dataclasses import dataclass, field
 
+from bestview_drake.errors import InspectionConfigError
 from bestview_drake.perception.fixture import RegistrationSettings
 from bestview_drake.scenario.checks import Where, check_positive, fail, finite
 
@@ -243,3 +244,9 @@ def _check_fixture(fixture: FixtureConfig, where: Where) -> None:
         fail(at, "min_constraint", "a value in [0, 1)", registration.min_constraint)
     if registration.min_inliers < 12:
         fail(at, "min_inliers", "an integer >= 12", registration.min_inliers)
+
+
+def check_inspection_config(config: InspectionConfig, source: str = "") -> None:
+    """Checks an inspection section outside a scenario (load_scenario checks a scenario's); raises
+    InspectionConfigError."""
+    check_inspection(config, Where(source, "inspection", InspectionConfigError))

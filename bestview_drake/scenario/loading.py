@@ -30,8 +30,16 @@ from bestview_drake.errors import BestviewError, ScenarioError
 from bestview_drake.io.calibration_file import load_calibrated_X_ES
 from bestview_drake.io.typed_yaml import TaggedMapping, load_typed_data, merge_yaml, parse_yaml, read_yaml_file
 from bestview_drake.scenario.cell import (
-    FixedModelConfig, PartConfig, ReachabilityConfig, RobotConfig, SceneConfig, check_extra_models, check_part,
-    check_reachability, check_robot, check_scene,
+    FixedModelConfig,
+    PartConfig,
+    ReachabilityConfig,
+    RobotConfig,
+    SceneConfig,
+    check_extra_models,
+    check_part,
+    check_reachability,
+    check_robot,
+    check_scene,
 )
 from bestview_drake.scenario.checks import Where, fail
 from bestview_drake.scenario.inspection import InspectionConfig, check_inspection

@@ -8,6 +8,7 @@ not use `from __future__ import annotations`: `yaml_load_typed` reads the annota
 
 from dataclasses import dataclass
 
+from bestview_drake.errors import MatchingError
 from bestview_drake.scenario.checks import Where, fail, finite
 
 #: The matcher backends: ours, OpenCV's PPF and Open3D's FPFH + RANSAC.
@@ -118,3 +119,8 @@ def check_matching(config: MatcherConfig, where: Where) -> None:
     need("min_found_score", 0 <= config.min_found_score < 1, "a score in [0, 1)")
     need("min_constraint", 0 <= config.min_constraint < 1, "a value in [0, 1)")
     need("seed", config.seed >= 0, "an integer >= 0")
+
+
+def check_matcher_config(config: MatcherConfig) -> None:
+    """Checks matcher settings outside a scenario (`bestview match`); raises MatchingError."""
+    check_matching(config, Where(error=MatchingError))

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 from pydrake.common.schema import Transform
 
+from bestview_drake.errors import ReconstructionError
 from bestview_drake.scenario.checks import Where, check_pose, check_positive, fail, finite
 
 
@@ -67,7 +68,7 @@ class ReconstructionConfig:
     """Scene reconstruction from scans (thesis section 5.3).
 
     How the station meshes a cloud scene is not set here: the station sees only the cloud file,
-    so `reconstruction/meshing.py` derives its parameters from the cloud's point spacing.
+    so `station/cloud_meshes.py` derives its parameters from the cloud's point spacing.
 
     Fields:
         voxel_size_m: side of the voxels the merged cloud is averaged in (figure 5.6: 1 to 3 mm).
@@ -130,3 +131,9 @@ def check_reconstruction(config: ReconstructionConfig, where: Where) -> None:
         fail(at, "iterations", "at least 1", icp.iterations)
     if not 0 <= icp.min_fitness <= 1:
         fail(at, "min_fitness", "a fraction in [0, 1]", icp.min_fitness)
+
+
+def check_reconstruction_config(config: ReconstructionConfig, where: str = "reconstruction") -> None:
+    """Checks reconstruction settings outside a scenario (recorded scans; load_scenario checks a
+    scenario's); `where` is "FILE: reconstruction" or "reconstruction". Raises ReconstructionError."""
+    check_reconstruction(config, Where(key=where, error=ReconstructionError))

@@ -58,9 +58,9 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraInfo, PixelType, RgbdSensor
 
-from bestview_drake.config import Scenario, pose
 from bestview_drake.io.meshes import describe_mesh_file
 from bestview_drake.paths import MODELS_DIR
+from bestview_drake.scenario import Scenario, pose
 from bestview_drake.sensing.d400 import D400Effects
 from bestview_drake.sensing.realsense import PRESETS, intrinsics
 from bestview_drake.station.convex_pieces import convex_pieces

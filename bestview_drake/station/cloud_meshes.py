@@ -30,9 +30,9 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from bestview_drake.errors import PointCloudError
-from bestview_drake.io.atomic import atomic_path
 from bestview_drake.geometry.normals import estimate_normals, orient_normals
 from bestview_drake.geometry.voxels import merge_voxels
+from bestview_drake.io.atomic import atomic_path
 from bestview_drake.io.pointclouds import load_cloud
 
 _log = logging.getLogger(__name__)

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from bestview_drake.scenario import Scenario, pose
 from bestview_drake.geometry.viewpoints import sphere_grid
 from bestview_drake.planning.reachability import reachability_checker
+from bestview_drake.scenario import Scenario, pose
 from bestview_drake.sensing.scan import take_scan
 from bestview_drake.station.builder import make_station
 from bestview_drake.views import view_sphere

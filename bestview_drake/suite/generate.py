@@ -10,7 +10,7 @@ the truth's mounting error and obstacle. A scene writes
 - meshes/part_<part>.obj: the part in P (shared by the scenes that use it);
 - meshes/<scene>_assembly.obj: the fixture and occluders unioned (render), in A;
 - meshes/<scene>_assembly_collision.obj: the same pieces, one convex piece each, in A;
-- <scene>.yaml: the scenario (`bestview_drake.config`), the demo's sensor, robot and sphere;
+- <scene>.yaml: the scenario (`bestview_drake.scenario`), the demo's sensor, robot and sphere;
 - <scene>_truth.yaml: the real cell (`bestview_drake.online.truth`): the part a few mm and
   degrees off, maybe an obstacle above the cell.
 

@@ -9,9 +9,9 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from bestview_drake.perception.backends import make_backend
-from bestview_drake.perception.config import MatcherConfig
 from bestview_drake.perception.matcher import Match, match_surface, nominal_roi
 from bestview_drake.perception.model import SurfaceModel
+from bestview_drake.scenario.matching import MatcherConfig
 
 
 class SurfaceMatcher(LeafSystem):

@@ -31,11 +31,17 @@ import numpy as np
 from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform
 
-from bestview_drake.config import FixedModelConfig, NoiseConfig, Scenario, pose
 from bestview_drake.io.atomic import atomic_path, write_text_atomic
+from bestview_drake.scenario import FixedModelConfig, NoiseConfig, Scenario, pose
 from bestview_drake.twin.error_model import CellErrors, part_scale
 from bestview_drake.twin.truth import (
-    ABSENT_PART_DEPTH_M, TruthConfig, TruthError, actual_part_pose, calibrated_X_ES, cell_errors, check_truth,
+    ABSENT_PART_DEPTH_M,
+    TruthConfig,
+    TruthError,
+    actual_part_pose,
+    calibrated_X_ES,
+    cell_errors,
+    check_truth,
     truth_seed,
 )
 

@@ -35,8 +35,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource
 
-from bestview_drake.scenario import Scenario, pose
 from bestview_drake.hardware.interfaces import CameraIntrinsics, Capture, Execution, interpolate_path
+from bestview_drake.scenario import Scenario, pose
 from bestview_drake.systems.collision_monitor import CollisionMonitor, MonitorLog
 from bestview_drake.systems.joint_path_player import JointPathPlayer
 

@@ -33,10 +33,10 @@ import numpy as np
 from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform
 
-from bestview_drake.config import Scenario
 from bestview_drake.errors import BestviewError
 from bestview_drake.geometry.transforms import rpy_transform as _transform
 from bestview_drake.io.typed_yaml import load_typed_yaml
+from bestview_drake.scenario import Scenario
 from bestview_drake.scenario.checks import Where, fail
 from bestview_drake.twin.error_model import LEVELS, NUM_JOINTS, CellErrors, Magnitudes, draw_cell_errors
 

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from bestview_drake.perception.backends.base import Backend
 from bestview_drake.errors import MatchingError
-from bestview_drake.scenario.matching import BACKENDS, MatcherConfig
+from bestview_drake.perception.backends.base import Backend
 from bestview_drake.perception.model import SurfaceModel
+from bestview_drake.scenario.matching import BACKENDS, MatcherConfig
 
 
 def make_backend(model: SurfaceModel, config: MatcherConfig) -> Backend:

@@ -14,11 +14,11 @@ import numpy as np
 import open3d as o3d
 
 from bestview_drake.perception.backends.base import Hypothesis
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.nominal import Nominal
 from bestview_drake.perception.refine import icp_target, refine_pose
 from bestview_drake.perception.scene import SceneCloud
+from bestview_drake.scenario.matching import MatcherConfig
 
 _FEATURE_RADIUS = 5.0  # x the sampling distance
 _RANSAC_ITERATIONS = 100_000

@@ -14,11 +14,10 @@ import time
 import numpy as np
 
 from bestview_drake.perception.backends.base import Hypothesis
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.nominal import Nominal
 from bestview_drake.perception.scene import SceneCloud
-
+from bestview_drake.scenario.matching import MatcherConfig
 
 #: OpenCV's ICP settings: iterations, tolerance, rejection scale, pyramid levels.
 _ICP = (100, 0.005, 2.5, 6)

@@ -11,7 +11,6 @@ import math
 import numpy as np
 
 from bestview_drake.perception.backends.base import Hypothesis
-from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.nominal import Nominal, vote_mask
 from bestview_drake.perception.poses import cluster_poses
@@ -19,6 +18,7 @@ from bestview_drake.perception.ppf import Votes, local_frames, poses_from_votes,
 from bestview_drake.perception.refine import icp_target, refine_pose
 from bestview_drake.perception.scene import SceneCloud
 from bestview_drake.perception.score import surface_matches
+from bestview_drake.scenario.matching import MatcherConfig
 
 #: The coarse ICP stages of every hypothesis use every 3rd dense model point and about 1000 scene
 #: points (the fine stage all of both): they only bring a PPF pose into the fine stage's reach, and
