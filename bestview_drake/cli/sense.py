@@ -12,8 +12,6 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
 from bestview_drake.cli.args import finite_float, in_place, output_dir
 from bestview_drake.io.atomic import write_text_atomic
 
@@ -46,6 +44,7 @@ def run_sense(args: argparse.Namespace) -> int:
     from bestview_drake.scenario import load_scenario, overlay_of
     from bestview_drake.sensing.scan import take_scan
     from bestview_drake.station.builder import make_station
+    from bestview_drake.station.hpr_scene import hpr_scan
     from bestview_drake.views import view_sphere
 
     with output_dir(args.out) as out:
@@ -82,7 +81,7 @@ def run_sense(args: argparse.Namespace) -> int:
             scan = take_scan(diagram, context, reach.q)
             p_WQ, X_WS = scan.p_WQ, scan.X_WS
         else:
-            p_WQ = _hpr_scan(scenario, diagram, reach.q, X_WS)
+            p_WQ = hpr_scan(scenario, X_WS)
         ply = save_ply(out / f"{stem}.ply", p_WQ)
         record.update(points=int(len(p_WQ)), ply=str(in_place(ply, out, args.out)), scan_time_s=time.perf_counter() - start,
                       frame="world")
@@ -90,34 +89,6 @@ def run_sense(args: argparse.Namespace) -> int:
         save_scan_pose(ply, X_WS.GetAsMatrix4(), record)
         print(f"scan: {len(p_WQ)} points in the world frame written to {in_place(ply, out, args.out)}")
         return 0
-
-
-def _hpr_scan(scenario, diagram, q, X_WS) -> np.ndarray:
-    """The thesis's view model: hidden point removal on the uniformly sampled scene and part.
-
-    A point-cloud scene (a reconstruction) is used as its points; mesh scenes are sampled.
-    """
-    from bestview_drake.io.meshes import load_mesh
-    from bestview_drake.io.pointclouds import is_point_cloud_file, load_cloud
-    from bestview_drake.scenario import pose
-    from bestview_drake.sensing.hpr import hpr_view, sample_surface_uniform
-    from bestview_drake.station.builder import camera_model
-
-    source = Path(scenario.source)
-    clouds = []
-    for name, config, X in (("scene", scenario.scene, scenario.scene.X_WA), ("part", scenario.part, scenario.part.X_WP)):
-        if is_point_cloud_file(config.file):
-            p_AQ, _ = load_cloud(Path(config.file), units=config.units, field=f"{name}.file", source=source)
-        else:
-            mesh = load_mesh(Path(config.file), units=config.units, field=f"{name}.file", source=source)
-            p_AQ, _ = sample_surface_uniform(mesh, 0.002, scenario.seed)
-        clouds.append(pose(X).multiply(p_AQ.T).T)
-    p_WQ = np.vstack(clouds)
-    camera = camera_model(scenario)
-    visible = hpr_view(
-        p_WQ, X_WS, camera.K, camera.width, camera.height, 200.0, camera.depth_min_m, camera.depth_max_m
-    )
-    return p_WQ[visible]
 
 
 def _write_json(path: Path, record: dict) -> None:

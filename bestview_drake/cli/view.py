@@ -9,8 +9,6 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
 from bestview_drake.cli.args import duration, port, positive_int
 
 _log = logging.getLogger(__name__)
@@ -32,42 +30,18 @@ def add_view_parser(commands) -> argparse.ArgumentParser:
 
 
 def run_view(args: argparse.Namespace) -> int:
-    from pydrake.geometry import Meshcat, MeshcatParams, Rgba
-    from pydrake.perception import PointCloud
+    from pydrake.geometry import Meshcat, MeshcatParams
 
-    from bestview_drake.geometry.viewpoints import sphere_grid
-    from bestview_drake.planning.reachability import reachability_checker
+    from bestview_drake.offline.meshcat_view import show_candidates
     from bestview_drake.scenario import load_scenario
-    from bestview_drake.station.builder import make_station
-    from bestview_drake.views import view_sphere
 
     scenario = load_scenario(args.scenario)
     params = MeshcatParams()
     if args.port is not None:
         params.port = args.port
     meshcat = Meshcat(params)
-    diagram = make_station(scenario, meshcat, render=False)
-    context = diagram.CreateDefaultContext()
-    diagram.ForcedPublish(context)
-    sphere = view_sphere(scenario)
-    checker = reachability_checker(scenario)
-    grid = sphere_grid(sphere.limits, args.n_phi, args.n_theta)
-    reachable, unreachable = [], []
-    for index, (phi, theta) in enumerate(grid):
-        X_WS = sphere.sensor_pose(phi, theta)
-        (reachable if checker.check(X_WS).reachable else unreachable).append(X_WS.translation())
-        if (index + 1) % 50 == 0 or index + 1 == len(grid):
-            _log.info("reachability %d/%d views checked", index + 1, len(grid))
-    for name, points, color in (
-        ("reachable", reachable, Rgba(0.1, 0.8, 0.2, 1.0)),
-        ("unreachable", unreachable, Rgba(0.9, 0.1, 0.1, 1.0)),
-    ):
-        cloud = PointCloud(len(points))
-        if points:
-            cloud.mutable_xyzs()[:] = np.array(points).T
-        meshcat.SetObject(f"/candidate_views/{name}", cloud, point_size=0.02, rgba=color)
-    meshcat.SetCameraPose(sphere.p_WC + np.array([-0.9, -1.2, 0.9]), sphere.p_WC)
-    print(f"{len(reachable)} of {len(grid)} candidate views reachable (green), {len(unreachable)} not (red)")
+    reachable, total = show_candidates(meshcat, scenario, args.n_phi, args.n_theta)
+    print(f"{reachable} of {total} candidate views reachable (green), {total - reachable} not (red)")
     print(f"Meshcat: {meshcat.web_url()}", flush=True)
     deadline = time.monotonic() + args.duration
     while time.monotonic() < deadline:

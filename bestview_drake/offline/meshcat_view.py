@@ -1,4 +1,5 @@
-"""The plan in Meshcat: the cell, the evaluated views coloured by score, the best camera's frustum.
+"""The plan in Meshcat: the cell, the evaluated views coloured by score, the best camera's frustum;
+and before any plan, the candidate views coloured by reachability (`show_candidates`).
 
 The robot stands at the best view's IK solution. Reachable views are coloured by their
 objective score (viridis: dark = 0, yellow = the best), unreachable ones are small and red. The
@@ -7,6 +8,8 @@ scene can be saved as a self-contained HTML page (`Meshcat.StaticHtml`) that ope
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from matplotlib import colormaps
 from pydrake.geometry import Meshcat, Rgba
@@ -14,10 +17,38 @@ from pydrake.math import RigidTransform
 from pydrake.perception import PointCloud
 
 from bestview_drake.geometry.transforms import xyz_quat_transform
+from bestview_drake.geometry.viewpoints import sphere_grid
 from bestview_drake.io.views_csv import ViewRecord, ranked
+from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import Scenario
 from bestview_drake.station.builder import camera_model, make_station
 from bestview_drake.views import view_sphere
+
+_log = logging.getLogger(__name__)
+
+
+def show_candidates(meshcat: Meshcat, scenario: Scenario, n_phi: int, n_theta: int) -> tuple[int, int]:
+    """The cell with the robot at home and the n_phi x n_theta candidate views of the sphere, green
+    where the robot can put the sensor and red where not (`bestview view`); (reachable, total)."""
+    diagram = make_station(scenario, meshcat, render=False)
+    diagram.ForcedPublish(diagram.CreateDefaultContext())
+    sphere = view_sphere(scenario)
+    checker = reachability_checker(scenario)
+    grid = sphere_grid(sphere.limits, n_phi, n_theta)
+    reachable, unreachable = [], []
+    for index, (phi, theta) in enumerate(grid):
+        X_WS = sphere.sensor_pose(phi, theta)
+        (reachable if checker.check(X_WS).reachable else unreachable).append(X_WS.translation())
+        if (index + 1) % 50 == 0 or index + 1 == len(grid):
+            _log.info("reachability %d/%d views checked", index + 1, len(grid))
+    for name, points, color in (("reachable", reachable, Rgba(0.1, 0.8, 0.2, 1.0)),
+                                ("unreachable", unreachable, Rgba(0.9, 0.1, 0.1, 1.0))):
+        cloud = PointCloud(len(points))
+        if points:
+            cloud.mutable_xyzs()[:] = np.array(points).T
+        meshcat.SetObject(f"/candidate_views/{name}", cloud, point_size=0.02, rgba=color)
+    meshcat.SetCameraPose(sphere.p_WC + np.array([-0.9, -1.2, 0.9]), sphere.p_WC)
+    return len(reachable), len(grid)
 
 
 def show_plan(meshcat: Meshcat, scenario: Scenario, records: list[ViewRecord], q_best: np.ndarray | None) -> None:
