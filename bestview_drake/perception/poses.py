@@ -9,8 +9,6 @@ import numba
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from bestview_drake.geometry.poses import apply  # noqa: F401 (re-exported until online.measure and online.sequence import it from geometry.poses)
-
 
 def cluster_poses(X: np.ndarray, weights: np.ndarray, max_distance_m: float, max_angle_rad: float,
                   keep: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
