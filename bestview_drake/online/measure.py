@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from bestview_drake.geometry.poses import apply
+from bestview_drake.geometry.poses import apply, rotation_angle
 from bestview_drake.online.verdict import BASE, FIXTURE
 from bestview_drake.perception.fixture import (
     FixtureFit,
@@ -134,16 +134,27 @@ class Evidence:
         return self.surface >= min_surface
 
 
-def nominal_evidence(model: SurfaceModel, X_WP: np.ndarray, p_WQ: np.ndarray, p_WV: np.ndarray,
-                     distance_m: float) -> Evidence:
-    """The `Evidence` of a cloud p_WQ (N, 3) seen from p_WV (3,) at the part pose X_WP (4, 4): its
-    dense samples (model.p_PD, n_PD) facing p_WV touched within distance_m."""
+def samples_at(model: SurfaceModel, X_WP: np.ndarray, p_WV: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The part's dense samples at X_WP (4, 4): p_WD, n_WD (D, 3), and the mask (D,) of those facing p_WV (3,)."""
     p_WD, n_WD = apply(X_WP, model.p_PD), model.n_PD @ X_WP[:3, :3].T
-    facing = np.einsum("ij,ij->i", n_WD, p_WV - p_WD) > 0
+    return p_WD, n_WD, np.einsum("ij,ij->i", n_WD, p_WV - p_WD) > 0
+
+
+def touched(p_WD: np.ndarray, tree_Q: cKDTree, distance_m: float) -> np.ndarray:
+    """Mask (D,) of the points p_WD (D, 3) with a cloud point (`tree_Q`, a KD-tree of it) within distance_m."""
+    gap, _ = tree_Q.query(p_WD, distance_upper_bound=distance_m)
+    return np.isfinite(gap)
+
+
+def nominal_evidence(model: SurfaceModel, X_WP: np.ndarray, p_WQ: np.ndarray, p_WV: np.ndarray,
+                     distance_m: float, tree_Q: cKDTree | None = None) -> Evidence:
+    """The `Evidence` of a cloud p_WQ (N, 3) seen from p_WV (3,) at the part pose X_WP (4, 4): its
+    dense samples (model.p_PD, n_PD) facing p_WV touched within distance_m (`tree_Q`: a KD-tree of
+    p_WQ, built here when None)."""
+    p_WD, _, facing = samples_at(model, X_WP, p_WV)
     if len(p_WQ) == 0 or not facing.any():
         return Evidence(0.0)
-    gap, _ = cKDTree(p_WQ).query(p_WD[facing], distance_upper_bound=distance_m)
-    return Evidence(float(np.isfinite(gap).mean()))
+    return Evidence(float(touched(p_WD[facing], tree_Q or cKDTree(p_WQ), distance_m).mean()))
 
 
 #: The nominal pose is contradicted by free space when the sensor saw through at least this share
@@ -184,23 +195,6 @@ class Contradiction:
         return self.share >= CONTRADICTED_SHARE and self.count >= CONTRADICTED_MIN
 
 
-def seen_through_share(model: SurfaceModel, X_WP: np.ndarray, mask: np.ndarray, p_WQ: np.ndarray, p_WV: np.ndarray,
-                       pixel_m: float, tolerance_m: float, behind_m: float, spread_m: float) -> tuple[float, int]:
-    """(share, count) of the part's dense samples in mask (D,) at X_WP (4, 4), facing p_WV (3,)
-    within SQUARE_FACING_DEG, that the sensor saw through by more than behind_m in the cloud p_WQ
-    (N, 3), with nothing within spread_m sideways nearer (`visibility.seen_through`, z-buffer
-    pixels of pixel_m, depth tolerance tolerance_m); (0, 0) with fewer than CONTRADICTED_MIN such
-    samples."""
-    p_WD, n_WD = apply(X_WP, model.p_PD), model.n_PD @ X_WP[:3, :3].T
-    ray = p_WV - p_WD
-    square = np.einsum("ij,ij->i", n_WD, ray) > np.cos(np.radians(SQUARE_FACING_DEG)) * np.linalg.norm(ray, axis=1)
-    tested = square & mask
-    if tested.sum() < CONTRADICTED_MIN or not len(p_WQ):
-        return 0.0, 0
-    through = seen_through(p_WD[tested], n_WD[tested], p_WQ, p_WV, pixel_m, tolerance_m, behind_m, spread_m)
-    return float(through.mean()), int(through.sum())
-
-
 def free_space_test(model: SurfaceModel, X_WPn: np.ndarray, telling, p_WQ: np.ndarray, p_WV: np.ndarray,
                     matching, envelope_m: float, p_WO: np.ndarray | None = None) -> Contradiction:
     """What free space says of the nominal pose X_WPn (4, 4) in the cloud p_WQ (N, 3) seen from p_WV (3,).
@@ -210,8 +204,9 @@ def free_space_test(model: SurfaceModel, X_WPn: np.ndarray, telling, p_WQ: np.nd
     puts it; a sample the sensor saw through by more than envelope_m plus the inlier tolerance
     (`noise.inlier_distance_m` at its range: the depth noise), with nothing nearer within
     envelope_m plus the inlier tolerance sideways either (where such a pose would have moved its
-    edge), rules every such pose out. The sets
-    tested: the whole part, and for each near-symmetry S the samples that tell the part from its
+    edge), rules every such pose out. The seen-through samples are found once, with the whole part
+    in the z-buffer as its own occluder (`visibility.seen_through`), and counted over the
+    squarely facing samples of each set tested: the whole part, and for each near-symmetry S the samples that tell the part from its
     twin X_WPn S (`telling`: (S, mask of the samples that tell the part from its twin), from
     `telling_sets`): a keyed cylinder turned half about its axis shows its surface where the
     nominal's is, save the key, and only the key's samples tell. Which pose the part is at instead
@@ -230,15 +225,21 @@ def free_space_test(model: SurfaceModel, X_WPn: np.ndarray, telling, p_WQ: np.nd
                                         matching.noise_sigmas))
     pixel_m = 2 * max(matching.scene_voxel_rel * model.diameter_m, noise.spacing_1m_m * range_m)
     behind = envelope_m + tolerance
-    share, count = seen_through_share(model, X_WPn, np.ones(len(model.p_PD), bool), p_WQ, p_WV, pixel_m, tolerance,
-                                      behind, behind)
-    worst = Contradiction(share, count, "the whole part")
-    for S, tells in telling:
-        share, count = seen_through_share(model, X_WPn, tells, p_WQ, p_WV, pixel_m, tolerance, behind, behind)
-        if share > worst.share:
-            angle = np.degrees(np.arccos(np.clip((np.trace(S[:3, :3]) - 1) / 2, -1, 1)))
-            worst = Contradiction(share, count, f"what tells it from its {angle:.0f} deg twin")
-    p_WD, n_WD = apply(X_WPn, model.p_PD), model.n_PD @ X_WPn[:3, :3].T
+    p_WD, n_WD, _ = samples_at(model, X_WPn, p_WV)
+    ray = p_WV - p_WD
+    square = np.einsum("ij,ij->i", n_WD, ray) > np.cos(np.radians(SQUARE_FACING_DEG)) * np.linalg.norm(ray, axis=1)
+    through = seen_through(p_WD, n_WD, p_WQ, p_WV, pixel_m, tolerance, behind, behind)
+    worst = Contradiction(0.0, 0, "the whole part")
+    sets = [("the whole part", np.ones(len(p_WD), bool))] + [
+        (f"what tells it from its {np.degrees(rotation_angle(np.eye(3), S[:3, :3])):.0f} deg twin", tells)
+        for S, tells in telling]
+    for which, mask in sets:
+        tested = square & mask
+        if tested.sum() < CONTRADICTED_MIN:
+            continue
+        count = int((through & tested).sum())
+        if count / tested.sum() > worst.share:
+            worst = Contradiction(float(count / tested.sum()), count, which)
     seen = (visible_from(p_WD, n_WD, p_WO, p_WV, pixel_m, tolerance) if p_WO is not None
             else visible_from(p_WD, n_WD, p_WQ, p_WV, pixel_m, tolerance, behind))
     return dataclasses.replace(worst, expected_constraint=pose_constraint(p_WD[seen], n_WD[seen], model.diameter_m / 2))
@@ -263,22 +264,20 @@ def telling_sets(model: SurfaceModel, matching) -> list[tuple[np.ndarray, np.nda
 
 
 def fixture_support(model: SurfaceModel, X_WP: np.ndarray, p_WQ: np.ndarray, p_WV: np.ndarray,
-                    fixture_tree, distance_m: float) -> float:
+                    fixture_tree, distance_m: float, tree_Q: cKDTree | None = None) -> float:
     """The share of a part pose's support that is the fixture's known surface: of the part's dense
     samples at X_WP (4, 4) facing p_WV (3,) that the cloud p_WQ (N, 3) touches (within
-    distance_m), the fraction within distance_m of the fixture's CAD samples (`fixture_tree`, a
-    KD-tree of them). A pose fitted to the fixture (a free search's false match where the part is
-    absent) is mostly fixture; the part itself, wherever it stands, is not. 0 without a support."""
-    p_WD, n_WD = apply(X_WP, model.p_PD), model.n_PD @ X_WP[:3, :3].T
-    facing = np.einsum("ij,ij->i", n_WD, p_WV - p_WD) > 0
+    distance_m; `tree_Q`: a KD-tree of p_WQ, built here when None), the fraction within
+    distance_m of the fixture's CAD samples (`fixture_tree`, a KD-tree of them). A pose fitted to
+    the fixture (a free search's false match where the part is absent) is mostly fixture; the part
+    itself, wherever it stands, is not. 0 without a support."""
+    p_WD, _, facing = samples_at(model, X_WP, p_WV)
     if len(p_WQ) == 0 or not facing.any():
         return 0.0
-    gap, _ = cKDTree(p_WQ).query(p_WD[facing], distance_upper_bound=distance_m)
-    support = p_WD[facing][np.isfinite(gap)]
+    support = p_WD[facing][touched(p_WD[facing], tree_Q or cKDTree(p_WQ), distance_m)]
     if not len(support):
         return 0.0
-    on_fixture, _ = fixture_tree.query(support, distance_upper_bound=distance_m)
-    return float(np.isfinite(on_fixture).mean())
+    return float(touched(support, fixture_tree, distance_m).mean())
 
 
 class Measurer:
@@ -337,8 +336,10 @@ class Measurer:
         roi = nominal_roi(self._model, self.X_WP_nominal, self._matching) if self._use_roi else None
         free = match_surface(self._model, p_WQ, None, p_WV, self._matching, roi, self._backend)
         distance = EVIDENCE_DISTANCE_REL * self._matching.score_distance_rel * self._model.diameter_m
-        evidence = nominal_evidence(self._model, match.X_CP if match.found else self.X_WP_nominal, p_WQ, p_WV, distance)
-        on_fixture = (fixture_support(self._model, free.X_CP, p_WQ, p_WV, self._fixture_tree, distance)
+        tree_Q = cKDTree(p_WQ) if len(p_WQ) else None
+        evidence = nominal_evidence(self._model, match.X_CP if match.found else self.X_WP_nominal, p_WQ, p_WV, distance,
+                                    tree_Q)
+        on_fixture = (fixture_support(self._model, free.X_CP, p_WQ, p_WV, self._fixture_tree, distance, tree_Q)
                       if free.found and self._fixture_tree is not None else 0.0)
         contradiction = free_space_test(self._model, self.X_WP_nominal, self._telling, p_WQ, p_WV, self._matching,
                                         self._envelope_m, None if self.fixture is None else self.fixture.p_WF)
