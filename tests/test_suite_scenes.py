@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from bestview_drake.online.truth import load_truth
 from bestview_drake.paths import REPO_DIR
 from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.suite.generate import SUITE_DIR, SUITE_FILE, SuiteError, generate, load_suite
 from bestview_drake.suite.parts import PARTS, symmetric_difference_m3
+from bestview_drake.twin.truth import load_truth
 
 SUITE = load_suite(SUITE_FILE)
 NAMES = [entry.name for entry in SUITE.scenes]

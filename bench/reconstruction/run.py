@@ -34,7 +34,6 @@ from pydrake.math import RigidTransform
 
 from bestview_drake.io.views_csv import load_views_csv
 from bestview_drake.offline.compare import best_correct
-from bestview_drake.online.truth import load_truth, twin_scenario
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.reconstruction.acquisition import commanded_X_BE
 from bestview_drake.reconstruction.evaluation import scene_mesh_in_world, surface_error, true_scene_mesh
@@ -43,6 +42,8 @@ from bestview_drake.reconstruction.workflow import part_samples_in_base, scan_ce
 from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.scenario.reconstruction import IcpConfig
 from bestview_drake.sensing.hpr import sample_surface_uniform
+from bestview_drake.twin.cell import twin_scenario
+from bestview_drake.twin.truth import load_truth
 
 _log = logging.getLogger("bench.reconstruction")
 
@@ -123,11 +124,11 @@ class TrueScene:
 
     def __init__(self, scenario, truth):
         from bestview_drake.io.meshes import load_mesh
-        from bestview_drake.online.truth import actual_part_pose
         from bestview_drake.perception.matcher import nominal_roi
         from bestview_drake.perception.model import load_model
         from bestview_drake.planning.reachability import reachability_checker
         from bestview_drake.station.builder import make_station
+        from bestview_drake.twin.truth import actual_part_pose
         from bestview_drake.views import view_sphere
 
         twin = twin_scenario(scenario, truth)

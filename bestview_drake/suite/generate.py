@@ -11,7 +11,7 @@ the truth's mounting error and obstacle. A scene writes
 - meshes/<scene>_assembly.obj: the fixture and occluders unioned (render), in A;
 - meshes/<scene>_assembly_collision.obj: the same pieces, one convex piece each, in A;
 - <scene>.yaml: the scenario (`bestview_drake.scenario`), the demo's sensor, robot and sphere;
-- <scene>_truth.yaml: the real cell (`bestview_drake.online.truth`): the part a few mm and
+- <scene>_truth.yaml: the real cell (`bestview_drake.twin.truth`): the part a few mm and
   degrees off, maybe an obstacle above the cell.
 
 Numbers are written with fixed formats (poses to 0.1 mm and 0.01 degree, drawn values rounded
