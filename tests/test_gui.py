@@ -150,7 +150,7 @@ def test_sign():
 
 @pytest.fixture(scope="module")
 def server(demo, tmp_path_factory):
-    from bestview_drake.gui.page import open_meshcat
+    from bestview_drake.station.meshcats import open_meshcat
     from bestview_drake.gui.server import GuiServer, ServerOptions
 
     out = tmp_path_factory.mktemp("gui")

@@ -33,6 +33,7 @@ from bestview_drake.calibration.observation import Observation
 from bestview_drake.calibration.poses import PlannedPose, plan_poses
 from bestview_drake.calibration.solve import CalibrationResult, HandEyeSample, calibrate
 from bestview_drake.hardware.interfaces import Camera, Robot
+from bestview_drake.lifetimes import owned
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.systems.calibrator import Calibrator
 
@@ -91,7 +92,7 @@ def calibration_diagram(intrinsics: CameraIntrinsics, config: CalibrationConfig,
     builder.ExportInput(calibrator.GetInputPort("name"), "capture.name")
     builder.ExportOutput(calibrator.GetOutputPort("detections"), "calibrator.detections")
     builder.ExportOutput(calibrator.GetOutputPort("calibration"), "calibrator.calibration")
-    return builder.Build()
+    return owned(builder.Build())
 
 
 def rgba_image(image: np.ndarray) -> ImageRgba8U:

@@ -37,6 +37,7 @@ from bestview_drake.cli.reconstruct import add_reconstruct_parser
 from bestview_drake.cli.sense import add_sense_parser
 from bestview_drake.cli.view import add_view_parser
 from bestview_drake.errors import BestviewError
+from bestview_drake.lifetimes import collect_here
 
 __all__ = ["main"]
 
@@ -60,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    finally:
+        collect_here()  # the command's stations and Meshcats freed on this thread (lifetimes.py)
 
 
 def _parser() -> argparse.ArgumentParser:

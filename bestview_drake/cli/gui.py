@@ -41,7 +41,7 @@ def add_gui_parser(commands) -> argparse.ArgumentParser:
 
 
 def run_gui(args: argparse.Namespace) -> int:
-    from bestview_drake.gui.page import open_meshcat
+    from bestview_drake.station.meshcats import open_meshcat
     from bestview_drake.gui.server import GuiServer, ServerOptions
     from bestview_drake.online.reader import load_plan
     from bestview_drake.scenario import load_scenario

@@ -104,10 +104,7 @@ def run_inspect(args: argparse.Namespace) -> int:
 
 
 def _meshcat(port: int | None):
-    from pydrake.geometry import Meshcat, MeshcatParams
+    from bestview_drake.station.meshcats import open_meshcat
 
-    params = MeshcatParams()
-    if port is not None:
-        params.port = port
-    return Meshcat(params)
+    return open_meshcat(port)
 

@@ -30,16 +30,12 @@ def add_view_parser(commands) -> argparse.ArgumentParser:
 
 
 def run_view(args: argparse.Namespace) -> int:
-    from pydrake.geometry import Meshcat, MeshcatParams
-
     from bestview_drake.offline.meshcat_view import show_candidates
     from bestview_drake.scenario import load_scenario
+    from bestview_drake.station.meshcats import open_meshcat
 
     scenario = load_scenario(args.scenario)
-    params = MeshcatParams()
-    if args.port is not None:
-        params.port = args.port
-    meshcat = Meshcat(params)
+    meshcat = open_meshcat(args.port)
     reachable, total = show_candidates(meshcat, scenario, args.n_phi, args.n_theta)
     print(f"{reachable} of {total} candidate views reachable (green), {total - reachable} not (red)")
     print(f"Meshcat: {meshcat.web_url()}", flush=True)

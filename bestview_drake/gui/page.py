@@ -23,7 +23,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Box, Mesh, Meshcat, MeshcatParams, Rgba
+from pydrake.geometry import Box, Mesh, Meshcat, Rgba
 from pydrake.math import RigidTransform
 from pydrake.perception import BaseField, Fields, PointCloud
 
@@ -51,12 +51,6 @@ OBSTACLE_COLOR = Rgba(0.9, 0.15, 0.1, 0.5)
 INSPECTION_SCAN_COLOR = Rgba(0.0, 0.75, 0.75, 1.0)
 
 
-def open_meshcat(port: int | None = None) -> Meshcat:
-    """A Meshcat server (on `port`, else the first free one of 7000-7099)."""
-    params = MeshcatParams()
-    if port is not None:
-        params.port = port
-    return Meshcat(params)
 
 
 class Page:

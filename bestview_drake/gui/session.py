@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform
 
+from bestview_drake.lifetimes import owned
 from bestview_drake.offline.evaluation import Outcome, judge
 from bestview_drake.offline.evaluator import part_model
 from bestview_drake.perception.backends import make_backend
@@ -69,7 +70,7 @@ class Cell:
         tic = time.perf_counter()
         self.scenario = scenario
         self.station = make_station(scenario, meshcat)
-        self.context = self.station.CreateDefaultContext()
+        self.context = owned(self.station.CreateDefaultContext())
         self._plant = self.station.GetSubsystemByName("plant")
         self._panda = self._plant.GetModelInstanceByName("panda")
         self.checker = reachability_checker(scenario)

@@ -36,6 +36,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
 from bestview_drake.io.meshes import load_mesh
+from bestview_drake.lifetimes import owned
 from bestview_drake.offline.evaluation import detectable_errors, seen_surface
 from bestview_drake.perception.matcher import Match
 from bestview_drake.perception.model import SurfaceModel, load_model
@@ -235,8 +236,8 @@ class ViewWorker:
         self._station, self._matcher = add_view_pipeline(builder, scenario, model)
         self._detectability = Detectability(scenario, model)
         builder.ExportInput(self._station.GetInputPort("panda.position"), "panda.position")
-        self._diagram = builder.Build()
-        self._context = self._diagram.CreateDefaultContext()
+        self._diagram = owned(builder.Build())
+        self._context = owned(self._diagram.CreateDefaultContext())
         self._q = self._diagram.GetInputPort("panda.position")
 
     def run(self, task: ViewTask) -> ViewResult:

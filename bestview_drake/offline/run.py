@@ -29,6 +29,7 @@ from pydrake.systems.framework import DiagramBuilder
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import atomic_dir, check_output_dir, write_text_atomic
 from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective, ranked, save_views_csv
+from bestview_drake.lifetimes import owned
 from bestview_drake.offline.evaluation import judge, view_record
 from bestview_drake.offline.evaluator import (
     STAGES,
@@ -182,10 +183,10 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
             controller = builder.AddNamedSystem("view_controller", ViewController(
                 policy, scenario.robot.q_home, record, budget, bar, pool=pool,
                 batch=batch_size(scenario, method, pool.workers)))
-        diagram = builder.Build()
+        diagram = owned(builder.Build())
         timings["setup"] = time.perf_counter() - tic
 
-        simulator = Simulator(diagram)
+        simulator = owned(Simulator(diagram))
         here["context"] = simulator.get_context()
         simulator.Initialize()
         tic = time.perf_counter()
@@ -254,7 +255,7 @@ def _timing_summary(stage_times: dict, timings: dict, run, pool, wall_s: float) 
 
 def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord], checker, meshcat=None) -> None:
     """The Meshcat scene of the plan (views by score, best frustum) as a page that opens offline."""
-    from pydrake.geometry import Meshcat
+    from bestview_drake.station.meshcats import open_meshcat
 
     from bestview_drake.geometry.transforms import xyz_quat_transform
     from bestview_drake.offline.meshcat_view import show_plan
@@ -264,7 +265,7 @@ def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord],
     if best is not None:
         X_WS = xyz_quat_transform([best.x, best.y, best.z], [best.qx, best.qy, best.qz, best.qw])
         q_best = checker.check(X_WS).q
-    meshcat = meshcat or Meshcat()
+    meshcat = meshcat or open_meshcat(0)
     show_plan(meshcat, scenario, records, q_best)
     write_text_atomic(path, meshcat.StaticHtml())
 

@@ -28,6 +28,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform
 
 from bestview_drake.geometry.poses import pose_error
+from bestview_drake.lifetimes import owned
 from bestview_drake.planning.ik import IkProgram
 from bestview_drake.station.robot_geometry import robot_geometry_ids
 
@@ -53,7 +54,7 @@ class PlanningScene:
         self._diagram = make_station(scenario, cache_dir=cache_dir, render=False)
         self._plant = self._diagram.GetSubsystemByName("plant")
         self._scene_graph = self._diagram.GetSubsystemByName("scene_graph")
-        self._context = self._diagram.CreateDefaultContext()
+        self._context = owned(self._diagram.CreateDefaultContext())
         self._plant_context = self._plant.GetMyMutableContextFromRoot(self._context)
         self._sg_context = self._scene_graph.GetMyMutableContextFromRoot(self._context)
         self._panda = self._plant.GetModelInstanceByName("panda")

@@ -34,6 +34,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram
 
 from bestview_drake.geometry.poses import pose_error
+from bestview_drake.lifetimes import owned
 from bestview_drake.planning.ik import IkProgram
 from bestview_drake.scenario import ReachabilityConfig
 from bestview_drake.station.panda import ARM_JOINTS
@@ -86,7 +87,7 @@ class ReachabilityChecker:
             raise ValueError("ReachabilityChecker needs a station built without position_input")
         self._diagram = diagram
         self._plant: MultibodyPlant = diagram.GetSubsystemByName("plant")
-        self._context: Context = diagram.CreateDefaultContext()
+        self._context: Context = owned(diagram.CreateDefaultContext())
         self._plant_context = self._plant.GetMyMutableContextFromRoot(self._context)
         self._config = config
         self._q_home = np.asarray(q_home, dtype=float)

@@ -59,6 +59,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraInfo, PixelType, RgbdSensor
 
 from bestview_drake.io.meshes import describe_mesh_file
+from bestview_drake.lifetimes import collect_here, owned
 from bestview_drake.paths import MODELS_DIR
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.sensing.d400 import D400Effects
@@ -167,8 +168,10 @@ def make_station(
 
     Returns:
         The Diagram, with subsystems named "plant", "scene_graph", "camera", "d400" and
-        "to_point_cloud".
+        "to_point_cloud", owned by the calling thread (`bestview_drake.lifetimes`: the
+        thread's dead stations are freed here first).
     """
+    collect_here()
     cache_dir = cache_dir or default_cache_dir()
     source = Path(scenario.source) if scenario.source else None
     builder = DiagramBuilder()
@@ -217,7 +220,7 @@ def make_station(
         MeshcatVisualizer.AddToBuilder(
             builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
         )
-    diagram = builder.Build()
+    diagram = owned(builder.Build())
     diagram.set_name("station")
     return diagram
 

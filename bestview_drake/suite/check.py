@@ -14,6 +14,7 @@ import numpy as np
 import trimesh
 
 from bestview_drake.geometry.viewpoints import sphere_grid
+from bestview_drake.lifetimes import owned
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.sensing.scan import take_scan
@@ -66,7 +67,7 @@ class SceneChecker:
         self._sphere = view_sphere(scenario)
         self._reach = reachability_checker(scenario)
         self._station = make_station(_without_noise(scenario))
-        self._context = self._station.CreateDefaultContext()
+        self._context = owned(self._station.CreateDefaultContext())
         part = trimesh.load(scenario.part.file, force="mesh").apply_transform(pose(scenario.part.X_WP).GetAsMatrix4())
         scene = trimesh.load(scenario.scene.file, force="mesh").apply_transform(pose(scenario.scene.X_WA).GetAsMatrix4())
         self._to_part, self._to_scene = _Distance(part), _Distance(scene)

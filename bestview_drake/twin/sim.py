@@ -36,6 +36,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource
 
 from bestview_drake.hardware.interfaces import CameraIntrinsics, Capture, Execution, interpolate_path
+from bestview_drake.lifetimes import owned
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.systems.collision_monitor import CollisionMonitor, MonitorLog
 from bestview_drake.systems.joint_path_player import JointPathPlayer
@@ -91,11 +92,11 @@ class SimCell:
         builder.Connect(offsets.get_output_port(), links.get_input_port(1))
         builder.Connect(links.get_output_port(), station.GetInputPort("panda.position"))
         builder.Connect(station.GetOutputPort("scene_graph.query"), self._monitor.GetInputPort("query"))
-        self._diagram = builder.Build()
+        self._diagram = owned(builder.Build())
         self._station = station
         plant = station.GetSubsystemByName("plant")
         self._lower, self._upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
-        self._simulator = Simulator(self._diagram)
+        self._simulator = owned(Simulator(self._diagram))
         self._simulator.Initialize()
         self._visualizer = next((s for s in station.GetSystems() if isinstance(s, MeshcatVisualizer)), None)
         self.robot = SimRobot(self)

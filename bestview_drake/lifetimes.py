@@ -1,0 +1,107 @@
+"""Objects that must be destroyed on the thread that made them: Drake's Meshcat and the diagrams
+that hold one or a VTK/EGL render engine.
+
+Drake's Meshcat asserts in its destructor that it runs on the thread that constructed it and
+aborts the process otherwise (`meshcat.cc`, `~Impl(): IsThread(main_thread_id_)`); a render
+engine freed on another thread cannot make its EGL context current ("Unable to eglMakeCurrent").
+A pydrake Diagram with Python LeafSystems lives in a reference cycle, so it is freed by Python's
+cycle collector, and that runs on whichever thread happens to allocate: a ProcessPoolExecutor's
+manager thread, a thread pool's worker, the GUI's loop, Ray's threads. A Diagram that holds a
+Meshcat (through a MeshcatVisualizer) then takes the Meshcat with it, off its thread.
+
+`owned(obj)` keeps a strong reference to `obj` for the thread that calls it, so no collection on
+another thread can free it; `collect_here()`, called on that thread, frees those of its objects
+that nothing else holds any more, there and then: it turns the strong references into weak ones,
+runs the collector with automatic collection paused (no other thread collects in between), and
+takes back the survivors. The package calls it where it makes a new station or Meshcat (so at most
+one generation of dead ones waits), at the end of every command, and at exit.
+"""
+
+from __future__ import annotations
+
+import atexit
+import gc
+import logging
+import threading
+import weakref
+from typing import TypeVar
+
+_log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+
+#: thread ident -> the strong references that thread owns. Module state by necessity: the owner
+#: is the thread, and the references must outlive every caller's frame.
+_OWNED: dict[int, list[object]] = {}
+_LOCK = threading.Lock()
+
+
+def owned(obj: T) -> T:
+    """Registers `obj` with the calling thread, which alone frees it (`collect_here`); returns it.
+
+    Raises:
+        TypeError: `obj` takes no weak reference (collect_here could not tell when it is free).
+    """
+    weakref.ref(obj)
+    with _LOCK:
+        _OWNED.setdefault(threading.get_ident(), []).append(obj)
+    return obj
+
+
+def owned_count() -> int:
+    """How many objects the calling thread holds (for tests and logging)."""
+    with _LOCK:
+        return len(_OWNED.get(threading.get_ident(), []))
+
+
+def collect_here() -> int:
+    """Frees, on this thread, the objects it registered that nothing else references; returns how
+    many were freed."""
+    ident = threading.get_ident()
+    with _LOCK:
+        mine = _OWNED.pop(ident, [])
+    if not mine:
+        return 0
+    was_enabled = gc.isenabled()
+    gc.disable()  # no automatic collection on another thread while only weak references hold them
+    try:
+        weak = [weakref.ref(obj) for obj in mine]
+        del mine
+        gc.collect()
+        alive = [obj for obj in (ref() for ref in weak) if obj is not None]
+    finally:
+        if was_enabled:
+            gc.enable()
+    freed = len(weak) - len(alive)
+    if alive:
+        with _LOCK:
+            _OWNED.setdefault(ident, []).extend(alive)
+    return freed
+
+
+def _collect_at_exit() -> None:
+    """At exit (on the main thread): free the main thread's objects before the interpreter tears
+    its modules down; another thread's objects cannot be freed on this one, so they are left to
+    the process's end."""
+    collect_here()
+    with _LOCK:
+        others = {ident: objs for ident, objs in _OWNED.items() if objs}
+    if others:
+        # Kept referenced past interpreter shutdown: freeing them here would abort.
+        _LEFT_AT_EXIT.extend(obj for objs in others.values() for obj in objs)
+        for obj in _LEFT_AT_EXIT:
+            _leak(obj)
+        _log.debug("%d objects of other threads left to the process's end", len(_LEFT_AT_EXIT))
+
+
+_LEFT_AT_EXIT: list[object] = []
+
+
+def _leak(obj: object) -> None:
+    """One reference that is never given back, so interpreter shutdown does not free `obj`."""
+    import ctypes
+
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+
+
+atexit.register(_collect_at_exit)

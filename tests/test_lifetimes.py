@@ -1,0 +1,105 @@
+"""Drake's Meshcat aborts the process when it is destroyed on a thread other than the one that
+made it, and a station that draws in it lives in a reference cycle, so the cycle collector frees
+both on whatever thread allocates (issue 22: `make test` aborted in a ProcessPoolExecutor's
+manager thread). Each case runs in a subprocess, so an abort fails the test instead of pytest."""
+
+import gc
+import subprocess
+import sys
+import textwrap
+import threading
+
+from bestview_drake.lifetimes import collect_here, owned, owned_count
+
+# A station drawn in a Meshcat, left in a reference cycle, then the garbage collected on another
+# thread: what a pool's manager thread or the GUI's loop does when its allocation triggers the GC.
+_STATION_THEN_THREAD = """
+import gc, sys, threading
+from pydrake.geometry import Meshcat, MeshcatParams
+from bestview_drake.scenario import load_scenario
+from bestview_drake.station.builder import make_station
+
+scenario = load_scenario(sys.argv[1])
+
+class Holder:
+    pass
+
+for _ in range(3):
+    holder = Holder()
+    holder.cycle = holder
+    params = MeshcatParams()
+    params.port = 0
+    holder.station = make_station(scenario, Meshcat(params))
+    if len(sys.argv) > 2:  # rendered, its context kept as the package's objects keep theirs
+        from bestview_drake.lifetimes import owned
+        holder.context = owned(holder.station.CreateDefaultContext())
+        holder.station.GetOutputPort("camera.depth_image").Eval(holder.context)
+    del holder
+    worker = threading.Thread(target=gc.collect)
+    worker.start()
+    worker.join()
+print("survived")
+"""
+
+# The same through the command line: plans (each draws scene.html in a Meshcat), then a thread
+# collects whatever they left.
+_PLANS_THEN_THREAD = """
+import gc, sys, threading
+from bestview_drake.cli import main
+
+for i in range(1):
+    assert main(["plan", sys.argv[1], "--method", "grid", "--workers", "1",
+                 "--out", f"{sys.argv[2]}/plan{i}"]) == 0
+worker = threading.Thread(target=gc.collect)
+worker.start()
+worker.join()
+print("survived")
+"""
+
+
+def _run(script: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", script, *map(str, args)], capture_output=True, text=True,
+                          timeout=240)
+
+
+def test_a_station_with_meshcat_collected_on_another_thread_does_not_abort(box_scenario):
+    done = _run(_STATION_THEN_THREAD, box_scenario())
+    assert done.returncode == 0 and "survived" in done.stdout, done.stderr[-2000:]
+
+
+def test_a_rendered_station_is_freed_on_its_own_thread(box_scenario):
+    done = _run(_STATION_THEN_THREAD, box_scenario(), "render")
+    assert done.returncode == 0 and "survived" in done.stdout, done.stderr[-2000:]
+    assert "eglMakeCurrent" not in done.stderr  # VTK's EGL context released where it is current
+
+
+def test_plans_collected_on_another_thread_do_not_abort(box_scenario, tmp_path):
+    scenario = box_scenario("planner: {grid_n_phi: 2, grid_n_theta: 2}\n")
+    done = _run(_PLANS_THEN_THREAD, scenario, tmp_path)
+    assert done.returncode == 0 and "survived" in done.stdout, done.stderr[-2000:]
+
+
+class _Cyclic:
+    def __init__(self):
+        self.cycle = self
+
+
+def test_owned_objects_are_freed_only_by_their_thread():
+    import weakref
+
+    obj = owned(_Cyclic())
+    ref = weakref.ref(obj)
+    del obj
+    other = threading.Thread(target=lambda: (gc.collect(), collect_here()))
+    other.start()
+    other.join()
+    assert ref() is not None  # neither the other thread's collector nor its collect_here freed it
+    before = owned_count()
+    assert collect_here() >= 1
+    assert ref() is None and owned_count() < before
+
+
+def test_collect_here_keeps_what_is_still_used():
+    obj = owned(_Cyclic())
+    collect_here()
+    assert owned_count() >= 1 and obj.cycle is obj
