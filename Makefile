@@ -16,7 +16,7 @@ demo: venv
 	$(BIN)/bestview plan $(DEMO) --method bo --out out/demo/plan
 
 test: venv
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 # Every benchmark under bench/, each rewriting its committed results table; the README's table lists
 # the same commands. Times on 2 shared cores: foundation and calibration about a minute each,
@@ -45,6 +45,7 @@ $(VENV)/.installed: pyproject.toml | system-deps
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m bestview_drake.cli.warmup
 	touch $@
 
 system-deps:

@@ -173,7 +173,9 @@ def _q(server) -> np.ndarray:
 
 
 def test_a_slider_moves_the_robot_and_the_scan(server):
-    for _ in range(4):  # the small grid checked meanwhile
+    for _ in range(400):  # the small grid checked meanwhile, a time budget a tick (more ticks on a busy machine)
+        if server.candidates.counts()["unchecked"] == 0:
+            break
         server.step()
     assert server.candidates.counts()["unchecked"] == 0
     _view(server, *VIEW_A)

@@ -121,8 +121,12 @@ def build_cloud_model(p_PQ: np.ndarray, n_PQ: np.ndarray | None, config: Matcher
     start = time.perf_counter()
     p_PQ = np.asarray(p_PQ, dtype=float)
     finite = np.all(np.isfinite(p_PQ), axis=1)
+    if finite.sum() < 10:
+        raise PointCloudError(f"part cloud: {finite.sum()} points with a normal; expected a scanned part (10 or more)")
+    if not points_diameter(p_PQ[finite]) > 0:  # before the normals' radius, which would be 0
+        raise PointCloudError("part cloud: all points coincide; expected a part with a size")
     if n_PQ is None:
-        p, n = cloud_normals(p_PQ[finite], config) if finite.sum() >= 3 else (np.zeros((0, 3)), np.zeros((0, 3)))
+        p, n = cloud_normals(p_PQ[finite], config)
     else:
         n_PQ = np.asarray(n_PQ, dtype=float)
         length = np.linalg.norm(n_PQ, axis=1)

@@ -48,7 +48,10 @@ class CellGrid:
 
 
 def cell_grid(p: np.ndarray, edge_m: float) -> CellGrid:
-    """Bins (S, 3) points (S >= 1), metres, in cubic cells of edge `edge_m`."""
+    """Bins (S, 3) finite points (S >= 1), metres, in cubic cells of edge `edge_m` (> 0)."""
+    if not (len(p) >= 1 and edge_m > 0 and np.isfinite(edge_m)):
+        raise ValueError(f"cell_grid: expected at least one point and a positive cell edge, got {len(p)} points, "
+                         f"edge {edge_m} m")
     cell = np.floor((p - p.min(axis=0)) / edge_m).astype(np.int64)
     extent = cell.max(axis=0) + 1
     key = (cell[:, 0] * extent[1] + cell[:, 1]) * extent[2] + cell[:, 2]
