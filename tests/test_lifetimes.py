@@ -11,13 +11,37 @@ import threading
 
 from bestview_drake.lifetimes import collect_here, owned, owned_count
 
-# A station drawn in a Meshcat, left in a reference cycle, then the garbage collected on another
-# thread: what a pool's manager thread or the GUI's loop does when its allocation triggers the GC.
+# The package's Meshcat, held by an object in a reference cycle (as the GUI's page and a plan's
+# drawing hold theirs), then the garbage collected on another thread: what a pool's manager
+# thread or the GUI's loop does when its allocation triggers the collector.
+_MESHCAT_THEN_THREAD = """
+import gc, sys, threading
+try:
+    from bestview_drake.station.meshcats import open_meshcat
+except ImportError:  # the code before issue 22 made its Meshcats here
+    from bestview_drake.gui.page import open_meshcat
+
+class Holder:
+    pass
+
+for _ in range(3):
+    holder = Holder()
+    holder.cycle = holder
+    holder.meshcat = open_meshcat()
+    del holder
+    worker = threading.Thread(target=gc.collect)
+    worker.start()
+    worker.join()
+print("survived")
+"""
+
+# A rendered station and its context, kept as the package's objects keep theirs, in a cycle.
 _STATION_THEN_THREAD = """
 import gc, sys, threading
-from pydrake.geometry import Meshcat, MeshcatParams
+from bestview_drake.lifetimes import owned
 from bestview_drake.scenario import load_scenario
 from bestview_drake.station.builder import make_station
+from bestview_drake.station.meshcats import open_meshcat
 
 scenario = load_scenario(sys.argv[1])
 
@@ -27,13 +51,9 @@ class Holder:
 for _ in range(3):
     holder = Holder()
     holder.cycle = holder
-    params = MeshcatParams()
-    params.port = 0
-    holder.station = make_station(scenario, Meshcat(params))
-    if len(sys.argv) > 2:  # rendered, its context kept as the package's objects keep theirs
-        from bestview_drake.lifetimes import owned
-        holder.context = owned(holder.station.CreateDefaultContext())
-        holder.station.GetOutputPort("camera.depth_image").Eval(holder.context)
+    holder.station = make_station(scenario, open_meshcat(0))
+    holder.context = owned(holder.station.CreateDefaultContext())
+    holder.station.GetOutputPort("camera.depth_image").Eval(holder.context)
     del holder
     worker = threading.Thread(target=gc.collect)
     worker.start()
@@ -62,13 +82,13 @@ def _run(script: str, *args: str) -> subprocess.CompletedProcess:
                           timeout=240)
 
 
-def test_a_station_with_meshcat_collected_on_another_thread_does_not_abort(box_scenario):
-    done = _run(_STATION_THEN_THREAD, box_scenario())
+def test_a_meshcat_collected_on_another_thread_does_not_abort():
+    done = _run(_MESHCAT_THEN_THREAD)
     assert done.returncode == 0 and "survived" in done.stdout, done.stderr[-2000:]
 
 
 def test_a_rendered_station_is_freed_on_its_own_thread(box_scenario):
-    done = _run(_STATION_THEN_THREAD, box_scenario(), "render")
+    done = _run(_STATION_THEN_THREAD, box_scenario())
     assert done.returncode == 0 and "survived" in done.stdout, done.stderr[-2000:]
     assert "eglMakeCurrent" not in done.stderr  # VTK's EGL context released where it is current
 
