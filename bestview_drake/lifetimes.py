@@ -13,8 +13,9 @@ Meshcat (through a MeshcatVisualizer) then takes the Meshcat with it, off its th
 another thread can free it; `collect_here()`, called on that thread, frees those of its objects
 that nothing else holds any more, there and then: it turns the strong references into weak ones,
 runs the collector with automatic collection paused (no other thread collects in between), and
-takes back the survivors. The package calls it where it makes a new station or Meshcat (so at most
-one generation of dead ones waits), at the end of every command, and at exit.
+takes back the survivors. The package calls it where it makes a new Meshcat, where it makes a
+station once the thread registered `STATION_BATCH` objects since the last time (a full
+collection is not free), at the end of every command, and at exit.
 """
 
 from __future__ import annotations
@@ -33,7 +34,11 @@ T = TypeVar("T")
 #: thread ident -> the strong references that thread owns. Module state by necessity: the owner
 #: is the thread, and the references must outlive every caller's frame.
 _OWNED: dict[int, list[object]] = {}
+_SURVIVORS: dict[int, int] = {}  # thread ident -> objects alive after its last collection
 _LOCK = threading.Lock()
+
+#: make_station collects once the thread registered this many objects since its last collection.
+STATION_BATCH = 8
 
 
 def owned(obj: T) -> T:
@@ -54,14 +59,17 @@ def owned_count() -> int:
         return len(_OWNED.get(threading.get_ident(), []))
 
 
-def collect_here() -> int:
+def collect_here(new_since_last: int = 0) -> int:
     """Frees, on this thread, the objects it registered that nothing else references; returns how
-    many were freed."""
+    many were freed. Does nothing while fewer than `new_since_last` objects were registered since
+    the thread's last collection (a full collection costs 0.1-0.7 s once Drake and Open3D are
+    loaded)."""
     ident = threading.get_ident()
     with _LOCK:
-        mine = _OWNED.pop(ident, [])
-    if not mine:
-        return 0
+        count = len(_OWNED.get(ident, []))
+        if count == 0 or count - _SURVIVORS.get(ident, 0) < new_since_last:
+            return 0
+        mine = _OWNED.pop(ident)
     was_enabled = gc.isenabled()
     gc.disable()  # no automatic collection on another thread while only weak references hold them
     try:
@@ -73,9 +81,10 @@ def collect_here() -> int:
         if was_enabled:
             gc.enable()
     freed = len(weak) - len(alive)
-    if alive:
-        with _LOCK:
+    with _LOCK:
+        if alive:
             _OWNED.setdefault(ident, []).extend(alive)
+        _SURVIVORS[ident] = len(alive)
     return freed
 
 

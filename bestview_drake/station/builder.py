@@ -59,7 +59,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraInfo, PixelType, RgbdSensor
 
 from bestview_drake.io.meshes import describe_mesh_file
-from bestview_drake.lifetimes import collect_here, owned
+from bestview_drake.lifetimes import STATION_BATCH, collect_here, owned
 from bestview_drake.paths import MODELS_DIR
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.sensing.d400 import D400Effects
@@ -169,9 +169,9 @@ def make_station(
     Returns:
         The Diagram, with subsystems named "plant", "scene_graph", "camera", "d400" and
         "to_point_cloud", owned by the calling thread (`bestview_drake.lifetimes`: the
-        thread's dead stations are freed here first).
+        thread's dead stations are freed here first, once it holds STATION_BATCH objects).
     """
-    collect_here()
+    collect_here(STATION_BATCH)
     cache_dir = cache_dir or default_cache_dir()
     source = Path(scenario.source) if scenario.source else None
     builder = DiagramBuilder()
