@@ -129,3 +129,29 @@ def test_report_draws_each_class_of_points_in_one_call(tmp_path, monkeypatch):
 def test_report_with_too_few_views_for_a_surface(tmp_path, n):
     records = _records()[:n]
     assert write_report(tmp_path, records, _summary(records[0]), P_WC).is_file()
+
+
+def test_figure_4_labels_do_not_overlap_and_the_arrows_reach_the_part(tmp_path):
+    """Issue 28: the rank and score labels overlapped into a blob (five best views close together),
+    no colour bar, arrows stopping short. Now: a legend beside the plot, a colour bar, full arrows."""
+    from bestview_drake.offline.report import _best_views, _Views
+
+    # Five correct views a few millimetres apart (one island): labels in the plot would overlap.
+    records = [dataclasses.replace(_view(0, score=0.5 - 0.01 * i, correct=1), x=0.9 + 0.002 * i, iteration=i)
+               for i in range(8)] + [_view(i, score=0.1, correct=1) for i in range(8, 40)]
+    labels, arrows = _best_views(tmp_path / "fig4.png", records, _Views.of(records), P_WC)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(labels[0].figure)  # the figure as it was saved, drawn again to measure it
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in labels if t.get_text()]
+    texts = [text for text, _ in boxes]
+    assert any("objective score" in t for t in texts)  # the colour bar's label
+    assert [t.split(":")[0] for t in texts if t[:1].isdigit()] == ["1", "2", "3", "4", "5"]
+    assert "1: score 0.50, phi" in " ".join(texts)
+    for i, (a, box_a) in enumerate(boxes):
+        for b, box_b in boxes[i + 1:]:
+            assert not box_a.overlaps(box_b), f"{a!r} and {b!r} overlap"
+    assert len(arrows) == 5 and all(np.allclose(end, P_WC) for _, end in arrows)
+    assert (tmp_path / "fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -14,7 +14,7 @@ import math
 from pathlib import Path
 from typing import Iterator
 
-from bestview_drake.io.atomic import atomic_dir, check_output_dir
+from bestview_drake.io.atomic import atomic_dir, check_output_dir, output_lock
 
 
 class Parser(argparse.ArgumentParser):
@@ -51,6 +51,14 @@ def nonnegative_float(text: str) -> float:
     value = finite_float(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return value
+
+
+def polar_angle(text: str) -> float:
+    """A polar angle in degrees, 0 (above the centre) to 180 (below it)."""
+    value = finite_float(text)
+    if not 0.0 <= value <= 180.0:
+        raise argparse.ArgumentTypeError(f"expected a polar angle 0 to 180 degrees from the world z axis, got {text!r}")
     return value
 
 
@@ -100,9 +108,10 @@ def port(text: str) -> int:
 @contextlib.contextmanager
 def output_dir(path: Path, flag: str = "--out") -> Iterator[Path]:
     """The folder to write a command's outputs into: `path` checked (`io.atomic.check_output_dir`),
-    then a temporary folder beside it that replaces it when the block ends without an exception."""
+    then its lock (`io.atomic.output_lock`: a second run into it is refused), then a temporary
+    folder beside it that replaces it when the block ends without an exception."""
     check_output_dir(path, flag)
-    with atomic_dir(path) as tmp:
+    with output_lock(path, flag), atomic_dir(path) as tmp:
         yield tmp
 
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import logging
 import math
 import time
 from pathlib import Path
@@ -45,11 +46,24 @@ from bestview_drake.cli.args import finite_float, nonnegative_int, positive_floa
 from bestview_drake.errors import MatchingError, PointCloudError
 from bestview_drake.scenario.matching import BACKENDS, MatcherConfig, check_matcher_config
 
+_log = logging.getLogger(__name__)
 _UNITS = {"m": 1.0, "mm": 0.001}
 #: The plausible size of a scan, metres: the diagonal of the box holding 98 % of its points (1st to
 #: 99th percentile per axis, so that a few stray points do not count). A depth camera sees a few
 #: millimetres to about 10 m; a scan in millimetres read as metres is a thousand times too big.
 PLAUSIBLE_SCAN_M = (0.005, 20.0)
+
+
+def _largest_image() -> tuple[int, int]:
+    from bestview_drake.sensing.realsense import PRESETS
+
+    return max(((p.width, p.height) for p in PRESETS.values()), key=lambda size: size[0] * size[1])
+
+
+#: The most points a scan may hold: one per pixel of the largest depth image of the sensor presets
+#: (1280 x 720 = 921,600). More is not one camera's scan (merge and voxelize clouds first).
+LARGEST_IMAGE = _largest_image()
+MAX_SCAN_POINTS = LARGEST_IMAGE[0] * LARGEST_IMAGE[1]
 
 
 def add_match_parser(subparsers) -> argparse.ArgumentParser:
@@ -103,7 +117,9 @@ def run_match(args: argparse.Namespace) -> int:
     if args.model is None:
         raise MatchingError("--model: required (the part's mesh), unless --bop gives the model")
     if args.scene is not None:
+        check_scan_count(ply_vertex_count(args.scene), args.scene)
         p_CQ, n_CQ = _read_ply(args.scene)
+        check_scan_count(len(p_CQ), args.scene)
         scale = _UNITS[args.scene_units]
         units = args.scene_units
         check_scan_units(p_CQ, scale, f"--scene {args.scene}", "--scene-units", units)
@@ -122,6 +138,7 @@ def run_match(args: argparse.Namespace) -> int:
     backend = make_backend(model, config)
     setup_s = time.perf_counter() - start
     X_nominal = None if args.nominal is None else scaled(load_nominal(args.nominal), scale)
+    _log.info("matching %d scan points (voxels, normals, voting, refinement)", len(p_CQ))
     match = find(model, p_CQ * scale, n_CQ, p_CV * scale, X_nominal, config, backend)
     X_CP = match.X_CP.copy()
     X_CP[:3, 3] /= scale
@@ -227,6 +244,30 @@ def check_scan_units(p_CQ: np.ndarray, scale: float, what: str, units_flag: str,
         name = {"m": "metres", "mm": "millimetres"}[fits[0]]
         raise PointCloudError(f"{stem}: it looks like {name}; pass {units_flag} {fits[0]}")
     raise PointCloudError(f"{stem}: expected a scan {low} m to {high:g} m across; check the file and {units_flag}")
+
+
+def check_scan_count(count: int | None, path: Path) -> None:
+    """Raises PointCloudError when a scan holds more than MAX_SCAN_POINTS points (None: unknown)."""
+    if count is not None and count > MAX_SCAN_POINTS:
+        raise PointCloudError(f"--scene {path} holds {count:,} points: more than the {MAX_SCAN_POINTS:,} pixels of a "
+                              f"depth image ({LARGEST_IMAGE[0]} x {LARGEST_IMAGE[1]}, the largest preset's), so not one "
+                              "camera's scan; voxelize or crop it first")
+
+
+def ply_vertex_count(path: Path) -> int | None:
+    """The vertex count a PLY's header declares (read before the points), or None (not a PLY)."""
+    try:
+        with open(path, "rb") as f:
+            header = f.read(4096)
+    except OSError:
+        return None
+    if not header.startswith(b"ply"):
+        return None
+    for line in header.split(b"end_header")[0].decode("ascii", errors="replace").splitlines():
+        words = line.split()
+        if len(words) == 3 and words[:2] == ["element", "vertex"] and words[2].isdigit():
+            return int(words[2])
+    return None
 
 
 def _check_depth_scale(p_CQ: np.ndarray, path: Path, depth_scale: float) -> None:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from bestview_drake.cli.args import add_parallel_options, finite_float, nonnegative_int, workers
 from bestview_drake.errors import BestviewError
-from bestview_drake.io.atomic import check_output_dir
+from bestview_drake.io.atomic import check_output_dir, output_lock
 from bestview_drake.scenario.planner import COST_FUNCTIONS, METHODS
 
 
@@ -41,6 +41,7 @@ def run_plan(args: argparse.Namespace) -> int:
     from bestview_drake.offline.run import plan
     from bestview_drake.offline.workers import RayPool, connect_ray
     from bestview_drake.scenario import load_scenario, overlay_of
+    from bestview_drake.station.builder import check_meshes
 
     check_output_dir(args.out)
     if args.surface_from is not None and not (args.surface_from / "views.csv").is_file():
@@ -52,15 +53,17 @@ def run_plan(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, [overlay], "the command line")
     planner = scenario.planner
     count = workers(args)
-    pool = None
-    if args.ray:
-        pool = RayPool(scenario, count, connect_ray(args.ray))
-    try:
-        result = plan(scenario, planner.method, args.out, surface_from=args.surface_from, workers=count or 1,
-                      pool=pool, reachability_cache=args.reach_cache)
-    finally:
-        if pool is not None:
-            pool.close()
+    with output_lock(args.out):  # a second plan into --out is refused while this one runs
+        pool = None
+        if args.ray:
+            check_meshes(scenario)  # here, before the actors build their stations
+            pool = RayPool(scenario, count, connect_ray(args.ray))
+        try:
+            result = plan(scenario, planner.method, args.out, surface_from=args.surface_from, workers=count or 1,
+                          pool=pool, reachability_cache=args.reach_cache)
+        finally:
+            if pool is not None:
+                pool.close()
     best = result.summary["best_view"]
     if result.summary["reachable_views"] == 0:
         print(f"bestview: {args.scenario}: the part is unreachable from every view checked "

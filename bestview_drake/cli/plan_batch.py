@@ -1,8 +1,13 @@
-"""`bestview plan-batch`: many offline plans on a local process pool or a Ray cluster; OUT/batch.csv."""
+"""`bestview plan-batch`: many offline plans on a local process pool or a Ray cluster; OUT/batch.csv.
+
+Exit status: 0 every plan ran, 1 some failed (batch.csv names each one's error; the others are
+kept), 2 for an input error (every scenario and mesh is checked before any plan starts).
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from bestview_drake.cli.args import add_parallel_options, nonnegative_int, output_dir, workers
@@ -32,5 +37,10 @@ def run_plan_batch(args: argparse.Namespace) -> int:
         ray = connect_ray(args.ray) if args.ray else None
         rows = plan_batch(jobs, out, workers=count or 1, ray=ray)
     found = sum(1 for row in rows if row["best_score"] != "")
+    failed = [row["name"] for row in rows if row["error"]]
     print(f"{len(rows)} plans, {found} with a correct match: {args.out / 'batch.csv'}")
+    if failed:
+        print(f"bestview: {len(failed)} of {len(rows)} plans failed ({', '.join(failed)}): their errors are in "
+              f"{args.out / 'batch.csv'}, the other plans are kept", file=sys.stderr)
+        return 1
     return 0

@@ -12,7 +12,7 @@ import math
 import time
 from pathlib import Path
 
-from bestview_drake.cli.args import finite_float, in_place, output_dir
+from bestview_drake.cli.args import finite_float, in_place, output_dir, polar_angle
 from bestview_drake.io.atomic import write_text_atomic
 
 
@@ -20,8 +20,10 @@ def add_sense_parser(commands) -> argparse.ArgumentParser:
     """Adds `sense` to the CLI's subparsers; returns its parser."""
     sense = commands.add_parser("sense", help="simulate one scan from a view on the sphere")
     sense.add_argument("scenario", type=Path, help="scenario YAML file")
-    sense.add_argument("--phi", type=finite_float, required=True, help="polar angle from the world z axis, degrees")
-    sense.add_argument("--theta", type=finite_float, required=True, help="azimuth from the world x axis, degrees (wrapped)")
+    sense.add_argument("--phi", type=polar_angle, required=True,
+                       help="polar angle from the world z axis, degrees, 0 (above the centre) to 180")
+    sense.add_argument("--theta", type=finite_float, required=True,
+                       help="azimuth from the world x axis, degrees; any value, wrapped into (-180, 180] (244 is -116)")
     sense.add_argument("--roll", type=finite_float, default=None, help="roll about the optical axis, degrees (default: scenario)")
     sense.add_argument("--out", type=Path, default=Path("out/sense"), help="output folder (default out/sense)")
     noise = sense.add_mutually_exclusive_group()

@@ -1,15 +1,20 @@
 """Atomic output: write beside the destination, then rename into place.
 
 `atomic_path` and `write_text_atomic` do it for one file, `atomic_dir` for a command's output
-folder (checked first by `check_output_dir`).
+folder (checked first by `check_output_dir`). `output_lock` keeps a second run from writing into
+the same folder at once: an advisory `flock` on ``.<name>.lock`` beside it, which the system
+releases when its process ends, however it ends, so a killed run's lock never blocks.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import shutil
+import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Iterator
 
@@ -86,6 +91,60 @@ def _writable(folder: Path) -> bool:
     return True
 
 
+class OutputBusy(OutputError):
+    """The output folder is being written by another run (it holds the folder's lock)."""
+
+
+#: The output folders whose locks this process holds: resolved path -> [lock file descriptor, depth].
+_held: dict[Path, list] = {}
+
+
+@contextlib.contextmanager
+def output_lock(path: str | Path, flag: str = "--out") -> Iterator[None]:
+    """Holds the lock of the output folder `path` for the block; re-entrant in one process.
+
+    Raises OutputBusy naming `flag`, the path and the process writing it when another process holds
+    the lock. The lock file ``.<name>.lock`` (beside `path`) holds that process's id and command.
+    """
+    path = Path(path).resolve()
+    if path in _held:
+        _held[path][1] += 1
+        try:
+            yield
+        finally:
+            _held[path][1] -= 1
+        return
+    lock = path.parent / f".{path.name}.lock"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 4096, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise OutputBusy(f"{flag} {path}: is being written by {holder}; wait for it to end or choose "
+                             "another folder") from None
+        try:  # the file may have been removed by the run that held it before: lock the one at the path
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    os.ftruncate(fd, 0)
+    command = " ".join(Path(a).name for a in sys.argv[:2])
+    os.pwrite(fd, f"process {os.getpid()} ({command}, since {time.strftime('%H:%M:%S')})\n".encode(), 0)
+    _held[path] = [fd, 1]
+    try:
+        yield
+    finally:
+        del _held[path]
+        with contextlib.suppress(OSError):
+            os.remove(lock)  # before the unlock: a run waiting on this file then takes a new one
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic_dir(path: str | Path) -> Iterator[Path]:
     """Yields a temporary folder beside `path` to write the outputs into; renames it onto `path`
@@ -99,6 +158,12 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     """
     path = Path(path).resolve()
     path.parent.mkdir(parents=True, exist_ok=True)
+    with output_lock(path, "output folder"), _temporary_dir(path) as tmp:
+        yield tmp
+
+
+@contextlib.contextmanager
+def _temporary_dir(path: Path) -> Iterator[Path]:
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.incomplete-", dir=path.parent))
     try:
         yield tmp

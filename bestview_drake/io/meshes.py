@@ -133,6 +133,8 @@ def read_mesh(
     what = describe_mesh_file(path, field=field, source=source)
     if not path.exists():
         raise MeshError(f"{what} does not exist")
+    if path.is_dir():
+        raise MeshError(f"{what} is a directory: expected a mesh file")
     if not path.is_file():
         raise MeshError(f"{what} is not a file: expected a mesh file")
     suffix = path.suffix.lower()
@@ -147,6 +149,11 @@ def read_mesh(
             f"{what} is {size / 2**30:.1f} GiB: more than the {REFUSE_BYTES / 2**30:.0f} GiB this tool "
             f"reads; decimate it first (to at most {max_faces:,} triangles)"
         )
+    if size == 0:
+        raise MeshError(f"{what} is empty (0 bytes): expected {_a_mesh(suffix)}")
+    other = other_format(path, suffix)
+    if other:
+        raise MeshError(f"{what} is {other}, not {_a_mesh(suffix)}")
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many kinds of errors on bad input
@@ -159,6 +166,51 @@ def read_mesh(
         log("%s: %s; %s triangles left", what, repairs.describe(), f"{len(mesh.faces):,}")
     mesh.metadata["repairs"] = repairs
     return mesh
+
+
+#: File signatures (leading bytes) of formats users mistake for meshes, and their names.
+_SIGNATURES = (
+    (b"\x89PNG\r\n\x1a\n", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"), (b"GIF8", "a GIF image"),
+    (b"BM", "a BMP image"), (b"II*\x00", "a TIFF image"), (b"MM\x00*", "a TIFF image"), (b"%PDF", "a PDF document"),
+    (b"PK\x03\x04", "a ZIP archive (a 3MF, STEP-zip or Office file?)"), (b"\x1f\x8b", "a gzip archive"),
+    (b"7z\xbc\xaf", "a 7-Zip archive"), (b"\x7fELF", "a program (ELF)"), (b"ISO-10303-21", "a STEP file (CAD: export a mesh)"),
+    (b"\xd0\xcf\x11\xe0", "an Office or SolidWorks file"), (b"<?xml", "an XML file"), (b"<html", "an HTML page"),
+    (b"<!DOCTYPE", "an HTML page"),
+)
+
+
+def other_format(path: Path, suffix: str) -> str | None:
+    """What the file at `path` is when its first bytes say it is not a mesh of its extension
+    `suffix` (".obj", ...): ``"a PNG image"``, ``"binary data"``; None when it may be one."""
+    with open(path, "rb") as f:
+        head = f.read(4096)
+    size = path.stat().st_size
+    for magic, name in _SIGNATURES:
+        if head.startswith(magic) or (magic[:1] in b"<I" and head.lstrip().startswith(magic)):
+            if not (suffix == ".stl" and len(head) >= 84 and _binary_stl_size(head) == size):
+                return name
+    if suffix == ".obj" and b"\x00" in head:
+        return "binary data (an OBJ is text)"
+    if suffix == ".ply" and not head.startswith(b"ply"):
+        return "not a PLY file (it does not start with 'ply')"
+    if suffix == ".glb" and not head.startswith(b"glTF"):
+        return "not a GLB file (it does not start with 'glTF')"
+    if suffix == ".gltf" and not head.lstrip().startswith(b"{"):
+        return "not a glTF file (expected JSON)"
+    if suffix == ".stl" and not head.lstrip().lower().startswith(b"solid") and _binary_stl_size(head) != size:
+        return "not an STL file (neither ASCII 'solid' nor a binary STL of its size)"
+    return None
+
+
+def _a_mesh(suffix: str) -> str:
+    """``"an OBJ mesh"``, ``"a PLY mesh"``, ... for a file extension."""
+    name = {".gltf": "glTF"}.get(suffix, suffix[1:].upper())
+    return f"{'an' if name[0] in 'AEIOSF' else 'a'} {name} mesh"
+
+
+def _binary_stl_size(head: bytes) -> int:
+    """The size a binary STL with the header `head` (its first 84 bytes) has: 84 + 50 per triangle."""
+    return 84 + 50 * int.from_bytes(head[80:84], "little") if len(head) >= 84 else -1
 
 
 def repair_mesh(

@@ -3,10 +3,11 @@
 Users plan for whole lines: hundreds of parts and cells. `plan_batch` runs one `plan` per
 scenario file, each in its own process with one worker (a plan's station is built in that
 process; Drake diagrams do not pickle), N at a time on this machine or as Ray tasks of one CPU
-each. Every scenario is loaded and checked before anything starts, so a bad file stops the batch
-with its one-line message before an hour of work. Each plan writes into OUT/<scenario name>/;
-OUT/batch.csv lists them all (a row per scenario: the best view, its score, the counts, the wall
-time), written last and atomically.
+each. Every scenario and every mesh it names is loaded and checked before anything starts, so a
+bad file stops the batch with its one-line message before an hour of work. Each plan writes into
+OUT/<scenario name>/; OUT/batch.csv lists them all (a row per scenario: the best view, its score,
+the counts, the wall time), written last and atomically. A plan that fails all the same (an
+error of ours, not a lost worker) is a row with its `error`; the other plans are kept.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from bestview_drake.scenario import load_scenario, overlay_of
 _log = logging.getLogger(__name__)
 
 BATCH_COLUMNS = ("name", "scenario", "method", "seed", "evaluations", "reachable_views", "correct_matches",
-                 "best_phi_deg", "best_theta_deg", "best_score", "wall_time_s")
+                 "best_phi_deg", "best_theta_deg", "best_score", "wall_time_s", "error")
 
 
 @dataclass(frozen=True)
@@ -48,9 +49,12 @@ def jobs_for(scenarios: list[Path], out_dir: Path, method: str | None, seed: int
     (a repeated name gets a suffix: demo, demo_2)."""
     if not scenarios:
         raise BestviewError("plan-batch: expected at least one scenario file")
+    from bestview_drake.station.builder import check_meshes
+
     jobs, names = [], set()
     for path in scenarios:
-        load_scenario(path, [_overlay(method, seed)], "the command line")  # raises ScenarioError naming the field
+        scenario = load_scenario(path, [_overlay(method, seed)], "the command line")  # ScenarioError naming the field
+        check_meshes(scenario)  # MeshError naming the file, the field and what it is
         name, k = path.stem, 2
         while name in names:
             name, k = f"{path.stem}_{k}", k + 1
@@ -79,8 +83,24 @@ def run_job(job: PlanJob) -> dict:
         "evaluations": summary["evaluations"], "reachable_views": summary["reachable_views"],
         "correct_matches": summary["correct_matches"], "best_phi_deg": best.get("phi_deg", ""),
         "best_theta_deg": best.get("theta_deg", ""), "best_score": best.get("score", ""),
-        "wall_time_s": summary["wall_time_s"],
+        "wall_time_s": summary["wall_time_s"], "error": "",
     }
+
+
+def failed_row(job: PlanJob, error: BaseException) -> dict:
+    """The batch.csv row of a plan that raised `error` (a BestviewError): its name and the message."""
+    return {"name": job.out_dir.name, "scenario": str(job.scenario), "method": job.method or "",
+            "seed": "" if job.seed is None else job.seed, "evaluations": "", "reachable_views": "",
+            "correct_matches": "", "best_phi_deg": "", "best_theta_deg": "", "best_score": "", "wall_time_s": "",
+            "error": str(error)}
+
+
+def _run_or_fail(job: PlanJob) -> dict:
+    try:
+        return run_job(job)
+    except BestviewError as e:
+        _log.error("plan-batch: %s failed: %s", job.out_dir.name, e)
+        return failed_row(job, e)
 
 
 def plan_batch(jobs: list[PlanJob], out_dir: Path, workers: int = 1, ray=None) -> list[dict]:
@@ -106,10 +126,10 @@ def plan_batch(jobs: list[PlanJob], out_dir: Path, workers: int = 1, ray=None) -
 
 def _locally(jobs: list[PlanJob], workers: int) -> list[dict]:
     if workers == 1:
-        return [_logged(i, len(jobs), run_job(job)) for i, job in enumerate(jobs)]
+        return [_logged(i, len(jobs), _run_or_fail(job)) for i, job in enumerate(jobs)]
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as executor:
         with single_thread_env():  # the processes spawn at the submits
-            futures = [executor.submit(run_job, job) for job in jobs]
+            futures = [executor.submit(_run_or_fail, job) for job in jobs]
         rows, lost = [], []
         for i, (job, future) in enumerate(zip(jobs, futures)):
             try:
@@ -130,9 +150,9 @@ def _on_ray(jobs: list[PlanJob], ray) -> list[dict]:
             rows.append(_logged(i, len(jobs), ray.get(ref)))
         except ray.exceptions.RayTaskError as e:
             cause = e.as_instanceof_cause()
-            if isinstance(cause, BestviewError):
-                raise BestviewError(f"plan-batch: {job.scenario}: {cause}") from None
-            raise
+            if not isinstance(cause, BestviewError):
+                raise
+            rows.append(_logged(i, len(jobs), failed_row(job, cause)))
         except (ray.exceptions.WorkerCrashedError, ray.exceptions.RayActorError):
             lost.append(job.out_dir.name)
     if lost:
@@ -141,6 +161,9 @@ def _on_ray(jobs: list[PlanJob], ray) -> list[dict]:
 
 
 def _logged(i: int, total: int, row: dict) -> dict:
+    if row["error"]:
+        _log.info("plan-batch [%d/%d] %s: failed (batch.csv names the error)", i + 1, total, row["name"])
+        return row
     score = row["best_score"]
     _log.info("plan-batch [%d/%d] %s: best score %s, %.1f s", i + 1, total, row["name"],
               f"{score:.3f}" if score != "" else "none", row["wall_time_s"])

@@ -7,11 +7,34 @@ views it needed to reach 95% and 99% of the reference's best score.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
+import logging
 from pathlib import Path
 
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective
+
+_log = logging.getLogger(__name__)
+
+
+def cell_key(scenario) -> str:
+    """The SHA-256 (hex) of the problem a plan solves: the cell (scene, part, extra models: their
+    settings, poses and files' contents, not their paths), the robot, the sensor and the view
+    sphere; not the planner, its cost or seed. Plans with one key have comparable scores."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    digest = hashlib.sha256(b"cell v1\n")
+    files = []
+    for section in (scenario.scene, scenario.part, *scenario.extra_models, scenario.robot, scenario.sensor,
+                    scenario.view_sphere):
+        names = {f.name: getattr(section, f.name) for f in dataclasses.fields(section) if f.name.endswith("file")}
+        files += [names[k] for k in sorted(names)]
+        digest.update(yaml_dump_typed(dataclasses.replace(section, **{k: "" for k in names})).encode())
+    for name in files:
+        digest.update(hashlib.sha256(Path(name).read_bytes()).digest() if name and Path(name).is_file() else b"-")
+    return digest.hexdigest()
 
 
 def best_correct(records: list[ViewRecord]) -> ViewRecord | None:
@@ -56,9 +79,29 @@ def load_summary(run: Path) -> dict:
     return summary
 
 
+def different_cells(run_a: Path, summary_a: dict, run_b: Path, summary_b: dict) -> str | None:
+    """A warning naming both scenarios when two plans' cells differ (their summaries' `cell` keys;
+    for plans written before the key, their scenario files), else None."""
+    a, b = summary_a.get("cell"), summary_b.get("cell")
+    if a is not None and b is not None:
+        if a == b:
+            return None
+        why = "their cells, robot, sensor or view sphere differ"
+    elif summary_a.get("scenario") == summary_b.get("scenario"):
+        return None
+    else:
+        why = "their scenario files differ (the plans predate the cell key: the cells could not be compared)"
+    return (f"{run_b} plans scenario {summary_b.get('scenario', '?')} and the reference {run_a} plans "
+            f"{summary_a.get('scenario', '?')}: {why}, so the score and time ratios compare different problems")
+
+
 def compare_runs(runs: list[Path]) -> str:
     """A Markdown table comparing runs; the first is the reference."""
     rows = [(run, load_summary(run), load_views_csv(run / "views.csv")) for run in runs]
+    for run, summary, _ in rows[1:]:
+        warning = different_cells(runs[0], rows[0][1], run, summary)
+        if warning:
+            _log.warning("%s", warning)
     reference = best_correct(rows[0][2])
     ref_score = reference.score if reference else 0.0
     ref_time = rows[0][1]["wall_time_s"]

@@ -140,23 +140,44 @@ def _iterations(path: Path, views: _Views) -> None:
     _save(fig, path)
 
 
-def _best_views(path: Path, records: list[ViewRecord], views: _Views, p_WC: np.ndarray, count: int = 5) -> None:
-    fig = plt.figure(figsize=(6, 6))
-    ax = fig.add_subplot(projection="3d")
+#: The colours of the five best views' arrows, by rank (the best red, as the thesis's figure 6.22).
+RANK_COLORS = ("#d62728", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2")
+
+
+def _best_views(path: Path, records: list[ViewRecord], views: _Views, p_WC: np.ndarray, count: int = 5):
+    """Figure 4: the reachable views in 3D coloured by objective (with its colour bar), the `count`
+    best correct views as arrows from the sensor to the part's centre, each named in a legend
+    beside the plot (rank, score, phi, theta): no labels in the plot to overlap. Returns the figure's
+    label texts (matplotlib Text artists: their boxes must not meet) and the arrows' (start, end)
+    points (3,) in W, after it is saved."""
+    fig = plt.figure(figsize=(10, 6))
+    ax = fig.add_axes((0.08, 0.05, 0.55, 0.9), projection="3d")
     p = views.p_WS[views.reachable]
+    labels = []
     if len(p):
-        ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=views.objective[views.reachable], cmap="viridis", s=10, vmin=0, vmax=1)
+        score = views.objective[views.reachable]
+        dots = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=score, cmap="viridis", s=12, vmin=0,
+                          vmax=max(float(score.max()), 1e-3), depthshade=False)
+        bar = fig.colorbar(dots, ax=ax, shrink=0.55, pad=0.02, location="left")
+        bar.set_label("objective score (0: wrong match)")
+        labels.append(bar.ax.yaxis.label)
+    handles, arrows = [], []
     for rank, r in enumerate([r for r in ranked(records) if r.reach == 1 and r.correct][:count]):
         start = np.array([r.x, r.y, r.z])
-        arrow = 0.6 * (p_WC - start)
-        ax.quiver(*start, *arrow, color="red" if rank == 0 else "orange", linewidth=2 if rank == 0 else 1)
-        ax.text(*start, f"{rank + 1}: {r.score:.2f}", fontsize=7)
-    ax.scatter(*p_WC, c="black", s=30, marker="s")
+        arrows.append((start, p_WC))  # to the part's marker, the arrowhead on it
+        handles.append(ax.quiver(*start, *(p_WC - start), color=RANK_COLORS[rank], linewidth=2.5 if rank == 0 else 1.5,
+                                 arrow_length_ratio=0.12,
+                                 label=f"{rank + 1}: score {r.score:.2f}, phi {r.phi_deg:.0f}, theta {r.theta_deg:.0f}"))
+    handles.append(ax.scatter(*p_WC, c="black", s=40, marker="s", depthshade=False, label="the part (sphere centre)"))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.set_title("best views, pointing at the part")
+    legend = fig.legend(handles=handles, loc="center left", bbox_to_anchor=(0.68, 0.5), fontsize=9, frameon=True,
+                        title="best correct views (rank: score, deg)", title_fontsize=9)
+    title = fig.suptitle("best views, pointing at the part", x=0.38)
+    labels += [title, ax.xaxis.label, ax.yaxis.label, ax.zaxis.label, legend.get_title(), *legend.get_texts()]
     _save(fig, path)
+    return labels, arrows
 
 
 def _save(fig, path: Path) -> None:
@@ -178,9 +199,10 @@ def _captions(has_grid: bool) -> dict[str, str]:
         FIGURES[2]: "Score (top) and cost (bottom) of each view in the order the planner evaluated them, reachable "
                     "views green, unreachable red; the black line is the best score so far. "
                     "Thesis figures 6.17 to 6.19.",
-        FIGURES[3]: "The reachable views in 3D (x, y, z of the sensor, coloured by score) and the five best correct "
-                    "views as arrows pointing at the part (black square), the best in red, labelled by rank and "
-                    "score. Thesis figure 6.22.",
+        FIGURES[3]: "The reachable views in 3D (x, y, z of the sensor), coloured by objective score (the colour "
+                    "bar, left), and the five best correct views as arrows from the sensor to the part (black "
+                    "square), the best in red; the legend, right, gives each arrow's rank, score, phi and theta. "
+                    "Thesis figure 6.22.",
     }
 
 

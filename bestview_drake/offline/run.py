@@ -27,8 +27,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from bestview_drake.errors import BestviewError
-from bestview_drake.io.atomic import atomic_dir, check_output_dir, write_text_atomic
+from bestview_drake.io.atomic import atomic_dir, check_output_dir, output_lock, write_text_atomic
 from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective, ranked, save_views_csv
+from bestview_drake.offline.compare import cell_key
 from bestview_drake.offline.evaluation import judge, view_record
 from bestview_drake.offline.evaluator import (
     STAGES,
@@ -47,6 +48,7 @@ from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.planning.reachability_cache import cache_for
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.scenario.planner import METHODS
+from bestview_drake.station.builder import check_meshes
 from bestview_drake.systems.view_controller import ViewController
 from bestview_drake.views import view_sphere
 
@@ -128,10 +130,18 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
     start = time.perf_counter()
     check_workers(workers)
     out_dir = check_output_dir(out_dir, "output folder")
+    with output_lock(out_dir, "output folder"):  # held from the start: a second run into out_dir is refused
+        return _plan(scenario, method, out_dir, surface_from, progress, meshcat, workers, pool, reachability_cache,
+                     start)
+
+
+def _plan(scenario: Scenario, method: str, out_dir: Path, surface_from, progress: bool, meshcat, workers: int, pool,
+          reachability_cache, start: float) -> PlanResult:
     surface = load_views_csv(Path(surface_from) / "views.csv") if surface_from else None
     timings: dict[str, float] = {}
     planner = scenario.planner
     owned_pool = None
+    check_meshes(scenario)  # a broken mesh is one line from here, not a traceback from each worker
     if pool is None and workers > 1:
         owned_pool = pool = LocalPool(scenario, workers)  # the workers build their stations meanwhile
     try:
@@ -275,6 +285,7 @@ def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluat
 
     return {
         "scenario": scenario.source,
+        "cell": cell_key(scenario),
         "method": method,
         "thesis_mode": bool(scenario.planner.bo.thesis_mode) if method == "bo" else False,
         "seed": scenario.seed,

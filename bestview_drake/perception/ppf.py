@@ -34,14 +34,41 @@ p_CS (S, 3), normals n_CS (S, 3) in the cloud frame C.
 
 from __future__ import annotations
 
+import logging
 import math
-from concurrent.futures import ThreadPoolExecutor
+import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
 from bestview_drake.perception.grid import cell_grid, column_runs, kernel_threads
+
+_log = logging.getLogger(__name__)
+
+#: A voting that visits more candidate pairs than this logs its progress (INFO, every 10 %): a
+#: whole camera frame of a small part visits about 9e7 (a 640 x 480 BOP frame), a cloud that
+#: fills a volume (noise) many more.
+LOUD_PAIRS = 1e8
+#: The most candidate pairs a whole-scan voting visits (about a minute on one core): a scene with
+#: more (a cloud that fills a volume rather than lines a surface; a real frame of a small part
+#: stays below a third of it, its samples are spaced relative to the part) takes every k-th
+#: reference point of those it was given, k as small as fits, with a warning.
+MAX_PAIRS = 3e8
+
+
+def reference_stride(p_CS: np.ndarray, max_distance_m: float, stride: int, max_pairs: float = MAX_PAIRS) -> int:
+    """The stride (>= `stride`) of the reference points among the scene samples p_CS (S, 3) that keeps
+    the voting's candidate pairs (`candidate_pairs`) within max_pairs."""
+    pairs = candidate_pairs(p_CS, max_distance_m) / stride
+    if pairs <= max_pairs:
+        return stride
+    wider = int(math.ceil(stride * pairs / max_pairs))
+    _log.warning("the scan's %d samples make %.2g candidate pairs, more than %.2g (a cloud filling a volume, not a "
+                 "surface?): voting from every %d-th sample instead of every %d-th", len(p_CS), pairs, max_pairs,
+                 wider, stride)
+    return wider
 
 
 @dataclass(frozen=True)
@@ -184,6 +211,28 @@ def train_ppf(p_PM: np.ndarray, n_PM: np.ndarray, distance_step_m: float, angle_
                     np.concatenate(alphas)[order].astype(np.int16))
 
 
+def candidate_pairs(p_CS: np.ndarray, max_distance_m: float) -> int:
+    """How many (reference, second point) pairs the voting visits when every point of p_CS (S, 3),
+    metres, is a reference: for each point, the points in the 3 x 3 x 3 cells of edge
+    max_distance_m around its own (what `_vote_block` walks, before the distance test)."""
+    if len(p_CS) == 0:
+        return 0
+    cells = cell_grid(np.asarray(p_CS, dtype=np.float64), max_distance_m)
+    counts = np.diff(cells.cell_start)
+    extent = cells.extent
+    ijk = np.stack(np.unravel_index(cells.cell_keys, tuple(extent)), axis=1)
+    around = np.zeros(len(counts), np.int64)
+    for offset in np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1])).reshape(3, -1).T:
+        q = ijk + offset
+        inside = np.all((q >= 0) & (q < extent), axis=1)
+        key = (q[:, 0] * extent[1] + q[:, 1]) * extent[2] + q[:, 2]
+        at = np.searchsorted(cells.cell_keys, key)
+        hit = inside & (at < len(counts))
+        hit[hit] = cells.cell_keys[at[hit]] == key[hit]
+        around[hit] += counts[at[hit]]
+    return int(np.dot(counts, around))
+
+
 def vote(table: PpfTable, n_model: int, p_CS: np.ndarray, n_CS: np.ndarray, references: np.ndarray,
          max_distance_m: float, cap: int, spread_margin: float, allowed: np.ndarray | None = None) -> Votes:
     """Votes in the (model point, alpha) accumulator of each reference point; returns its peaks.
@@ -234,9 +283,19 @@ def vote(table: PpfTable, n_model: int, p_CS: np.ndarray, n_CS: np.ndarray, refe
     # The kernel releases the GIL: blocks of reference points run in threads, each writing its
     # own rows, so the result does not depend on the number of threads.
     workers = max(1, min(kernel_threads(), len(references) // 64))
-    edges = np.linspace(0, len(references), 4 * workers + 1).astype(np.int64)
+    pairs = candidate_pairs(p_CS, max_distance_m) * len(references) / len(p_CS)
+    loud = pairs > LOUD_PAIRS
+    edges = np.linspace(0, len(references), (40 if loud else 4 * workers) + 1).astype(np.int64)
+    if loud:
+        _log.info("voting: %d reference points, %.2g candidate pairs (progress every 10 %%)", len(references), pairs)
+    start, reported = time.perf_counter(), 0
     with ThreadPoolExecutor(workers) as pool:
-        list(pool.map(run, zip(edges[:-1], edges[1:])))
+        futures = [pool.submit(run, block) for block in zip(edges[:-1], edges[1:])]
+        for done, future in enumerate(as_completed(futures), start=1):
+            future.result()
+            if loud and 10 * done // len(futures) > reported:
+                reported = 10 * done // len(futures)
+                _log.info("voting: %d %% in %.1f s", 10 * reported, time.perf_counter() - start)
     centre = alpha_bin + (0.5 if spread_margin > 0 else 0.0)
     return Votes(references, model_index, centre * (2 * math.pi / table.n_alpha), np.maximum(votes, 0).astype(float))
 

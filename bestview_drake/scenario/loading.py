@@ -197,6 +197,8 @@ def _resolve_paths(scenario: Scenario, path: Path, label: str) -> Scenario:
                 raise ScenarioError(f"{label}: {field_name}: expected a mesh file, got nothing")
             return ""
         resolved = (base / value).resolve()
+        if resolved.is_dir():
+            raise ScenarioError(f"{label}: {field_name}: '{value}' is a directory (at {resolved}); expected a file")
         if not resolved.is_file():
             raise ScenarioError(f"{label}: {field_name}: file '{value}' not found (looked at {resolved})")
         return str(resolved)

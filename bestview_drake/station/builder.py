@@ -222,6 +222,22 @@ def make_station(
     return diagram
 
 
+def check_meshes(scenario: Scenario, cache_dir: Path | None = None) -> None:
+    """Reads, checks and converts (`drake_obj`, cached by content) every mesh the station of
+    `scenario` loads, so that a broken file is one MeshError naming its field here, in the
+    calling process, before worker processes build stations of their own."""
+    cache_dir = cache_dir or default_cache_dir()
+    source = Path(scenario.source) if scenario.source else None
+    meshes = [(scenario.scene.file, scenario.scene.units, "scene.file", False),
+              (scenario.scene.collision_file, scenario.scene.units, "scene.collision_file", False),
+              (scenario.part.file, scenario.part.units, "part.file", True)]
+    meshes += [(extra.file, extra.units, f"extra_models[{i}].file", False) for i, extra in enumerate(scenario.extra_models)
+               if Path(extra.file).suffix.lower() not in (".sdf", ".urdf", ".xml")]
+    for file, units, field, solid in meshes:
+        if file:
+            drake_obj(file, units=units, field=field, source=source, cache_dir=cache_dir, solid=solid)
+
+
 def _add_panda(plant: MultibodyPlant, scenario: Scenario, cache_dir: Path, robot_urdf: Path | None = None):
     (panda,) = Parser(plant).AddModels(str(robot_urdf or panda_urdf(cache_dir)))
     plant.WeldFrames(

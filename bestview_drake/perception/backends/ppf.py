@@ -14,7 +14,7 @@ from bestview_drake.perception.backends.base import Hypothesis
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.nominal import Nominal, vote_mask
 from bestview_drake.perception.poses import cluster_poses
-from bestview_drake.perception.ppf import Votes, local_frames, poses_from_votes, vote
+from bestview_drake.perception.ppf import Votes, local_frames, poses_from_votes, reference_stride, vote
 from bestview_drake.perception.refine import icp_target, refine_pose
 from bestview_drake.perception.scene import SceneCloud
 from bestview_drake.perception.score import surface_matches
@@ -52,6 +52,8 @@ class PpfBackend:
         """
         model, config = self._model, self._config
         stride = config.reference_stride if near is None else config.nominal_reference_stride
+        if near is None:  # the nominal search's crop is small; a whole scan's voting is bounded
+            stride = reference_stride(scene.p_CS, model.diameter_m, stride)
         references = np.arange(0, len(scene.p_CS), stride)
         allowed = None
         if near is not None:
