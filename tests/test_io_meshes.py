@@ -61,9 +61,9 @@ def test_unknown_units(tmp_path):
 @pytest.mark.parametrize(
     ("name", "content", "expected"),
     [
-        ("empty.obj", "", "holds no triangles"),
+        ("empty.obj", "", r"is empty \(0 bytes\): expected an OBJ mesh"),
         ("notes.obj", "just some text\nand more\n", "holds no triangles"),
-        ("notes.stl", "just some text\n", "(holds no triangles|could not be read)"),
+        ("notes.stl", "just some text\n", "is not an STL file .neither ASCII 'solid' nor a binary STL of its size"),
         ("notes.txt", "just some text\n", "has the extension '.txt': expected a mesh file"),
     ],
 )

@@ -110,6 +110,56 @@ def _screenshot(url: str, png: Path) -> np.ndarray:
     return np.asarray(Image.open(png).convert("RGB"))
 
 
+def _chromium(url: str, *flags: str) -> subprocess.CompletedProcess:
+    with tempfile.TemporaryDirectory() as profile:
+        return subprocess.run(
+            [str(CHROMIUM), "--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+             "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={profile}", "--virtual-time-budget=8000", "--window-size=1280,800", *flags, url],
+            capture_output=True, text=True, timeout=CHROMIUM_TIMEOUT_S)
+
+
+def dump_dom(url: str) -> str:
+    """The page's DOM after its scripts ran (headless Chromium's --dump-dom)."""
+    return _chromium(url, "--dump-dom").stdout
+
+
+BOXES = """<html><body style="margin:0"><iframe id="f" src="{url}" width="1280" height="800" style="border:0"></iframe>
+<script>document.getElementById("f").onload = () => setTimeout(() => {{
+  const d = document.getElementById("f").contentDocument;
+  const boxes = [...d.querySelectorAll({selector!r})].map(e => {{
+    const r = e.getBoundingClientRect(); return [e.textContent.trim().slice(0, 60), r.left, r.top, r.right, r.bottom]; }});
+  const pre = document.createElement("pre"); pre.id = "boxes"; pre.textContent = JSON.stringify(boxes);
+  document.body.appendChild(pre); }}, 500);</script></body></html>"""
+
+
+def element_boxes(page: Path, selector: str) -> list[tuple[str, float, float, float, float]]:
+    """(text, left, top, right, bottom) in CSS px of the elements `selector` picks in the page
+    file `page`, laid out by headless Chromium at 1280 x 800 (the page framed by one beside it)."""
+    import html
+    import json
+
+    wrapper = page.parent / f".boxes_{page.stem}.html"
+    wrapper.write_text(BOXES.format(url=page.resolve().as_uri(), selector=selector))
+    try:
+        dom = _chromium(wrapper.as_uri(), "--allow-file-access-from-files", "--dump-dom").stdout
+    finally:
+        wrapper.unlink()
+    found = re.search(r'<pre id="boxes">(.*?)</pre>', dom, re.S)
+    assert found, f"no boxes measured in {page}: {dom[-2000:]}"
+    return [tuple(b) for b in json.loads(html.unescape(found.group(1)))]
+
+
+def overlapping(boxes) -> list[tuple[str, str]]:
+    """The pairs of `element_boxes` whose rectangles intersect (by more than half a pixel)."""
+    pairs = []
+    for i, (a, *ra) in enumerate(boxes):
+        for b, *rb in boxes[i + 1:]:
+            if min(ra[2], rb[2]) - max(ra[0], rb[0]) > 0.5 and min(ra[3], rb[3]) - max(ra[1], rb[1]) > 0.5:
+                pairs.append((a, b))
+    return pairs
+
+
 def colour_masks(image: np.ndarray) -> dict[str, np.ndarray]:
     """Boolean H x W masks of the colour classes of the view page (see the module docstring)."""
     r, g, b = (image[..., i].astype(int) for i in range(3))
@@ -178,3 +228,57 @@ def _check_screenshot(image: np.ndarray, n_green: int, n_red: int, png: Path) ->
         "candidate views": len(green) >= n_green // 2 and len(red) >= n_red // 2,
     }
     return [name for name, ok in checks.items() if not ok], found
+
+
+# Issue 28: the plan's pages explain themselves, and `plan` starts no Meshcat server.
+
+
+@pytest.fixture(scope="module")
+def plan_pages(tmp_path_factory):
+    """A small grid plan of a box cell through the real entry point: (its folder, its output)."""
+    from tests.conftest import write_box
+
+    folder = tmp_path_factory.mktemp("plan_pages")
+    write_box(folder / "block.stl", (0.4, 0.4, 0.1), center=(0.0, 0.0, 0.05))
+    write_box(folder / "part.obj", (0.06, 0.06, 0.06), center=(0.0, 0.0, 0.03))
+    (folder / "box.yaml").write_text(
+        "scene: {file: block.stl, X_WA: {translation: [0.6, 0.0, 0.0]}}\n"
+        "part: {file: part.obj, X_WP: {translation: [0.6, 0.0, 0.1]}}\n"
+        "sensor: {noise: {enabled: false}}\nplanner: {grid_n_phi: 2, grid_n_theta: 3}\n")
+    out = folder / "plan"
+    result = subprocess.run([sys.executable, "-m", "bestview_drake.cli", "plan", str(folder / "box.yaml"),
+                             "--method", "grid", "--workers", "1", "--out", str(out)],
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return out, result.stdout + result.stderr
+
+
+def test_plan_starts_no_meshcat_server(plan_pages):
+    out, output = plan_pages
+    assert "Meshcat listening" not in output and "localhost:70" not in output, output
+    page = (out / "scene.html").read_text()
+    assert "CONNECTION BLOCK" not in page  # the page holds the scene; it connects to no server
+    assert 'id="legend"' in page
+
+
+def test_scene_page_has_a_legend_and_draws_the_cell(plan_pages, tmp_path):
+    out, _ = plan_pages
+    boxes = element_boxes(out / "scene.html", "#legend .legend-title, #legend .legend-item, #legend .legend-note")
+    assert len(boxes) == 8 and not overlapping(boxes), boxes  # title, six colours, the note
+    assert "coloured by objective score" in boxes[1][0] and all(b[3] > b[1] and b[4] > b[2] for b in boxes)
+    image = _screenshot((out / "scene.html").as_uri(), tmp_path / "scene.png")
+    masks = colour_masks(image)
+    legend = np.zeros(image.shape[:2], bool)
+    left, top, right, bottom = (int(round(v)) for v in boxes[0][1:])
+    legend[: int(max(b[4] for b in boxes)) + 12, : right + 12] = True
+    assert masks["robot_white"][~legend].sum() >= 5000 and masks["robot_dark"].sum() >= 500  # the Panda
+    assert masks["scene"][~legend].sum() >= 2000  # the block (the cell's colour)
+    assert masks["part"].sum() >= 20  # the part
+
+
+def test_report_page_figures_load_and_do_not_overlap(plan_pages):
+    out, _ = plan_pages
+    dom = dump_dom((out / "report.html").as_uri())
+    assert dom.count('data-state="loaded"') == 4, dom[-3000:]  # every figure's PNG displayed
+    boxes = element_boxes(out / "report.html", "figure img, figcaption")
+    assert len(boxes) == 8 and not overlapping(boxes), boxes

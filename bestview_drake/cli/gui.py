@@ -42,7 +42,7 @@ def add_gui_parser(commands) -> argparse.ArgumentParser:
 
 def run_gui(args: argparse.Namespace) -> int:
     from bestview_drake.gui.page import open_meshcat
-    from bestview_drake.gui.server import GuiServer, ServerOptions
+    from bestview_drake.gui.server import HINT, GuiServer, ServerOptions
     from bestview_drake.online.reader import load_plan
     from bestview_drake.scenario import load_scenario
     from bestview_drake.twin.truth import load_truth
@@ -55,13 +55,15 @@ def run_gui(args: argparse.Namespace) -> int:
         load_plan(args.plan)
     meshcat = open_meshcat(args.port)
     print(f"Meshcat: {meshcat.web_url()}", flush=True)
-    if args.browser:
-        import webbrowser
-
-        webbrowser.open(meshcat.web_url())
     options = ServerOptions(out_dir=args.out, truth=args.truth, plan_dir=args.plan, save_path=args.save,
                             workers=args.workers, reach_cache=args.reach_cache)
     server = GuiServer(scenario, meshcat, options)
+    page = server.page.write_page(HINT)
+    print(f"page: {page.as_uri()} (open it; the controls are top right)", flush=True)
+    if args.browser:
+        import webbrowser
+
+        webbrowser.open(page.as_uri())
     _log.info("serving %s", args.scenario)
     server.serve(args.max_seconds)
     return 0

@@ -1,5 +1,8 @@
 """`bestview plan`: the offline planner (BO, grid or random): ranked views (views.csv), summary.json, the report.
 
+It starts no server: scene.html is written without one. `--meshcat` draws the plan in a live
+Meshcat too and serves it until Ctrl-C.
+
 Exit status: 0 planned, 1 no view reachable (one line: the reasons counted), 2 for an input error.
 """
 
@@ -7,9 +10,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
-from bestview_drake.cli.args import add_parallel_options, finite_float, nonnegative_int, workers
+from bestview_drake.cli.args import add_parallel_options, finite_float, nonnegative_int, port, workers
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import check_output_dir, output_lock
 from bestview_drake.scenario.planner import COST_FUNCTIONS, METHODS
@@ -29,6 +33,10 @@ def add_plan_parser(commands) -> argparse.ArgumentParser:
     plan.add_argument("--alpha", type=finite_float, default=None, help="the thesis's UCB alpha (default: the scenario's)")
     plan.add_argument("--surface-from", type=Path, default=None,
                       help="a grid run's folder to draw the report's score surface from")
+    plan.add_argument("--meshcat", action="store_true",
+                      help="also draw the plan in a live Meshcat server and keep serving it until Ctrl-C (default: "
+                           "no server; scene.html holds the same scene as a page that opens offline)")
+    plan.add_argument("--port", type=port, default=None, help="with --meshcat: its port (default: first free of 7000-7099)")
     add_parallel_options(plan)
     plan.add_argument("--no-reach-cache", dest="reach_cache", action="store_false",
                       help="check every view's reachability anew (default: answers are kept in the cache folder "
@@ -53,6 +61,7 @@ def run_plan(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, [overlay], "the command line")
     planner = scenario.planner
     count = workers(args)
+    meshcat = _meshcat(args.port) if args.meshcat else None
     with output_lock(args.out):  # a second plan into --out is refused while this one runs
         pool = None
         if args.ray:
@@ -60,7 +69,7 @@ def run_plan(args: argparse.Namespace) -> int:
             pool = RayPool(scenario, count, connect_ray(args.ray))
         try:
             result = plan(scenario, planner.method, args.out, surface_from=args.surface_from, workers=count or 1,
-                          pool=pool, reachability_cache=args.reach_cache)
+                          pool=pool, reachability_cache=args.reach_cache, meshcat=meshcat)
         finally:
             if pool is not None:
                 pool.close()
@@ -79,7 +88,24 @@ def run_plan(args: argparse.Namespace) -> int:
               f"{result.summary['evaluations']} views evaluated in {result.summary['wall_time_s']:.1f} s")
     print(f"ranked views: {result.csv}")
     print(f"report: {result.report.resolve().as_uri()}")
+    if meshcat is not None:
+        print(f"Meshcat: {meshcat.web_url()} shows the plan; Ctrl-C to stop serving it", flush=True)
+        try:
+            while True:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
     return 0
+
+
+def _meshcat(port: int | None):
+    """A live Meshcat server for --meshcat (its URL printed once the plan is drawn)."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    params = MeshcatParams()
+    if port is not None:
+        params.port = port
+    return Meshcat(params)
 
 
 def _reasons(records) -> str:

@@ -29,6 +29,7 @@ from pydrake.perception import BaseField, Fields, PointCloud
 
 from bestview_drake.gui.controls import BUTTONS, Slider
 from bestview_drake.gui.sign import sign_pose, write_sign
+from bestview_drake.offline.static_meshcat import legend, viewer_page
 
 _log = logging.getLogger(__name__)
 
@@ -74,6 +75,28 @@ class Page:
         self._folder = Path(tempfile.mkdtemp(prefix="bestview-gui-"))
         self._signs = 0
         self._p_WC = np.zeros(3)
+        # Meshcat's grid and world axes explain nothing here (a grey fan, an orange and a cyan segment).
+        meshcat.SetProperty("/Grid", "visible", False)
+        meshcat.SetProperty("/Axes", "visible", False)
+
+    def write_page(self, hint: str) -> Path:
+        """The page to open: Meshcat's viewer as a file connected to this server, its controls open,
+        `hint` and a legend of the colours over the scene; returns its path."""
+        items = [("rgb(38,115,255)", "the scan of the current view (camera.point_cloud)"),
+                 ("rgb(255,217,0)", "the part at the matched pose: correct"),
+                 ("rgb(230,0,230)", "the part at the matched pose: wrong"),
+                 ("rgb(26,204,51)", "candidate views reachable"), ("rgb(230,26,26)", "candidate views out of reach"),
+                 ("rgb(140,140,140)", "candidate views not checked yet"),
+                 ("linear-gradient(to right, #440154, #21918c, #fde725)", "views scored by a plan (objective)")]
+        body = (legend(items, "bestview gui", hint)
+                + "<style>#stats-plot{display:none !important}</style>"  # the sim's realtime rate: none here
+                + "<script>viewer.gui.open();</script>")  # the controls shown, not folded away
+        page = viewer_page(body_html=body, ws_url=self.meshcat.ws_url())
+        # Meshcat's files (the sign's texture) by relative URL, from the server.
+        page = page.replace("<head>", f'<head>\n  <base href="{self.meshcat.web_url()}/">', 1)
+        path = self._folder / "page.html"
+        path.write_text(page)
+        return path
 
     # Controls.
 
@@ -182,9 +205,11 @@ class Page:
             self.meshcat.SetTransform(path, RigidTransform((lo + hi) / 2))
 
     def look_at(self, p_WC: np.ndarray) -> None:
-        """The page's camera on a point from the front left, above (the sign above it)."""
+        """The page's camera on a point from the front left, above (the sign above it), turned a
+        little towards the sign, so that the controls (top right) do not hide it."""
         self._p_WC = np.asarray(p_WC, dtype=float)
-        self.meshcat.SetCameraPose(self._p_WC + EYE_OFFSET_W, self._p_WC)
+        target = self._p_WC + 0.3 * SIGN_OFFSET_W
+        self.meshcat.SetCameraPose(target + EYE_OFFSET_W, target)
 
     def delete(self, path: str) -> None:
         self.meshcat.Delete(path)

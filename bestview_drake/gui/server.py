@@ -46,6 +46,14 @@ _log = logging.getLogger(__name__)
 POLL_S = 0.1
 #: Seconds per step spent checking the candidates' reachability.
 CHECK_BUDGET_S = 0.15
+#: At most this many candidates are checked for the view the page opens on (most promising first).
+OPENING_CHECKS = 40
+#: ... and at most this many reachable ones looked through (IK, scan, match: about 0.2 s each).
+OPENING_LOOKS = 4
+#: The page's one-line hint (the sign's first line).
+HINT = ("the controls are top right: move view phi / theta, or run plan: BO, then next ranked view; "
+        "drag to turn, scroll to zoom")
+
 #: A view this close to a candidate (radians) is that candidate: half the view sliders' step.
 ON_GRID_RAD = math.radians(0.5 * ui.VIEW_STEP)
 
@@ -101,7 +109,7 @@ class GuiServer:
         self.settings = settings_of(scenario)
         self.stopped = False
         self.update_times_s: list[float] = []  # control change -> page drawn, per view update
-        self._lines: dict[str, str] = {}
+        self._lines: dict[str, str] = {"hint": HINT}
         self._plan_job: Job | None = None
         self._plan_budget = 0
         self._inspect_job: Job | None = None
@@ -119,10 +127,54 @@ class GuiServer:
         if self._plan_dir is not None:
             self._load_plan(self._plan_dir)
             self._step_ranked(1)  # the first step shows the plan's best view
+        else:
+            self._open_on_best_reachable()
         self.page.look_at(self.sphere.p_WC)
         self._update_view()
+        self.first_look = self.look  # what the page opened on
         self._draw_candidates()
         self._say()
+
+    def _open_on_best_reachable(self) -> None:
+        """Sets the view to the best of the first OPENING_LOOKS reachable grid candidates, taken in
+        the order of their forecast share of the part seen (`offline.proxy`: ray casting, no
+        render): each is looked through (IK, scan, match) and the best correct match wins, else the
+        first reachable one. At most OPENING_CHECKS reachability checks; none reachable among them:
+        the view stays at the middle of the limits."""
+        from dataclasses import replace
+
+        from bestview_drake.offline.proxy import candidate_forecast
+
+        tic = time.perf_counter()
+        forecast = candidate_forecast(self.scenario, self.cell.model, self.candidates.p_WV,
+                                      np.asarray(self.sphere.p_WC, dtype=float))
+        v = self.settings.view
+        best, looks = None, 0
+        for index in np.argsort(-forecast, kind="stable")[:OPENING_CHECKS]:
+            phi, theta = self.candidates.phi_theta[index]
+            X_WS = self.cell.sensor_pose(self.sphere, math.degrees(phi), math.degrees(theta), v.roll_deg, v.radius_m)
+            answer = self.cell.reach(X_WS)
+            self.candidates.set_reach(index, answer.reachable, answer.reason)
+            if not answer.reachable:
+                continue
+            look = self.cell.look(X_WS)
+            value = look.outcome.objective_score if look.outcome is not None and look.outcome.correct else -1.0
+            if best is None or value > best[0]:
+                best = (value, phi, theta)
+            looks += 1
+            if looks == OPENING_LOOKS:
+                break
+        if best is None:
+            _log.info("none of the %d most promising candidates is reachable: opening on the middle of the limits",
+                      min(OPENING_CHECKS, len(forecast)))
+            return
+        value, phi, theta = best
+        view = replace(v, phi_deg=float(np.degrees(phi)), theta_deg=float(np.degrees(theta)))
+        self.settings = replace(self.settings, view=view)
+        self.page.set_values(ui.slider_values(self.settings, tuple(self.sphere.p_WC)))
+        _log.info("opening on phi %.1f, theta %.1f deg: the best of %d reachable candidates (objective %s; %.2f s)",
+                  view.phi_deg, view.theta_deg, looks, f"{value:.3f}" if value >= 0 else "none correct",
+                  time.perf_counter() - tic)
 
     # The loop.
 
@@ -410,7 +462,7 @@ class GuiServer:
     # Messages.
 
     def _say(self) -> None:
-        order = ("bad", "error", "view", "inspection", "ranked", "plan", "candidates", "saved", "server")
+        order = ("bad", "error", "view", "inspection", "ranked", "plan", "candidates", "saved", "server", "hint")
         self.page.say([self._lines[k] for k in order if k in self._lines])
 
     @property

@@ -2,8 +2,9 @@
 and before any plan, the candidate views coloured by reachability (`show_candidates`).
 
 The robot stands at the best view's IK solution. Reachable views are coloured by their
-objective score (viridis: dark = 0, yellow = the best), unreachable ones are small and red. The
-scene can be saved as a self-contained HTML page (`Meshcat.StaticHtml`) that opens offline.
+objective score (viridis: dark = 0, yellow = the best), unreachable ones are small and red.
+`show_plan` draws into a Drake `Meshcat` (a server: `bestview plan --meshcat`, the GUI) or into a
+`StaticMeshcat` (no server), which `bestview plan` saves as scene.html with `plan_legend`.
 """
 
 from __future__ import annotations
@@ -18,10 +19,11 @@ from pydrake.perception import PointCloud
 
 from bestview_drake.geometry.transforms import xyz_quat_transform
 from bestview_drake.geometry.viewpoints import sphere_grid
-from bestview_drake.io.views_csv import ViewRecord, ranked
+from bestview_drake.io.views_csv import ViewRecord, objective, ranked
+from bestview_drake.offline.static_meshcat import StaticMeshcat, legend
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import Scenario
-from bestview_drake.station.builder import camera_model, make_station
+from bestview_drake.station.builder import PART_COLOR, SCENE_COLOR, camera_model, make_station
 from bestview_drake.views import view_sphere
 
 _log = logging.getLogger(__name__)
@@ -52,13 +54,18 @@ def show_candidates(meshcat: Meshcat, scenario: Scenario, n_phi: int, n_theta: i
 
 
 def show_plan(meshcat: Meshcat, scenario: Scenario, records: list[ViewRecord], q_best: np.ndarray | None) -> None:
-    """Draws the plan into `meshcat` (see the module docstring)."""
-    diagram = make_station(scenario, meshcat, render=False)
+    """Draws the plan into `meshcat`, a Drake Meshcat or a StaticMeshcat (see the module docstring)."""
+    static = isinstance(meshcat, StaticMeshcat)
+    diagram = make_station(scenario, None if static else meshcat, render=False)
     context = diagram.CreateDefaultContext()
     if q_best is not None:
         plant = diagram.GetSubsystemByName("plant")
         plant.SetPositions(plant.GetMyMutableContextFromRoot(context), plant.GetModelInstanceByName("panda"), q_best)
-    diagram.ForcedPublish(context)
+    if static:
+        scene_graph = diagram.GetSubsystemByName("scene_graph")
+        meshcat.draw_illustration(scene_graph, scene_graph.GetMyContextFromRoot(context))
+    else:
+        diagram.ForcedPublish(context)
     reachable = [r for r in records if r.reach == 1]
     unreachable = [r for r in records if r.reach != 1]
     if reachable:
@@ -72,7 +79,7 @@ def show_plan(meshcat: Meshcat, scenario: Scenario, records: list[ViewRecord], q
     if unreachable:
         cloud = PointCloud(len(unreachable))
         cloud.mutable_xyzs()[:] = np.array([[r.x, r.y, r.z] for r in unreachable]).T
-        meshcat.SetObject("/plan/unreachable", cloud, point_size=0.008, rgba=Rgba(0.9, 0.1, 0.1, 1.0))
+        meshcat.SetObject("/plan/unreachable", cloud, point_size=0.012, rgba=Rgba(0.9, 0.1, 0.1, 1.0))
     best = next((r for r in ranked(records) if r.reach == 1 and r.correct), None)
     if best is not None:
         X_WS = xyz_quat_transform([best.x, best.y, best.z], [best.qx, best.qy, best.qz, best.qw])
@@ -81,6 +88,28 @@ def show_plan(meshcat: Meshcat, scenario: Scenario, records: list[ViewRecord], q
         meshcat.SetLineSegments("/plan/best_frustum", start, end, 2.0, Rgba(1.0, 0.8, 0.0, 1.0))
     p_WC = view_sphere(scenario).p_WC
     meshcat.SetCameraPose(p_WC + np.array([-0.6, -1.1, 0.8]), p_WC)
+
+
+#: CSS stops of matplotlib's viridis (0, 0.25, 0.5, 0.75, 1), for the legend's colour bar.
+VIRIDIS_CSS = "linear-gradient(to right, #440154, #3b528b, #21918c, #5ec962, #fde725)"
+
+
+def plan_legend(records: list[ViewRecord]) -> str:
+    """The legend of the plan's scene (scene.html): what each colour and line is."""
+    reachable = [r for r in records if r.reach == 1]
+    top = max((objective(r) if r.correct else 0.0 for r in reachable), default=0.0)
+    css = lambda color: "rgb({},{},{})".format(*(int(255 * c) for c in color[:3]))  # noqa: E731
+    items = [
+        (VIRIDIS_CSS, f"views checked and rendered ({len(reachable)}), coloured by objective score: dark 0, "
+                      f"yellow the best ({top:.3f}); a wrong match scores 0"),
+        ("rgb(230,26,26)", f"views the robot cannot reach ({len(records) - len(reachable)})"),
+        ("rgb(255,204,0)", "the best view's camera: its field of view to 0.25 m"),
+        ("#f2f2f2", "the robot, at the best view"),
+        (css(SCENE_COLOR), "the cell (scene mesh)"),
+        (css(PART_COLOR), "the part, at its nominal pose"),
+    ]
+    return legend(items, "bestview plan: the views on the sphere around the part",
+                  "Drag to turn, scroll to zoom, right-drag to pan. report.html has the numbers.")
 
 
 def frustum_segments(X_WS: RigidTransform, K: np.ndarray, width: int, height: int, depth: float):

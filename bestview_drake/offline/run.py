@@ -118,7 +118,8 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
         surface_from: a grid run's folder whose views.csv draws the report's score surface (read
             before any work).
         progress: draw a progress bar on stderr.
-        meshcat: a Meshcat to draw the plan in (default: a private one, saved as scene.html).
+        meshcat: a live Drake Meshcat to draw the plan in too (`bestview plan --meshcat`); scene.html
+            is drawn without a server either way (offline/static_meshcat.py).
         workers: 1 evaluates the views through this process's diagram, one at a time; N > 1
             starts N worker processes (offline/workers.py) and evaluates batches in parallel
             (BO: a kriging-believer batch of N views per round). The same seed and worker count
@@ -263,20 +264,22 @@ def _timing_summary(stage_times: dict, timings: dict, run, pool, wall_s: float) 
 
 
 def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord], checker, meshcat=None) -> None:
-    """The Meshcat scene of the plan (views by score, best frustum) as a page that opens offline."""
-    from pydrake.geometry import Meshcat
-
+    """The Meshcat scene of the plan (views by score, best frustum, a legend) as a page that opens
+    offline, drawn with no server (`StaticMeshcat`); also into `meshcat`, a live Drake Meshcat, if given."""
     from bestview_drake.geometry.transforms import xyz_quat_transform
-    from bestview_drake.offline.meshcat_view import show_plan
+    from bestview_drake.offline.meshcat_view import plan_legend, show_plan
+    from bestview_drake.offline.static_meshcat import StaticMeshcat
 
     best = next((r for r in records if r.reach == 1 and r.correct), None)
     q_best = None
     if best is not None:
         X_WS = xyz_quat_transform([best.x, best.y, best.z], [best.qx, best.qy, best.qz, best.qw])
         q_best = checker.check(X_WS).q
-    meshcat = meshcat or Meshcat()
-    show_plan(meshcat, scenario, records, q_best)
-    write_text_atomic(path, meshcat.StaticHtml())
+    static = StaticMeshcat()
+    show_plan(static, scenario, records, q_best)
+    write_text_atomic(path, static.StaticHtml(plan_legend(records)))
+    if meshcat is not None:
+        show_plan(meshcat, scenario, records, q_best)
 
 
 def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluations: int, space, wall_s: float) -> dict:
