@@ -388,6 +388,7 @@ def test_the_page_file_has_its_controls_open_and_a_legend(server, screenshot, tm
     boxes = element_boxes(page, "#legend .legend-title, #legend .legend-item, #legend .legend-note")
     assert len(boxes) == 9 and not overlapping(boxes), boxes
     assert HINT in boxes[-1][0][:60] or boxes[-1][0] == HINT[:60]
-    if os.environ.get("BESTVIEW_GUI_SCREENSHOT"):  # the README's picture: the page as a user opens it
+    if os.environ.get("BESTVIEW_GUI_SCREENSHOT"):  # the README's picture of the page file, at view A
+        _view(server, *VIEW_A)
         image = screenshot(page.as_uri(), tmp_path / "page.png")
         Image.fromarray(image).save(os.environ["BESTVIEW_GUI_SCREENSHOT"].replace(".png", "_page.png"))
