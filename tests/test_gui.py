@@ -316,6 +316,42 @@ def test_page_in_a_browser(server, screenshot, tmp_path):
     assert not server.messages[0].startswith("bad setting")
 
 
+# Issue 28: the page explains itself: it opens on a reachable view, the controls open, a hint and a legend.
+
+
+def test_the_page_opens_on_a_reachable_view_with_a_hint(server):
+    from bestview_drake.gui.server import HINT
+
+    first = server.first_look
+    assert first.reach.reachable, first.reach.reason  # not the middle of the limits (unreachable on the demo)
+    assert HINT in server.messages and "controls are top right" in HINT
+
+
+@pytest.mark.browser
+def test_the_page_file_has_its_controls_open_and_a_legend(server, screenshot, tmp_path):
+    from test_view_browser import dump_dom, element_boxes, overlapping
+
+    from bestview_drake.gui.server import HINT
+
+    page = server.page.write_page(HINT)
+    for _ in range(3):  # the sliders come over the websocket, which virtual time may not wait for
+        dom = dump_dom(page.as_uri())
+        if ui.VIEW_PHI in dom:
+            break
+    import re
+
+    button = re.search(r'<div class="close-button[^"]*"[^>]*>([^<]*)</div>', dom)  # dat.GUI's fold button
+    assert button and button.group(1) == "Close Controls", button  # the controls open, not folded away
+    assert ui.VIEW_PHI in dom and ui.PLAN_BO in dom  # connected to the server: its controls are there
+    boxes = element_boxes(page, "#legend .legend-title, #legend .legend-item, #legend .legend-note")
+    assert len(boxes) == 9 and not overlapping(boxes), boxes
+    assert HINT in boxes[-1][0][:60] or boxes[-1][0] == HINT[:60]
+    if os.environ.get("BESTVIEW_GUI_SCREENSHOT"):  # the README's picture of the page file, at view A
+        _view(server, *VIEW_A)
+        image = screenshot(page.as_uri(), tmp_path / "page.png")
+        Image.fromarray(image).save(os.environ["BESTVIEW_GUI_SCREENSHOT"].replace(".png", "_page.png"))
+
+
 def test_moving_the_cell_rebuilds_it_and_the_candidates(server):
     before = server.cell
     x = server.settings.cell.x
@@ -357,38 +393,3 @@ def test_command_line_serves_and_stops(demo_yaml, server, tmp_path, capsys):
     assert status == 0 and "Meshcat: http" in capsys.readouterr().out
     assert main(["gui", str(demo_yaml), "--no-browser", "--truth", str(tmp_path / "missing.yaml")]) == 2
 
-
-# Issue 28: the page explains itself: it opens on a reachable view, the controls open, a hint and a legend.
-
-
-def test_the_page_opens_on_a_reachable_view_with_a_hint(server):
-    from bestview_drake.gui.server import HINT
-
-    first = server.first_look
-    assert first.reach.reachable, first.reach.reason  # not the middle of the limits (unreachable on the demo)
-    assert HINT in server.messages and "controls are top right" in HINT
-
-
-@pytest.mark.browser
-def test_the_page_file_has_its_controls_open_and_a_legend(server, screenshot, tmp_path):
-    from test_view_browser import dump_dom, element_boxes, overlapping
-
-    from bestview_drake.gui.server import HINT
-
-    page = server.page.write_page(HINT)
-    for _ in range(3):  # the sliders come over the websocket, which virtual time may not wait for
-        dom = dump_dom(page.as_uri())
-        if ui.VIEW_PHI in dom:
-            break
-    import re
-
-    button = re.search(r'<div class="close-button[^"]*"[^>]*>([^<]*)</div>', dom)  # dat.GUI's fold button
-    assert button and button.group(1) == "Close Controls", button  # the controls open, not folded away
-    assert ui.VIEW_PHI in dom and ui.PLAN_BO in dom  # connected to the server: its controls are there
-    boxes = element_boxes(page, "#legend .legend-title, #legend .legend-item, #legend .legend-note")
-    assert len(boxes) == 9 and not overlapping(boxes), boxes
-    assert HINT in boxes[-1][0][:60] or boxes[-1][0] == HINT[:60]
-    if os.environ.get("BESTVIEW_GUI_SCREENSHOT"):  # the README's picture of the page file, at view A
-        _view(server, *VIEW_A)
-        image = screenshot(page.as_uri(), tmp_path / "page.png")
-        Image.fromarray(image).save(os.environ["BESTVIEW_GUI_SCREENSHOT"].replace(".png", "_page.png"))
