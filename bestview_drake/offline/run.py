@@ -27,9 +27,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from bestview_drake.errors import BestviewError
-from bestview_drake.io.atomic import atomic_dir, check_output_dir, write_text_atomic
+from bestview_drake.io.atomic import atomic_dir, check_output_dir, output_lock, write_text_atomic
 from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective, ranked, save_views_csv
 from bestview_drake.lifetimes import owned
+from bestview_drake.offline.compare import cell_key
 from bestview_drake.offline.evaluation import judge, view_record
 from bestview_drake.offline.evaluator import (
     STAGES,
@@ -48,6 +49,7 @@ from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.planning.reachability_cache import cache_for
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.scenario.planner import METHODS
+from bestview_drake.station.builder import check_meshes
 from bestview_drake.systems.view_controller import ViewController
 from bestview_drake.views import view_sphere
 
@@ -117,7 +119,8 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
         surface_from: a grid run's folder whose views.csv draws the report's score surface (read
             before any work).
         progress: draw a progress bar on stderr.
-        meshcat: a Meshcat to draw the plan in (default: a private one, saved as scene.html).
+        meshcat: a live Drake Meshcat to draw the plan in too (`bestview plan --meshcat`); scene.html
+            is drawn without a server either way (offline/static_meshcat.py).
         workers: 1 evaluates the views through this process's diagram, one at a time; N > 1
             starts N worker processes (offline/workers.py) and evaluates batches in parallel
             (BO: a kriging-believer batch of N views per round). The same seed and worker count
@@ -129,10 +132,18 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
     start = time.perf_counter()
     check_workers(workers)
     out_dir = check_output_dir(out_dir, "output folder")
+    with output_lock(out_dir, "output folder"):  # held from the start: a second run into out_dir is refused
+        return _plan(scenario, method, out_dir, surface_from, progress, meshcat, workers, pool, reachability_cache,
+                     start)
+
+
+def _plan(scenario: Scenario, method: str, out_dir: Path, surface_from, progress: bool, meshcat, workers: int, pool,
+          reachability_cache, start: float) -> PlanResult:
     surface = load_views_csv(Path(surface_from) / "views.csv") if surface_from else None
     timings: dict[str, float] = {}
     planner = scenario.planner
     owned_pool = None
+    check_meshes(scenario)  # a broken mesh is one line from here, not a traceback from each worker
     if pool is None and workers > 1:
         owned_pool = pool = LocalPool(scenario, workers)  # the workers build their stations meanwhile
     try:
@@ -254,20 +265,22 @@ def _timing_summary(stage_times: dict, timings: dict, run, pool, wall_s: float) 
 
 
 def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord], checker, meshcat=None) -> None:
-    """The Meshcat scene of the plan (views by score, best frustum) as a page that opens offline."""
-    from bestview_drake.station.meshcats import open_meshcat
-
+    """The Meshcat scene of the plan (views by score, best frustum, a legend) as a page that opens
+    offline, drawn with no server (`StaticMeshcat`); also into `meshcat`, a live Drake Meshcat, if given."""
     from bestview_drake.geometry.transforms import xyz_quat_transform
-    from bestview_drake.offline.meshcat_view import show_plan
+    from bestview_drake.offline.meshcat_view import plan_legend, show_plan
+    from bestview_drake.offline.static_meshcat import StaticMeshcat
 
     best = next((r for r in records if r.reach == 1 and r.correct), None)
     q_best = None
     if best is not None:
         X_WS = xyz_quat_transform([best.x, best.y, best.z], [best.qx, best.qy, best.qz, best.qw])
         q_best = checker.check(X_WS).q
-    meshcat = meshcat or open_meshcat(0)
-    show_plan(meshcat, scenario, records, q_best)
-    write_text_atomic(path, meshcat.StaticHtml())
+    static = StaticMeshcat()
+    show_plan(static, scenario, records, q_best)
+    write_text_atomic(path, static.StaticHtml(plan_legend(records)))
+    if meshcat is not None:
+        show_plan(meshcat, scenario, records, q_best)
 
 
 def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluations: int, space, wall_s: float) -> dict:
@@ -276,6 +289,7 @@ def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluat
 
     return {
         "scenario": scenario.source,
+        "cell": cell_key(scenario),
         "method": method,
         "thesis_mode": bool(scenario.planner.bo.thesis_mode) if method == "bo" else False,
         "seed": scenario.seed,
