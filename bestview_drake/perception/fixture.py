@@ -109,11 +109,13 @@ def scene_fixture(scenario, model, X_WP_nominal: np.ndarray, config) -> FixtureM
     from pathlib import Path
 
     from bestview_drake.io.meshes import load_mesh
-    from bestview_drake.perception.sampling import sample_oriented
+    from bestview_drake.perception.sampling import cached_samples
 
     source = Path(scenario.source) if scenario.source else None
-    mesh = load_mesh(Path(scenario.scene.file), units=scenario.scene.units, field="scene.file", source=source)
-    p_AF, n_AF = sample_oriented(mesh, config.spacing_m, scenario.matching.seed)
+    scene_file = Path(scenario.scene.file)
+    p_AF, n_AF = cached_samples(
+        scene_file, scenario.scene.units, lambda: load_mesh(scene_file, units=scenario.scene.units, field="scene.file", source=source),
+        config.spacing_m, scenario.matching.seed)
     X_WA = scenario.scene.X_WA.GetDeterministicValue().GetAsMatrix4()
     p_WF, n_WF = apply(X_WA, p_AF), n_AF @ X_WA[:3, :3].T
     p_Wc = apply(X_WP_nominal, model.p_PO[None])[0]

@@ -11,7 +11,11 @@ position and the mean normal.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -86,3 +90,38 @@ def sample_oriented(mesh: trimesh.Trimesh, spacing_m: float, seed: int) -> tuple
     """
     p, n = sample_surface_uniform(mesh, spacing_m / 4.0, seed)
     return thin_by_normals(p, n, spacing_m)
+
+
+#: Bump when sample_oriented's output changes for the same inputs (the cache keys carry it).
+SAMPLES_VERSION = 1
+
+
+def cached_samples(mesh_file: Path, units: str, load, spacing_m: float, seed: int,
+                   cache_dir: Path | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """`sample_oriented(load(), spacing_m, seed)`, kept on disk by the file's bytes, the spacing and the
+    seed: a scene's CAD is sampled once, not in every plan, worker and inspection (3 s for a
+    0.5 m^2 cell at 1 mm).
+
+    Args:
+        mesh_file, units: the mesh file and its units (its bytes and the units are the key; `load`
+            reads it as the caller needs).
+        load: () -> trimesh.Trimesh, called on a miss only.
+        spacing_m, seed: see `sample_oriented`.
+        cache_dir: default $BESTVIEW_CACHE/samples (or ~/.cache/bestview_drake/samples).
+    """
+    folder = Path(cache_dir or Path(os.environ.get("BESTVIEW_CACHE", Path.home() / ".cache" / "bestview_drake"))
+                  / "samples")
+    digest = hashlib.sha256(Path(mesh_file).read_bytes())
+    digest.update(f"v{SAMPLES_VERSION} {units} {spacing_m!r} {seed}".encode())
+    path = folder / f"samples_{digest.hexdigest()[:24]}.npz"
+    try:
+        with np.load(path) as stored:
+            return stored["p"], stored["n"]
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        pass
+    p, n = sample_oriented(load(), spacing_m, seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
+    np.savez(tmp, p=p, n=n)
+    os.replace(tmp, path)  # atomic: a reader sees the whole file or none
+    return p, n
