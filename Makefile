@@ -12,8 +12,10 @@ DEMO    := scenes/demo.yaml
 .PHONY: demo test bench system-deps venv clean
 
 demo: venv
-	$(BIN)/bestview sense $(DEMO) --phi 55 --theta 244 --out out/demo/sense
-	$(BIN)/bestview plan $(DEMO) --method bo --out out/demo/plan
+	@t0=$$(date +%s); \
+	$(BIN)/bestview sense $(DEMO) --phi 55 --theta 244 --out out/demo/sense && t1=$$(date +%s) && \
+	$(BIN)/bestview plan $(DEMO) --method bo --out out/demo/plan && t2=$$(date +%s) && \
+	echo "make demo: sense $$((t1 - t0)) s, plan $$((t2 - t1)) s (install: see above, once)"
 
 test: venv
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
@@ -42,11 +44,12 @@ venv: $(VENV)/.installed
 
 $(VENV)/.installed: pyproject.toml | system-deps
 	@test -n "$(PYTHON)" || { echo "Python 3.12 not found: install it or pass PYTHON=/path/to/python3.12"; exit 1; }
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
-	$(BIN)/python -m bestview_drake.cli.warmup
-	touch $@
+	@t0=$$(date +%s); \
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV); \
+	$(BIN)/python -m pip install --quiet --upgrade pip && \
+	$(BIN)/python -m pip install --quiet -e '.[test]' && t1=$$(date +%s) && \
+	$(BIN)/python -m bestview_drake.cli.warmup && t2=$$(date +%s) && \
+	echo "install: pip $$((t1 - t0)) s, numba warm-up $$((t2 - t1)) s" && touch $@
 
 system-deps:
 	@missing=$$(for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \

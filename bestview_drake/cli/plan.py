@@ -86,6 +86,7 @@ def run_plan(args: argparse.Namespace) -> int:
         print(f"best view: phi {best['phi_deg']:.1f} deg, theta {best['theta_deg']:.1f} deg, score {best['score']:.3f} "
               f"(pose error {best['translation_error_mm']:.2f} mm, {best['rotation_error_deg']:.2f} deg); "
               f"{result.summary['evaluations']} views evaluated in {result.summary['wall_time_s']:.1f} s")
+    print(_where_the_time_went(result.summary))
     print(f"ranked views: {result.csv}")
     print(f"report: {result.report.resolve().as_uri()}")
     if meshcat is not None:
@@ -114,3 +115,11 @@ def _reasons(records) -> str:
 
     counts = Counter(record.reason or "unreachable" for record in records)
     return f"{len(records)} views: " + ", ".join(f"{n} {reason}" for reason, n in counts.most_common())
+
+
+def _where_the_time_went(summary: dict) -> str:
+    """One line: the wall time, the set-up and the view loop, and the stages (summed over workers)."""
+    stages = sorted(summary.get("stage_time_s", {}).items(), key=lambda item: -item[1])
+    return (f"time: {summary['wall_time_s']:.1f} s wall: set-up {summary.get('setup_time_s', 0):.1f} s, views "
+            f"{summary.get('loop_time_s', 0):.1f} s on {summary.get('workers', 1)} worker(s); stages (summed over "
+            f"workers): " + ", ".join(f"{name} {seconds:.1f} s" for name, seconds in stages if seconds >= 0.05))
