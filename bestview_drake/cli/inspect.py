@@ -3,6 +3,7 @@
     bestview inspect SCENARIO --plan out/demo --truth scenes/demo_truth.yaml --out out/inspect
     bestview inspect SCENARIO --plan out/demo --truth scenes/demo_truth.yaml --record out/rec --out out/inspect
     bestview inspect SCENARIO --plan out/demo --replay out/rec --out out/inspect2
+    bestview inspect SCENARIO --plan out/demo --robot franka:HOST --camera realsense --record out/rec --out out/real
 
 reads the plan's views (OUT/views.csv of `bestview plan`), builds the twin of the real cell (the
 scenario plus the truth file: the part's actual pose, unknown obstacles), maps the cell with the
@@ -15,7 +16,8 @@ scans offline.
 
 With --record DIR the twin's motions and captures are recorded into DIR (hardware/record.py);
 --replay DIR inspects such a recording instead of the twin (hardware/replay.py: the same plan must
-ask for the recorded motions).
+ask for the recorded motions). --robot franka:HOST and --camera twin|realsense[:SERIAL] inspect a
+real cell (cli/cells.py: --dry-run, --yes); --record records it too.
 
 Exit status: 0 pass, 1 fail, 3 undetermined, 4 missing (nothing that is the part near its nominal
 pose); 2 for bad input (as every subcommand).
@@ -29,6 +31,7 @@ import time
 from pathlib import Path
 
 from bestview_drake.cli.args import duration, in_place, nonnegative_int, output_dir, port
+from bestview_drake.cli.cells import add_cell_options, open_cell, real_cell_asked
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import check_output_dir
 
@@ -60,6 +63,7 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--port", type=port, default=None, help="Meshcat port (default: first free of 7000-7099)")
     parser.add_argument("--duration", type=duration, default=0.0,
                         help="seconds to keep Meshcat served after the run (default 0; replay.html stays)")
+    add_cell_options(parser)
     parser.set_defaults(run=run_inspect)
     return parser
 
@@ -71,8 +75,9 @@ def run_inspect(args: argparse.Namespace) -> int:
     from bestview_drake.twin.truth import load_truth
 
     check_output_dir(args.out)
-    if args.replay is not None and (args.truth is not None or args.record is not None):
-        raise BestviewError("inspect --replay DIR inspects a recording: --truth and --record are for the twin")
+    if args.replay is not None and (args.truth is not None or args.record is not None or real_cell_asked(args)):
+        raise BestviewError("inspect --replay DIR inspects a recording: --truth, --record, --robot and --camera are for "
+                            "a live cell")
     if args.record is not None:
         check_output_dir(args.record, "--record")
     scenario = load_scenario(args.scenario, [overlay_of({"seed": args.seed})], "the command line")
@@ -82,6 +87,8 @@ def run_inspect(args: argparse.Namespace) -> int:
         meshcat = _meshcat(args.port) if args.meshcat else None
         if args.replay is not None:
             run = replay_inspection(scenario, args.plan, args.replay, out, meshcat)
+        elif real_cell_asked(args):
+            run = _inspect_real_cell(args, scenario, truth, out, meshcat)
         else:
             run = run_inspection(scenario, args.plan, truth, out, meshcat, record=args.record)
     files = {name: in_place(path, out, args.out) for name, path in run.files.items()}
@@ -101,6 +108,34 @@ def run_inspect(args: argparse.Namespace) -> int:
         while time.monotonic() < deadline:
             time.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
     return EXIT_STATUS[verdict.status]
+
+
+def _inspect_real_cell(args: argparse.Namespace, scenario, truth, out: Path, meshcat):
+    """The inspection of a real cell (`cli.cells.open_cell`), recorded with --record."""
+    from bestview_drake.online.run import inspect_cell, inspection_config, write_replay
+    from bestview_drake.twin.cell import real_cell
+    from bestview_drake.twin.sim import SimCell
+
+    motion = inspection_config(scenario).motion
+    cell = open_cell(args, scenario, lambda: SimCell(real_cell(scenario, truth), motion.resolution_rad,
+                                                     motion.speed_rad_s, meshcat))
+    try:
+        robot, camera, recording = cell.robot, cell.camera, None
+        if args.record is not None:
+            from bestview_drake.hardware.record import Recording
+
+            recording = Recording(args.record, robot, camera)
+            robot, camera = recording.robot, recording.camera
+        if cell.twin is not None:
+            cell.twin.start_recording()
+        run = inspect_cell(scenario, args.plan, robot, camera, out, meshcat)
+        if cell.twin is not None:
+            cell.twin.publish_recording()
+        if recording is not None:
+            recording.close()
+    finally:
+        cell.close()
+    return write_replay(run, out, meshcat)
 
 
 def _meshcat(port: int | None):

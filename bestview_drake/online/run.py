@@ -112,7 +112,7 @@ def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig 
     cell.publish_recording()
     if recording is not None:
         recording.close()
-    return _write_replay(run, out_dir, meshcat)
+    return write_replay(run, out_dir, meshcat)
 
 
 def replay_inspection(scenario: Scenario, plan_dir: str | Path, folder: str | Path, out_dir: str | Path | None = None,
@@ -128,7 +128,7 @@ def replay_inspection(scenario: Scenario, plan_dir: str | Path, folder: str | Pa
     cell = ReplayCell(folder)
     run = inspect_cell(scenario, plan_dir, cell.robot, cell.camera, out_dir, meshcat, cache_dir)
     cell.finish()
-    return _write_replay(run, out_dir, meshcat)
+    return write_replay(run, out_dir, meshcat)
 
 
 def _write_outputs(out_dir: Path, inspection: Inspection) -> dict[str, Path]:
@@ -142,7 +142,7 @@ def _write_outputs(out_dir: Path, inspection: Inspection) -> dict[str, Path]:
     return files
 
 
-def _write_replay(run: InspectionRun, out_dir: str | Path | None, meshcat) -> InspectionRun:
+def write_replay(run: InspectionRun, out_dir: str | Path | None, meshcat) -> InspectionRun:
     """Adds replay.html (what Meshcat shows, a page that plays offline) to the run's files."""
     if meshcat is not None and out_dir is not None:
         run.files["replay"] = write_text_atomic(Path(out_dir) / "replay.html", meshcat.StaticHtml())

@@ -14,6 +14,7 @@ are degrees, lengths metres.
     matching.py        matching (BACKENDS)
     inspection.py      inspection (OctoMap, motion PLANNERS, scan trajectory, fixture)
     reconstruction.py  reconstruction (spherical path, ICP)
+    hardware.py        hardware: the real cell's drivers (franka, realsense)
 
 This layer sits below the workflows: it imports io/, errors and the settings' own building
 blocks (the BO and cost settings, the sensor presets, the fixture registration settings), never

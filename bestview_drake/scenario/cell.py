@@ -14,6 +14,9 @@ from bestview_drake.scenario.checks import Where, check_pose, check_positive, fa
 
 UNITS = ("m", "mm")
 
+#: The arms `robot.model` may name (their limits and URDFs: `station.arms`).
+ROBOT_MODELS = ("panda", "fr3")
+
 #: Model instance names the station gives itself; an extra model may not take one.
 STATION_NAMES = ("scene", "part", "panda", "flange")
 
@@ -78,7 +81,8 @@ class RobotConfig:
     """The robot.
 
     Fields:
-        model: only "panda" (Franka Emika Panda, from example-robot-data).
+        model: "panda" (Franka Emika Panda, from example-robot-data) or "fr3" (Franka Research 3:
+            the same kinematics, its own joint limits; `station.arms`).
         X_WB: pose of the robot base (panda_link0) in the world.
         q_home: the home configuration, 7 joint angles in radians.
     """
@@ -138,8 +142,8 @@ def check_extra_models(models: list[FixedModelConfig], where: Where) -> None:
 
 
 def check_robot(robot: RobotConfig, where: Where) -> None:
-    if robot.model != "panda":
-        fail(where, "model", "'panda'", robot.model)
+    if robot.model not in ROBOT_MODELS:
+        fail(where, "model", " or ".join(repr(m) for m in ROBOT_MODELS), robot.model)
     check_pose(robot.X_WB, where, "X_WB")
     if len(robot.q_home) != 7 or not all(finite(q) for q in robot.q_home):
         fail(where, "q_home", "7 joint angles in radians", got=f"{len(robot.q_home)} values: {robot.q_home}")

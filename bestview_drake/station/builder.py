@@ -63,12 +63,12 @@ from bestview_drake.paths import MODELS_DIR
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.sensing.d400 import D400Effects
 from bestview_drake.sensing.realsense import PRESETS, intrinsics
+from bestview_drake.station.arms import arm_urdf
 from bestview_drake.station.convex_pieces import convex_pieces
 from bestview_drake.station.drake_meshes import drake_obj
 from bestview_drake.station.panda import (
     END_EFFECTOR_LINK,
     default_cache_dir,
-    panda_urdf,
     srdf_disabled_pairs,
 )
 from bestview_drake.systems.d400_system import D400DepthEffects
@@ -161,7 +161,7 @@ def make_station(
             system commands the arm. The plant's own context then no longer moves the geometry,
             so such a station is not for inverse kinematics (ReachabilityChecker refuses it) and
             has no `panda.state` output.
-        robot_urdf: the arm's URDF instead of the exact Panda (`panda_urdf`): the digital twin's
+        robot_urdf: the arm's URDF instead of the scenario's exact arm (`arms.arm_urdf`): the digital twin's
             arm with its kinematic errors (`twin.kinematics`); its links and joints must be named
             as the Panda's.
 
@@ -223,7 +223,7 @@ def make_station(
 
 
 def _add_panda(plant: MultibodyPlant, scenario: Scenario, cache_dir: Path, robot_urdf: Path | None = None):
-    (panda,) = Parser(plant).AddModels(str(robot_urdf or panda_urdf(cache_dir)))
+    (panda,) = Parser(plant).AddModels(str(robot_urdf or arm_urdf(scenario.robot.model, cache_dir)))
     plant.WeldFrames(
         plant.world_frame(), plant.GetFrameByName("panda_link0", panda), pose(scenario.robot.X_WB)
     )

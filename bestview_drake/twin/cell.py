@@ -86,7 +86,7 @@ class RealCell:
         """The robot's model of itself (`kinematics.ArmModel`, at the scenario's X_WB)."""
         from bestview_drake.twin.kinematics import ArmModel
 
-        return ArmModel(pose(self.nominal.robot.X_WB), self.cache_dir)
+        return ArmModel(pose(self.nominal.robot.X_WB), self.cache_dir, model=self.nominal.robot.model)
 
     def sensor_depth(self, depth: np.ndarray) -> np.ndarray:
         """The depth image the sensor gives, (H, W) float32 metres: the rendered depth (H, W) with
@@ -138,7 +138,7 @@ def real_cell(scenario: Scenario, truth: TruthConfig | None = None, cache_dir: P
     if not errors.kinematics_exact():
         from bestview_drake.twin.kinematics import perturbed_arm_urdf
 
-        robot_urdf = perturbed_arm_urdf(errors.X_JJt, cache_dir)
+        robot_urdf = perturbed_arm_urdf(errors.X_JJt, cache_dir, scenario.robot.model)
     if not errors.exact():
         _log.info("twin (seed %d): %s", truth_seed(scenario, truth), errors.describe())
     return RealCell(twin, scenario, errors, X_ES_true, robot_urdf, cache_dir)

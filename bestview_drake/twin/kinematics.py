@@ -24,7 +24,8 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from bestview_drake.io.atomic import write_text_atomic
-from bestview_drake.station.panda import ARM_JOINTS, END_EFFECTOR_LINK, panda_urdf
+from bestview_drake.station.arms import arm_urdf
+from bestview_drake.station.panda import ARM_JOINTS, END_EFFECTOR_LINK
 
 
 def joint_origin(joint: ET.Element) -> RigidTransform:
@@ -35,12 +36,13 @@ def joint_origin(joint: ET.Element) -> RigidTransform:
     return RigidTransform(RollPitchYaw(rpy), xyz)
 
 
-def perturbed_arm_urdf(X_JJt: Sequence[RigidTransform], cache_dir: Path | None = None) -> Path:
-    """A URDF of the Panda with joint i's origin X_PJ moved to X_PJ X_JJt[i] (7 offsets).
+def perturbed_arm_urdf(X_JJt: Sequence[RigidTransform], cache_dir: Path | None = None, model: str = "panda") -> Path:
+    """A URDF of the arm (`station.arms`, the Panda by default) with joint i's origin X_PJ moved
+    to X_PJ X_JJt[i] (7 offsets).
 
     Written once (named by its content) into the cached Panda's folder, whose meshes it uses.
     """
-    source = panda_urdf(cache_dir)
+    source = arm_urdf(model, cache_dir)
     tree = ET.parse(source)
     joints = {j.get("name"): j for j in tree.getroot().findall("joint")}
     for name, offset in zip(ARM_JOINTS, X_JJt, strict=True):
@@ -59,18 +61,20 @@ def perturbed_arm_urdf(X_JJt: Sequence[RigidTransform], cache_dir: Path | None =
 
 
 class ArmModel:
-    """Forward kinematics of the exact Panda: what the robot reports.
+    """Forward kinematics of the exact arm: what the robot reports.
 
     Args:
         X_WB: the robot base (panda_link0) in the world.
         cache_dir: the station's cache folder (the converted Panda).
-        urdf: another arm (e.g. `perturbed_arm_urdf`'s); default the exact Panda.
+        urdf: another arm (e.g. `perturbed_arm_urdf`'s); default the exact `model`.
+        model: the scenario's robot.model ("panda" or "fr3", `station.arms`).
     """
 
-    def __init__(self, X_WB: RigidTransform, cache_dir: Path | None = None, urdf: Path | None = None):
+    def __init__(self, X_WB: RigidTransform, cache_dir: Path | None = None, urdf: Path | None = None,
+                 model: str = "panda"):
         self._X_WB = X_WB
         self._plant = MultibodyPlant(time_step=0.0)
-        (self._panda,) = Parser(self._plant).AddModels(str(urdf or panda_urdf(cache_dir)))
+        (self._panda,) = Parser(self._plant).AddModels(str(urdf or arm_urdf(model, cache_dir)))
         self._base = self._plant.GetFrameByName("panda_link0", self._panda)
         self._plant.WeldFrames(self._plant.world_frame(), self._base)
         self._plant.Finalize()

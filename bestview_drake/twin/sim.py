@@ -131,6 +131,16 @@ class SimCell:
             self._visualizer.StopRecording()
             self._visualizer.PublishRecording()
 
+    def place(self, q: np.ndarray) -> Execution:
+        """Puts the twin's arm at q (7,) radians without a planned motion (checked there): where a
+        real robot reports itself, for a twin that follows it (`following_camera`)."""
+        return self._play(np.asarray(q, dtype=float)[None])
+
+    def following_camera(self, robot) -> "FollowingCamera":
+        """A Camera that renders the twin at the joints `robot` (another Robot, e.g. a real arm)
+        reports at each capture: `--camera twin` beside a real robot."""
+        return FollowingCamera(self, robot)
+
     # The back end of SimRobot and SimCamera.
 
     def _player_context(self):
@@ -223,4 +233,15 @@ class SimCamera:
         self._cell = cell
 
     def capture(self) -> Capture:
+        return self._cell._capture()
+
+
+class FollowingCamera:
+    """The twin's camera at the joints another Robot reports (`SimCell.following_camera`)."""
+
+    def __init__(self, cell: SimCell, robot):
+        self._cell, self._robot = cell, robot
+
+    def capture(self) -> Capture:
+        self._cell.place(self._robot.joints())
         return self._cell._capture()

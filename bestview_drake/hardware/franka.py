@@ -1,0 +1,253 @@
+"""A Franka arm (FR3 or Panda on a libfranka that serves it) as a `Robot`, with pylibfranka.
+
+    FrankaRobot(host, ARMS[model], config)    connects (the host must answer within
+                                              config.connect_timeout_s), checks the robot's mode
+                                              and sets the collision behaviour's thresholds
+    joints()  q (7,) rad from the robot's state; X_BE() the flange F (= E, link8) in the base:
+              the robot's own O_T_EE with its F_T_EE taken off, X_BE = O_T_EE F_T_EE^-1
+    execute(path (K, 7)) / move_to(q)        a `trajectory.JointTrajectory` (ruckig: jerk-limited,
+              time-optimal under the arm's limits times config.speed_factor, on the path's lines)
+              streamed at 1 kHz through libfranka's joint position interface (joint impedance)
+
+Nothing raises through a workflow once connected: a path beyond the joint limits (refused
+before anything moves), a reflex (libfranka's ControlException: a collision threshold, a limit)
+or a lost connection (NetworkException) ends the motion and comes back as an Execution that is
+not completed, with the reason. What is an input error (`FrankaError`, exit status 2, nothing
+moves) is a host that does not answer and a robot not ready to move (a latched reflex, the user
+stop engaged, guiding).
+
+The Panda with a system version before 5 speaks an older FCI than pylibfranka's libfranka 0.21:
+libfranka 0.9's own Python bindings (or franky, panda-py, which bundle such a libfranka) serve
+it; see the README's "Real cells".
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import socket
+import time
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+
+from bestview_drake.errors import BestviewError
+from bestview_drake.hardware.interfaces import Execution
+from bestview_drake.hardware.trajectory import JointLimitError, JointTrajectory
+from bestview_drake.scenario.hardware import FrankaConfig
+
+_log = logging.getLogger(__name__)
+
+#: libfranka's TCP command port (fixed: pylibfranka takes a host, no port).
+FCI_PORT = 1337
+
+#: The flange E (link8) along link7's z, metres.
+FLANGE_OFFSET_M = 0.107
+
+#: The robot modes a motion may start from; each other one is refused with its advice.
+READY_MODES = ("Idle",)
+ADVICE = {
+    "Reflex": "a reflex is latched: clear it in Desk (or with automatic error recovery) and check the cell first",
+    "UserStopped": "the user stop is engaged: release it",
+    "Guiding": "the robot is being guided by hand: release the guiding button",
+    "AutomaticErrorRecovery": "the robot is recovering from an error: wait until it is idle",
+    "Move": "another client is moving the robot",
+    "Other": "the robot is not ready (joints locked, FCI not active in Desk?)",
+}
+
+
+class FrankaError(BestviewError):
+    """The robot cannot be used: no answer, or not ready to move (exit status 2, nothing moved)."""
+
+
+def probe(host: str, timeout_s: float) -> None:
+    """Raises FrankaError unless host accepts a TCP connection on FCI_PORT within timeout_s."""
+    try:
+        with socket.create_connection((host, FCI_PORT), timeout=timeout_s):
+            pass
+    except OSError as error:
+        reason = "no answer" if isinstance(error, TimeoutError) else str(error)
+        raise FrankaError(f"--robot franka:{host}: the robot does not answer on port {FCI_PORT} within "
+                          f"{timeout_s:g} s ({reason}); is it on, FCI activated in Desk, the address right?") from None
+
+
+def pose_of(column_major: list[float]) -> RigidTransform:
+    """A libfranka pose (16 values, column-major) as a RigidTransform, its rotation projected onto
+    SO(3) (a float32 pose, as franka-sim sends, is orthonormal only to 1e-7)."""
+    X = np.asarray(column_major, dtype=float).reshape(4, 4).T
+    return RigidTransform(RotationMatrix.ProjectToRotationMatrix(X[:3, :3]), X[:3, 3])
+
+
+def mode_name(state) -> str:
+    return str(state.robot_mode).rsplit(".", 1)[-1]
+
+
+def errors_text(errors) -> str:
+    """The names of the active errors of a libfranka Errors ("" for none)."""
+    text = str(errors).strip()
+    return "" if text in ("", "[]") else text
+
+
+def _arrived(state, goal: np.ndarray, config: FrankaConfig) -> bool:
+    """The arm within a fifth of the goal tolerance of the goal and at rest (|dq| < 1 mrad/s)."""
+    return (float(np.max(np.abs(np.asarray(state.q) - goal))) < 0.2 * config.goal_tolerance_rad
+            and float(np.max(np.abs(state.dq))) < 1e-3)
+
+
+class FrankaRobot:
+    """A Franka arm through libfranka (module docstring).
+
+    Args:
+        host: the robot's (or franka-sim's) address.
+        arm: the arm's limits (`station.arms.ARMS[robot.model]`).
+        config: the scenario's `hardware.franka`.
+
+    Raises:
+        FrankaError: the host does not answer within config.connect_timeout_s, or the robot is
+            not in a mode to move from (named, with what to do).
+    """
+
+    def __init__(self, host: str, arm, config: FrankaConfig):
+        import pylibfranka as pf
+
+        self.host, self._arm, self._config = host, arm, config
+        self._pf = pf
+        self._lost = ""
+        probe(host, config.connect_timeout_s)
+        realtime = pf.RealtimeConfig.kEnforce if config.realtime == "enforce" else pf.RealtimeConfig.kIgnore
+        try:
+            self._robot = pf.Robot(host, realtime)
+            self._state = self._robot.read_once()
+        except pf.FrankaException as error:
+            raise FrankaError(f"--robot franka:{host}: {error}") from None
+        self.check_ready()
+        self._check_frame()
+        try:
+            self._robot.set_collision_behavior(config.lower_torque_thresholds_nm, config.upper_torque_thresholds_nm,
+                                               config.lower_force_thresholds, config.upper_force_thresholds)
+        except pf.FrankaException as error:
+            raise FrankaError(f"--robot franka:{host}: the collision thresholds were refused: {error}") from None
+        _log.info("franka:%s: connected (%s, q %s rad), speed factor %g", host, arm.name,
+                  np.round(self.joints(), 4).tolist(), config.speed_factor)
+
+    def check_ready(self) -> None:
+        """Raises FrankaError unless the robot's mode lets a motion start (`READY_MODES`)."""
+        self._read()
+        reason = self._not_ready()
+        if reason:
+            raise FrankaError(f"--robot franka:{self.host}: {reason}; nothing moved")
+
+    def _check_frame(self) -> None:
+        """Raises FrankaError if the flange pose the robot reports is not the model's forward
+        kinematics of its joints (`station.arms.dh_X_BE`) within 1 mm and 1 mrad."""
+        from bestview_drake.station.arms import dh_X_BE
+
+        X_reported, X_model = self.X_BE().GetAsMatrix4(), dh_X_BE(self.joints())
+        offset = float(np.linalg.norm(X_reported[:3, 3] - X_model[:3, 3]))
+        turn = float(np.arccos(np.clip((np.trace(X_model[:3, :3].T @ X_reported[:3, :3]) - 1) / 2, -1, 1)))
+        if offset > 1e-3 or turn > 1e-3:
+            raise FrankaError(
+                f"--robot franka:{self.host}: the robot reports its flange {offset * 1e3:.1f} mm and {turn * 1e3:.1f} mrad "
+                f"from the {self._arm.name} model's kinematics of its joints; is hardware.franka.reported_frame "
+                f"({self._config.reported_frame!r}) right (franka-sim: 'link7')?")
+
+    def _not_ready(self) -> str:
+        mode = mode_name(self._state)
+        if mode in READY_MODES:
+            return ""
+        errors = errors_text(self._state.current_errors) or errors_text(self._state.last_motion_errors)
+        return f"the robot is in mode {mode}{' (' + errors + ')' if errors else ''}: {ADVICE.get(mode, ADVICE['Other'])}"
+
+    def _read(self):
+        if not self._lost:
+            try:
+                self._state = self._robot.read_once()
+            except self._pf.FrankaException as error:
+                self._lost = f"the connection to franka:{self.host} was lost ({error})"
+                _log.error("%s", self._lost)
+        return self._state
+
+    def joints(self) -> np.ndarray:
+        return np.asarray(self._read().q, dtype=float)
+
+    def X_BE(self) -> RigidTransform:
+        state = self._read()
+        X_BF = pose_of(state.O_T_EE) @ pose_of(state.F_T_EE).inverse()
+        return X_BF @ RigidTransform([0.0, 0.0, FLANGE_OFFSET_M]) if self._config.reported_frame == "link7" else X_BF
+
+    def close(self) -> None:
+        """Lets go of the connection (the robot holds where it is)."""
+        self._lost = self._lost or f"franka:{self.host} was closed"
+        self._robot = None
+
+    def move_to(self, q: np.ndarray) -> Execution:
+        return self.execute(np.vstack([self.joints(), np.asarray(q, dtype=float)]))
+
+    def execute(self, path: np.ndarray) -> Execution:
+        path = np.atleast_2d(np.asarray(path, dtype=float))
+        q0 = self.joints()  # reads the state (and its mode)
+        if self._lost:
+            return Execution(False, 0, 0, math.nan, q0, self._lost)
+        reason = self._not_ready()
+        if reason:
+            return Execution(False, 0, 0, math.nan, q0, f"refused, nothing moved: {reason}")
+        start = float(np.max(np.abs(path[0] - q0))) if path.shape[1:] == q0.shape else math.inf
+        if not start <= self._config.start_tolerance_rad:
+            return Execution(False, 0, 0, math.nan, q0, f"refused, nothing moved: the path starts {start:.4g} rad from "
+                             f"where the robot is (tolerance {self._config.start_tolerance_rad:g})")
+        arm = self._arm
+        try:
+            trajectory = JointTrajectory(np.vstack([q0, path[1:]]), arm.velocity, arm.acceleration, arm.jerk,
+                                         self._config.speed_factor, arm.lower, arm.upper)
+        except JointLimitError as error:
+            return Execution(False, 0, 0, math.nan, q0, f"refused, nothing moved: {error}")
+        return self._stream(trajectory, path[-1])
+
+    def _stream(self, trajectory: JointTrajectory, goal: np.ndarray) -> Execution:
+        pf = self._pf
+        _log.info("franka:%s: %d segments, %.2f s", self.host, len(trajectory.corners) - 1, trajectory.duration)
+        cycles, t, reason, contacts = 0, 0.0, "", 0
+        try:
+            control = self._robot.start_joint_position_control(pf.ControllerMode.JointImpedance)
+            state, period = control.readOnce()
+            hold_until = trajectory.duration + self._config.settle_s
+            while True:
+                t += period.to_sec()
+                # Past the end the goal is held until the arm is there and at rest (or settle_s).
+                finished = t >= hold_until or (t >= trajectory.duration and _arrived(state, goal, self._config))
+                command = pf.JointPositions(trajectory.at(t).tolist())
+                command.motion_finished = finished
+                control.writeOnce(command)
+                cycles += 1
+                if finished:
+                    break
+                state, period = control.readOnce()
+                self._state = state  # the last state reported, should the connection drop
+        except pf.ControlException as error:  # a reflex: the robot stopped itself
+            state = self._read()
+            errors = errors_text(state.last_motion_errors) or errors_text(state.current_errors)
+            contacts = int("reflex" in errors or "collision" in str(error).lower())
+            reason = f"reflex after {t:.2f} s: {error}{' (' + errors + ')' if errors else ''}"
+        except pf.NetworkException as error:
+            self._lost = f"the connection to franka:{self.host} was lost ({error})"
+            reason = f"network error after {t:.2f} s: {error}"
+        except pf.FrankaException as error:
+            reason = f"libfranka error after {t:.2f} s: {error}"
+        q = self._settle()
+        if reason:
+            _log.error("franka:%s: the motion stopped: %s", self.host, reason)
+            return Execution(False, cycles, contacts, math.nan, q, reason)
+        off = float(np.max(np.abs(q - goal)))
+        if off > self._config.goal_tolerance_rad:
+            return Execution(False, cycles, 0, math.nan, q, f"the robot ended {off * 1e3:.2f} mrad from the goal "
+                             f"(tolerance {self._config.goal_tolerance_rad * 1e3:g} mrad)")
+        return Execution(True, cycles, 0, math.nan, q)
+
+    def _settle(self) -> np.ndarray:
+        """Reads the state until the arm is at rest (|dq| < 1 mrad/s) or settle_s passed; the joints."""
+        deadline = time.monotonic() + self._config.settle_s
+        while True:
+            state = self._read()
+            if self._lost or np.max(np.abs(state.dq)) < 1e-3 or time.monotonic() > deadline:
+                return np.asarray(state.q, dtype=float)
+            time.sleep(0.005)
