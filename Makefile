@@ -8,6 +8,10 @@ PYTHON  ?= $(shell for p in python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.
              $$p -c 'import sys; assert sys.version_info[:2] == (3, 12)' >/dev/null 2>&1 && { echo $$p; break; }; done)
 APT_PKGS := libusb-1.0-0 libegl1 libgl1 libglx-mesa0 libegl-mesa0 libgomp1 chromium
 DEMO    := scenes/demo.yaml
+# franka-sim (the libfranka protocol on MuJoCo, for the Franka driver's tests) pins numpy 1.26: its own
+# environment, as a real robot is another machine. Its FR3 model comes from shared/ beside the repository.
+SIM_VENV := .venv-franka-sim
+export FR3_MJCF ?= $(abspath $(CURDIR)/../shared/robots/fr3_nomesh.xml)
 
 .PHONY: demo test bench system-deps venv clean
 
@@ -15,7 +19,7 @@ demo: venv
 	$(BIN)/bestview sense $(DEMO) --phi 55 --theta 244 --out out/demo/sense
 	$(BIN)/bestview plan $(DEMO) --method bo --out out/demo/plan
 
-test: venv
+test: venv $(SIM_VENV)/.installed
 	$(BIN)/python -m pytest -q
 
 # Every benchmark under bench/, each rewriting its committed results table; the README's table lists
@@ -47,6 +51,13 @@ $(VENV)/.installed: pyproject.toml | system-deps
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
+$(SIM_VENV)/.installed:
+	@test -n "$(PYTHON)" || { echo "Python 3.12 not found: install it or pass PYTHON=/path/to/python3.12"; exit 1; }
+	test -x $(SIM_VENV)/bin/python || $(PYTHON) -m venv $(SIM_VENV)
+	$(SIM_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(SIM_VENV)/bin/python -m pip install --quiet 'franka-sim>=1.1,<2'
+	touch $@
+
 system-deps:
 	@missing=$$(for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
 	if [ -n "$$missing" ]; then \
@@ -59,4 +70,4 @@ system-deps:
 	fi
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) $(SIM_VENV) out
