@@ -49,9 +49,11 @@ def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
     source.add_argument("--simulate", action="store_true", help="calibrate the scenario's digital twin")
     source.add_argument("--images", type=Path, help="folder of recorded colour images")
     source.add_argument("--replay", type=Path, metavar="DIR",
-                        help="take the planned poses from a recorded cell (a folder of --record) instead of the twin")
+                        help="take the planned poses from a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) "
+                        "instead of the twin")
     parser.add_argument("--record", type=Path, metavar="DIR",
                         help="with --simulate: record the twin's moves and images into DIR (for --replay)")
+    parser.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag (--replay DIR/bag replays it)")
     parser.add_argument("--robot-poses", type=Path, help="CSV: image,x,y,z,qx,qy,qz,qw (X_BE per image)")
     parser.add_argument("--intrinsics", type=Path, help="YAML: width, height, fx, fy, cx, cy, distortion, X_SC")
     parser.add_argument("--config", type=Path, help="calibration settings YAML (calibration/config.py)")
@@ -131,14 +133,14 @@ def _calibrate(args: argparse.Namespace, config, out: Path) -> int:
             cell = twin(scenario, config)
             X_ES_true = cell.cell.X_ES_true
         else:
-            from bestview_drake.hardware.replay import ReplayCell
+            from bestview_drake.hardware.replay import open_replay
 
-            cell = ReplayCell(args.replay)
+            cell = open_replay(args.replay, pose(scenario.robot.X_WB), pose(scenario.sensor.X_ES))
         robot, camera = cell.robot, cell.camera
         if args.record is not None:
             from bestview_drake.hardware.record import Recording
 
-            recording = Recording(args.record, robot, camera)
+            recording = Recording(args.record, robot, camera, bag=args.bag)
             robot, camera = recording.robot, recording.camera
         acquired = acquire(scenario, config, robot, camera)
         if args.record is not None:

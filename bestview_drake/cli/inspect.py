@@ -53,9 +53,10 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
                         help="truth YAML of the real cell (part pose, obstacles); default: the cell as designed")
     parser.add_argument("--out", type=Path, default=Path("out/inspect"), help="output folder (default out/inspect)")
     parser.add_argument("--record", type=Path, default=None, metavar="DIR",
-                        help="record the twin's motions and captures into DIR (for --replay)")
+                        help="record the cell's motions and captures into DIR (for --replay)")
+    parser.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag (--replay DIR/bag replays it)")
     parser.add_argument("--replay", type=Path, default=None, metavar="DIR",
-                        help="inspect a recorded cell (a folder of --record) instead of the twin; the same plan "
+                        help="inspect a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) instead of the twin; the same plan "
                         "must ask for the recorded motions")
     parser.add_argument("--seed", type=nonnegative_int, default=None, help="seed of the planner (default: the scenario's)")
     parser.add_argument("--no-meshcat", dest="meshcat", action="store_false",
@@ -90,7 +91,7 @@ def run_inspect(args: argparse.Namespace) -> int:
         elif real_cell_asked(args):
             run = _inspect_real_cell(args, scenario, truth, out, meshcat)
         else:
-            run = run_inspection(scenario, args.plan, truth, out, meshcat, record=args.record)
+            run = run_inspection(scenario, args.plan, truth, out, meshcat, record=args.record, bag=args.bag)
     files = {name: in_place(path, out, args.out) for name, path in run.files.items()}
     verdict = run.inspection.verdict
     for attempt in verdict.attempts:
@@ -124,7 +125,7 @@ def _inspect_real_cell(args: argparse.Namespace, scenario, truth, out: Path, mes
         if args.record is not None:
             from bestview_drake.hardware.record import Recording
 
-            recording = Recording(args.record, robot, camera)
+            recording = Recording(args.record, robot, camera, bag=args.bag)
             robot, camera = recording.robot, recording.camera
         if cell.twin is not None:
             cell.twin.start_recording()

@@ -43,8 +43,9 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
                       help="rough object position in the world, metres (default: the part's centre)")
     twin.add_argument("--record", type=Path, default=None, metavar="DIR",
                       help="record the twin's moves and scans into DIR (for --replay)")
+    twin.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag (--replay DIR/bag replays it)")
     twin.add_argument("--replay", type=Path, default=None, metavar="DIR",
-                      help="take the scans from a recorded cell (a folder of --record) instead of the twin; "
+                      help="take the scans from a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) instead of the twin; "
                       "--truth then only measures the result")
     recorded = parser.add_argument_group("recorded scans")
     recorded.add_argument("--scans-dir", type=Path, default=None, help="folder of the scans (PLY, sensor frame)")
@@ -116,7 +117,7 @@ def run_reconstruct(args: argparse.Namespace) -> int:
         else:
             def reconstruct(out):
                 return reconstruct_twin(scenario, truth, config, out, auto=args.auto, X_ES=X_ES, mesh=args.mesh,
-                                        record=args.record)
+                                        record=args.record, bag=args.bag)
     with output_dir(args.out) as out:
         result = reconstruct(out)
         if "scenario" in result.files:

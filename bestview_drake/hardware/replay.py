@@ -228,6 +228,30 @@ class ReplayCell:
         return np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
 
 
+def open_replay(path: str | Path, X_WB: RigidTransform, X_ES: RigidTransform,
+                tolerance_rad: float = DEFAULT_TOLERANCE_RAD) -> ReplayCell:
+    """The replay of a recorded folder, or of a ROS 1 / ROS 2 bag (`rosbag.bag_to_folder`: read
+    into a temporary recorded folder, removed with the cell; X_WB and X_ES place a foreign bag's
+    captures, X_WS = X_WB X_BE X_ES)."""
+    from bestview_drake.hardware.rosbag import bag_to_folder, is_bag
+
+    path = Path(path)
+    if (path / MANIFEST).is_file() or not is_bag(path):
+        return ReplayCell(path, tolerance_rad)
+    import shutil
+    import tempfile
+    import weakref
+
+    folder = Path(tempfile.mkdtemp(prefix="bestview-bag-"))
+    try:
+        cell = ReplayCell(bag_to_folder(path, folder, X_WB, X_ES), tolerance_rad)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    weakref.finalize(cell, shutil.rmtree, folder, True)
+    return cell
+
+
 class ReplayRobot:
     """The recorded arm (`hardware.interfaces.Robot`)."""
 

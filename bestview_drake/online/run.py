@@ -86,7 +86,7 @@ def inspect_cell(scenario: Scenario, plan_dir: str | Path, robot: Robot, camera:
 
 def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig | None = None,
                    out_dir: str | Path | None = None, meshcat=None, cache_dir: Path | None = None, *,
-                   record: str | Path | None = None) -> InspectionRun:
+                   record: str | Path | None = None, bag: bool = False) -> InspectionRun:
     """Inspects the twin of the real cell from the plan's views (`inspect_cell` on a `SimCell`).
 
     Args:
@@ -94,7 +94,7 @@ def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig 
             cell exactly as designed.
         meshcat: optional Meshcat to replay the inspection in (the twin's motion is recorded).
         record: a folder to record the twin's motions and captures into (`hardware.record`), for
-            `replay_inspection`.
+            `replay_inspection`; bag: also as a ROS 2 bag (RECORD/bag).
         The other arguments: `inspect_cell`'s.
     """
     from bestview_drake.twin.sim import SimCell
@@ -105,7 +105,7 @@ def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig 
     if record is not None:
         from bestview_drake.hardware.record import Recording
 
-        recording = Recording(record, robot, camera)
+        recording = Recording(record, robot, camera, bag=bag)
         robot, camera = recording.robot, recording.camera
     cell.start_recording()
     run = inspect_cell(scenario, plan_dir, robot, camera, out_dir, meshcat, cache_dir)
@@ -117,15 +117,16 @@ def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig 
 
 def replay_inspection(scenario: Scenario, plan_dir: str | Path, folder: str | Path, out_dir: str | Path | None = None,
                       meshcat=None, cache_dir: Path | None = None) -> InspectionRun:
-    """Inspects a recorded cell (`hardware.replay.ReplayCell`) from the plan's views: the
+    """Inspects a recorded cell (`hardware.replay.open_replay`: a recorded folder or a ROS bag) from the plan's views: the
     recording's motions and captures served in order (`inspect_cell`'s arguments otherwise).
 
     Raises:
         ReplayError: the inspection asks for another motion than the recording holds.
     """
-    from bestview_drake.hardware.replay import ReplayCell
+    from bestview_drake.hardware.replay import open_replay
+    from bestview_drake.scenario import pose
 
-    cell = ReplayCell(folder)
+    cell = open_replay(folder, pose(scenario.robot.X_WB), pose(scenario.sensor.X_ES))
     run = inspect_cell(scenario, plan_dir, cell.robot, cell.camera, out_dir, meshcat, cache_dir)
     cell.finish()
     return write_replay(run, out_dir, meshcat)

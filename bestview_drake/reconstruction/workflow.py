@@ -220,13 +220,15 @@ def reconstruct_cell(scenario: Scenario, config: ReconstructionConfig, robot: Ro
 
 
 def reconstruct_twin(scenario: Scenario, truth, config: ReconstructionConfig, out_dir: Path, *, auto: bool,
-                     X_ES: RigidTransform | None = None, mesh: bool = True, record: Path | None = None) -> Reconstruction:
+                     X_ES: RigidTransform | None = None, mesh: bool = True, record: Path | None = None,
+                     bag: bool = False) -> Reconstruction:
     """Scans the twin of the real cell (`twin`) and reconstructs its scene, measured against the
     truth's surface (`reconstruct_cell`).
 
     Args:
         truth: the real cell (`twin.truth.load_truth`), or None for the cell as designed.
-        record: a folder to record the twin's moves and scans into (`hardware.record`), for a replay.
+        record: a folder to record the twin's moves and scans into (`hardware.record`), for a replay;
+            bag: also as a ROS 2 bag (RECORD/bag).
     """
     from bestview_drake.twin.truth import TruthConfig
 
@@ -237,7 +239,7 @@ def reconstruct_twin(scenario: Scenario, truth, config: ReconstructionConfig, ou
     if record is not None:
         from bestview_drake.hardware.record import Recording
 
-        recording = Recording(record, robot, camera)
+        recording = Recording(record, robot, camera, bag=bag)
         robot, camera = recording.robot, recording.camera
     result = reconstruct_cell(scenario, config, robot, camera, out_dir, auto=auto, X_ES=X_ES, mesh=mesh,
                               true_cell=truth or TruthConfig())
@@ -248,16 +250,17 @@ def reconstruct_twin(scenario: Scenario, truth, config: ReconstructionConfig, ou
 
 def reconstruct_replay(scenario: Scenario, folder: Path, config: ReconstructionConfig, out_dir: Path, *, auto: bool,
                        X_ES: RigidTransform | None = None, mesh: bool = True, truth=None) -> Reconstruction:
-    """Reconstructs from a recorded cell (`hardware.replay.ReplayCell`): the same poses planned,
+    """Reconstructs from a recorded cell (`hardware.replay.open_replay`: a folder or a ROS bag): the same poses planned,
     the recorded scans served in order (`reconstruct_cell`).
 
     Args:
         folder: the recording (`--record`'s folder).
         truth: optional: the truth of the recorded twin, to measure the result against.
     """
-    from bestview_drake.hardware.replay import ReplayCell
+    from bestview_drake.hardware.replay import open_replay
+    from bestview_drake.scenario import pose
 
-    cell = ReplayCell(folder)
+    cell = open_replay(folder, pose(scenario.robot.X_WB), pose(scenario.sensor.X_ES))
     result = reconstruct_cell(scenario, config, cell.robot, cell.camera, out_dir, auto=auto, X_ES=X_ES, mesh=mesh,
                               source=f"replay of {folder}", true_cell=truth)
     cell.finish()
