@@ -132,6 +132,10 @@ def test_a_host_that_does_not_answer_is_one_line_and_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and len(err) == 1 and "does not answer on port 1337 within 5 s" in err[0], err
     assert time.monotonic() - start < 20.0 and not (tmp_path / "out").exists()
+    # --dry-run reads a real robot: without one it is an input error.
+    assert main(["inspect", str(_fr3_scenario(tmp_path)), "--plan", str(plan), "--dry-run", "--no-meshcat",
+                 "--out", str(tmp_path / "out")]) == 2
+    assert "give --robot franka:HOST" in capsys.readouterr().err
 
 
 # franka-sim.

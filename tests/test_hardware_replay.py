@@ -179,8 +179,9 @@ def test_an_inspection_replayed_gives_the_same_verdict(demo, tmp_path):
     # The part 3 mm off: a fail with a deviation.
     X_WP = pose(scenario.part.X_WP)
     truth = TruthConfig(part_X_WP=Transform(RigidTransform(X_WP.rotation(), X_WP.translation() + [0.003, 0, 0])))
-    twin = run_inspection(scenario, tmp_path / "plan", truth, tmp_path / "twin", record=tmp_path / "rec")
-    replay = replay_inspection(scenario, tmp_path / "plan", tmp_path / "rec", tmp_path / "replay")
+    twin = run_inspection(scenario, tmp_path / "plan", truth, tmp_path / "twin", record=tmp_path / "rec", bag=True)
+    # The session's ROS 2 bag (tests/test_rosbag.py: its topics) here, the recorded folder by the command below.
+    replay = replay_inspection(scenario, tmp_path / "plan", tmp_path / "rec" / "bag", tmp_path / "replay")
     a, b = twin.inspection.verdict, replay.inspection.verdict
     assert a.status == "fail" and b.status == a.status and b.reason == a.reason
     assert b.deviation.distance_mm == pytest.approx(a.deviation.distance_mm, abs=1e-9)

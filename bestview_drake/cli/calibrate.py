@@ -53,7 +53,8 @@ def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
                         "instead of the twin")
     parser.add_argument("--record", type=Path, metavar="DIR",
                         help="with --simulate: record the twin's moves and images into DIR (for --replay)")
-    parser.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag (--replay DIR/bag replays it)")
+    parser.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag "
+                        "(--replay DIR/bag replays it)")
     parser.add_argument("--robot-poses", type=Path, help="CSV: image,x,y,z,qx,qy,qz,qw (X_BE per image)")
     parser.add_argument("--intrinsics", type=Path, help="YAML: width, height, fx, fy, cx, cy, distortion, X_SC")
     parser.add_argument("--config", type=Path, help="calibration settings YAML (calibration/config.py)")
@@ -140,11 +141,13 @@ def _calibrate(args: argparse.Namespace, config, out: Path) -> int:
         if args.record is not None:
             from bestview_drake.hardware.record import Recording
 
-            recording = Recording(args.record, robot, camera, bag=args.bag)
+            recording = Recording(args.record, robot, camera)
             robot, camera = recording.robot, recording.camera
         acquired = acquire(scenario, config, robot, camera)
         if args.record is not None:
-            print(f"the twin's moves and images recorded into {recording.close().parent}")
+            from bestview_drake.hardware.rosbag import close_recording
+
+            print(f"the twin's moves and images recorded into {close_recording(recording, args.bag).parent}")
         if args.replay is not None:
             cell.finish()
         observations, intrinsics, X_SC = acquired.observations, acquired.intrinsics, pose(config.X_SC)

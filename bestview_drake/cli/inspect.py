@@ -54,7 +54,8 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=Path("out/inspect"), help="output folder (default out/inspect)")
     parser.add_argument("--record", type=Path, default=None, metavar="DIR",
                         help="record the cell's motions and captures into DIR (for --replay)")
-    parser.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag (--replay DIR/bag replays it)")
+    parser.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag "
+                        "(--replay DIR/bag replays it)")
     parser.add_argument("--replay", type=Path, default=None, metavar="DIR",
                         help="inspect a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) instead of the twin; the same plan "
                         "must ask for the recorded motions")
@@ -79,6 +80,10 @@ def run_inspect(args: argparse.Namespace) -> int:
     if args.replay is not None and (args.truth is not None or args.record is not None or real_cell_asked(args)):
         raise BestviewError("inspect --replay DIR inspects a recording: --truth, --record, --robot and --camera are for "
                             "a live cell")
+    if args.dry_run and args.robot is None:
+        raise BestviewError("inspect --dry-run reads a real robot and moves the twin: give --robot franka:HOST")
+    if args.bag and args.record is None:
+        raise BestviewError("inspect --bag writes the recording as a ROS 2 bag: give --record DIR too")
     if args.record is not None:
         check_output_dir(args.record, "--record")
     scenario = load_scenario(args.scenario, [overlay_of({"seed": args.seed})], "the command line")
@@ -125,7 +130,7 @@ def _inspect_real_cell(args: argparse.Namespace, scenario, truth, out: Path, mes
         if args.record is not None:
             from bestview_drake.hardware.record import Recording
 
-            recording = Recording(args.record, robot, camera, bag=args.bag)
+            recording = Recording(args.record, robot, camera)
             robot, camera = recording.robot, recording.camera
         if cell.twin is not None:
             cell.twin.start_recording()
@@ -133,7 +138,9 @@ def _inspect_real_cell(args: argparse.Namespace, scenario, truth, out: Path, mes
         if cell.twin is not None:
             cell.twin.publish_recording()
         if recording is not None:
-            recording.close()
+            from bestview_drake.hardware.rosbag import close_recording
+
+            close_recording(recording, args.bag)
     finally:
         cell.close()
     return write_replay(run, out, meshcat)

@@ -43,7 +43,8 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
                       help="rough object position in the world, metres (default: the part's centre)")
     twin.add_argument("--record", type=Path, default=None, metavar="DIR",
                       help="record the twin's moves and scans into DIR (for --replay)")
-    twin.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag (--replay DIR/bag replays it)")
+    twin.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag "
+                        "(--replay DIR/bag replays it)")
     twin.add_argument("--replay", type=Path, default=None, metavar="DIR",
                       help="take the scans from a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) instead of the twin; "
                       "--truth then only measures the result")

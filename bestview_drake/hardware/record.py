@@ -3,7 +3,7 @@
     recording.json        the manifest (`replay.py` reads it back; format below)
     frames/NNN_depth.npy  each capture's depth image, (H, W) float32 metres (lossless)
     frames/NNN_color.png  its colour image, RGB (where the camera gave one)
-    bag/                  the same session as a ROS 2 bag, when asked for (`rosbag.py`)
+    bag/                  the same session as a ROS 2 bag, when asked for (`rosbag.close_recording`)
 
 The manifest lists the steps in the order the workflow took them:
 
@@ -39,8 +39,6 @@ from bestview_drake.io.atomic import atomic_path, write_text_atomic
 _log = logging.getLogger(__name__)
 
 MANIFEST = "recording.json"
-#: The ROS 2 bag of the session, beside the manifest, when asked for (`--record DIR --bag`).
-BAG_DIR = "bag"
 FRAMES_DIR = "frames"
 FORMAT = "bestview_drake recording"
 VERSION = 1
@@ -83,15 +81,13 @@ class Recording:
     Args:
         folder: the recording's folder (created; an earlier recording there is overwritten).
         robot, camera: the cell recorded (the twin's, or a driver's).
-        bag: also write the session as a ROS 2 bag, FOLDER/bag (`rosbag.write_ros2_bag`).
 
     Attributes: `robot` and `camera`, the wrapped interfaces to hand to the workflow. `close()`
     (or leaving a `with` block) writes the manifest.
     """
 
-    def __init__(self, folder: str | Path, robot: Robot, camera: Camera, *, bag: bool = False):
+    def __init__(self, folder: str | Path, robot: Robot, camera: Camera):
         self.folder = Path(folder)
-        self._bag = bool(bag)
         (self.folder / FRAMES_DIR).mkdir(parents=True, exist_ok=True)
         self._steps: list[dict] = []
         self._captures = 0
@@ -115,13 +111,6 @@ class Recording:
         manifest = {"format": FORMAT, "version": VERSION, "initial": self._initial, "steps": self._steps}
         path = write_text_atomic(self.folder / MANIFEST, json.dumps(manifest, indent=1) + "\n")
         _log.info("recording: %d steps (%d captures) written to %s", len(self._steps), self._captures, path)
-        if self._bag:
-            import shutil
-
-            from bestview_drake.hardware.rosbag import write_ros2_bag
-
-            shutil.rmtree(self.folder / BAG_DIR, ignore_errors=True)
-            write_ros2_bag(self.folder, self.folder / BAG_DIR)
         return path
 
     def _move(self, command: str, goal: np.ndarray, execution: Execution, X_BE: RigidTransform) -> None:

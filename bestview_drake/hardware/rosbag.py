@@ -1,5 +1,6 @@
 """ROS bags in and out of the recorded folder (`record.py`'s), with rosbags (pure Python).
 
+    close_recording(recording, bag)     a Recording closed, and written as FOLDER/bag too
     write_ros2_bag(folder, bag)         a recorded folder as a ROS 2 bag (sqlite3) that `ros2 bag`
                                         and rosbags open
     bag_to_folder(bag, folder, X_WB, X_ES)  a ROS 1 (.bag) or ROS 2 bag (a folder with
@@ -49,6 +50,22 @@ STEPS = "/bestview/steps"
 BASE_FRAME, FLANGE_FRAME, WORLD_FRAME, SENSOR_FRAME = "panda_link0", "panda_link8", "world", "camera_depth_optical_frame"
 JOINT_NAMES = [f"panda_joint{i}" for i in range(1, 8)]
 DEPTH_ENCODINGS = ("32FC1", "16UC1", "mono16")
+
+
+#: The ROS 2 bag of a session, beside its manifest (`--record DIR --bag`).
+BAG_DIR = "bag"
+
+
+def close_recording(recording, bag: bool = False) -> Path:
+    """Closes a `record.Recording` (its manifest written) and, with bag, writes the session as a
+    ROS 2 bag into its folder's BAG_DIR (replacing one there); returns the manifest's path."""
+    import shutil
+
+    path = recording.close()
+    if bag:
+        shutil.rmtree(recording.folder / BAG_DIR, ignore_errors=True)
+        write_ros2_bag(recording.folder, recording.folder / BAG_DIR)
+    return path
 
 
 class BagError(BestviewError):

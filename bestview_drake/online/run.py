@@ -105,13 +105,15 @@ def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig 
     if record is not None:
         from bestview_drake.hardware.record import Recording
 
-        recording = Recording(record, robot, camera, bag=bag)
+        recording = Recording(record, robot, camera)
         robot, camera = recording.robot, recording.camera
     cell.start_recording()
     run = inspect_cell(scenario, plan_dir, robot, camera, out_dir, meshcat, cache_dir)
     cell.publish_recording()
     if recording is not None:
-        recording.close()
+        from bestview_drake.hardware.rosbag import close_recording
+
+        close_recording(recording, bag)
     return write_replay(run, out_dir, meshcat)
 
 

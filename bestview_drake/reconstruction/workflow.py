@@ -239,12 +239,14 @@ def reconstruct_twin(scenario: Scenario, truth, config: ReconstructionConfig, ou
     if record is not None:
         from bestview_drake.hardware.record import Recording
 
-        recording = Recording(record, robot, camera, bag=bag)
+        recording = Recording(record, robot, camera)
         robot, camera = recording.robot, recording.camera
     result = reconstruct_cell(scenario, config, robot, camera, out_dir, auto=auto, X_ES=X_ES, mesh=mesh,
                               true_cell=truth or TruthConfig())
     if recording is not None:
-        recording.close()
+        from bestview_drake.hardware.rosbag import close_recording
+
+        close_recording(recording, bag)
     return result
 
 
