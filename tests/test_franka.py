@@ -43,7 +43,7 @@ def _sim_missing() -> str:
 def _config(**changes):
     from bestview_drake.scenario.hardware import FrankaConfig
 
-    values = dict(realtime="ignore", reported_frame="link7", speed_factor=0.5, settle_s=0.5)
+    values = dict(realtime="ignore", reported_frame="link7", settle_s=0.5)  # speed factor 0.2
     values.update(changes)
     return FrankaConfig(**values)
 
@@ -309,7 +309,7 @@ def test_the_sim_killed_mid_motion_gives_an_execution_with_the_reason(sim):
 
 
 def _fr3_scenario(tmp_path: Path) -> Path:
-    """The demo cell with an FR3 at franka-sim's home: no mapping scan, speed factor 0.5."""
+    """The demo cell with an FR3 at franka-sim's home: no mapping scan."""
     import dataclasses
 
     from bestview_drake.paths import SCENES_DIR
@@ -320,7 +320,7 @@ def _fr3_scenario(tmp_path: Path) -> Path:
         scenario = load_scenario(SCENES_DIR / "demo.yaml", [{
             "robot": {"model": "fr3", "q_home": SIM_HOME},
             "inspection": {"scan": {"waypoints": []}, "motion": {"time_limit_s": 3.0}},
-            "hardware": {"franka": {"realtime": "ignore", "reported_frame": "link7", "speed_factor": 0.5, "settle_s": 0.5}}}])
+            "hardware": {"franka": {"realtime": "ignore", "reported_frame": "link7", "settle_s": 0.5}}}])
         path.write_text(dump_scenario(dataclasses.replace(scenario)))
     return path
 
