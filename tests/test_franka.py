@@ -8,7 +8,9 @@ xdist group and one module-scoped server (started once, restarted after the test
 killed at the end).
 """
 
+import gc
 import json
+import re
 import os
 import signal
 import socket
@@ -140,6 +142,15 @@ def test_a_host_that_does_not_answer_is_one_line_and_exit_2(tmp_path, capsys):
 
 # franka-sim.
 
+def _own_group() -> None:
+    """In the child: its own process group (signals to pytest do not reach it), killed when pytest
+    dies however it dies (Linux's parent-death signal), so no sim outlives the tests."""
+    import ctypes
+
+    os.setsid()
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
 class FrankaSim:
     """franka-sim on libfranka's port: started, stopped (SIGINT, then SIGKILL), restarted."""
 
@@ -154,7 +165,7 @@ class FrankaSim:
         with open(self.log, "a") as log:
             self.process = subprocess.Popen(
                 [str(SIM_PYTHON), "-m", "franka_sim.run_server", "--physics", "mujoco", "--no-gripper",
-                 "--enforce-motion-limits"], stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+                 "--enforce-motion-limits"], stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_own_group)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if self.process.poll() is not None:
@@ -197,10 +208,23 @@ def sim():
     server.stop()
 
 
+_OPEN = []  # the robots a test connected: franka-sim serves one client at a time
+
+
+@pytest.fixture(autouse=True)
+def _close_robots():
+    yield
+    while _OPEN:
+        _OPEN.pop().close()
+    gc.collect()
+
+
 def _robot(**changes):
     from bestview_drake.hardware.franka import FrankaRobot
 
-    return FrankaRobot(HOST, ARMS["fr3"], _config(**changes))
+    robot = FrankaRobot(HOST, ARMS["fr3"], _config(**changes))
+    _OPEN.append(robot)
+    return robot
 
 
 @pytest.mark.xdist_group("franka_sim")
@@ -257,7 +281,7 @@ def test_a_path_through_a_joint_limit_is_refused_before_anything_moves(sim):
     time.sleep(0.2)
     np.testing.assert_allclose(robot.joints(), q0, atol=3e-4)  # franka-sim's idle joint 7 creeps 0.1 mrad
     far = robot.execute(np.array([q0 + 0.1, q0]))  # a path that does not start where the robot is
-    assert not far.completed and "the path starts 0.1 rad from where the robot is" in far.reason
+    assert not far.completed and re.search(r"the path starts 0\.1\d* rad from where the robot is \(tolerance 0.01\)", far.reason)
 
 
 @pytest.mark.xdist_group("franka_sim")
@@ -308,6 +332,16 @@ def test_the_sim_killed_mid_motion_gives_an_execution_with_the_reason(sim):
     sim.start()
 
 
+def _joints() -> np.ndarray:
+    """The joints franka-sim reports, read on a connection closed at once."""
+    robot = _robot()
+    q = robot.joints()
+    _OPEN.remove(robot)
+    robot.close()
+    gc.collect()
+    return q
+
+
 def _fr3_scenario(tmp_path: Path) -> Path:
     """The demo cell with an FR3 at franka-sim's home: no mapping scan."""
     import dataclasses
@@ -345,11 +379,11 @@ def test_inspect_on_franka_sim_with_the_twin_camera_gives_the_twin_s_verdict(sim
     truth.write_text("part_X_WP:\n  translation: [0.503, 0.016, 0.0205]\n  rotation: !Rpy {deg: [0.0, 0.0, 33.0]}\n")
     truth = str(truth)
     common = ["inspect", str(scenario), "--plan", str(plan), "--truth", truth, "--no-meshcat"]
-    q0 = _robot().joints()
+    q0 = _joints()
     # --dry-run: the twin alone, started where the robot is (franka-sim's home, the scenario's
     # q_home), plans and plays the motions; the robot stays.
     assert main([*common, "--robot", f"franka:{HOST}", "--dry-run", "--out", str(tmp_path / "twin")]) == 1
-    np.testing.assert_allclose(_robot().joints(), q0, atol=3e-4)
+    np.testing.assert_allclose(_joints(), q0, atol=3e-4)
     # The real (simulated) robot moves, the twin renders where it reports itself.
     status = main([*common, "--robot", f"franka:{HOST}", "--camera", "twin", "--yes",
                    "--record", str(tmp_path / "rec"), "--out", str(tmp_path / "real")])
@@ -357,7 +391,7 @@ def test_inspect_on_franka_sim_with_the_twin_camera_gives_the_twin_s_verdict(sim
     assert status == 1 and real.status == twin.status == "fail"
     assert real.deviation.distance_mm == pytest.approx(twin.deviation.distance_mm, abs=0.3)
     assert real.deviation.angle_deg == pytest.approx(twin.deviation.angle_deg, abs=0.1)
-    assert np.max(np.abs(_robot().joints() - q0)) > 0.1  # it moved
+    assert np.max(np.abs(_joints() - q0)) > 0.1  # it moved
     steps = json.loads((tmp_path / "rec" / MANIFEST).read_text())["steps"]
     assert any(s["step"] == "capture" for s in steps) and all(s["completed"] for s in steps if s["step"] == "move")
     # Recorded on the robot, replayed: the same verdict.

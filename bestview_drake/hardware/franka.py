@@ -88,6 +88,32 @@ def errors_text(errors) -> str:
     return "" if text in ("", "[]") else text
 
 
+def _connect(pf, host: str, realtime, timeout_s: float):
+    """pylibfranka's Robot and its first state, or FrankaError if libfranka's handshake (which has
+    no timeout of its own) does not end within timeout_s: a server that accepts the connection but
+    does not serve it (another client connected, a busy controller)."""
+    import threading
+
+    result: dict = {}
+
+    def handshake():
+        try:
+            robot = pf.Robot(host, realtime)
+            result["robot"], result["state"] = robot, robot.read_once()
+        except pf.FrankaException as error:
+            result["error"] = error
+
+    worker = threading.Thread(target=handshake, name=f"franka-connect-{host}", daemon=True)
+    worker.start()
+    worker.join(timeout_s)
+    if worker.is_alive():
+        raise FrankaError(f"--robot franka:{host}: the robot accepted the connection on port {FCI_PORT} but did not "
+                          f"answer within {timeout_s:g} s (another client connected to it?)")
+    if "error" in result:
+        raise FrankaError(f"--robot franka:{host}: {result['error']}")
+    return result["robot"], result["state"]
+
+
 def _arrived(state, goal: np.ndarray, config: FrankaConfig) -> bool:
     """The arm within a fifth of the goal tolerance of the goal and at rest (|dq| < 1 mrad/s)."""
     return (float(np.max(np.abs(np.asarray(state.q) - goal))) < 0.2 * config.goal_tolerance_rad
@@ -115,11 +141,7 @@ class FrankaRobot:
         self._lost = ""
         probe(host, config.connect_timeout_s)
         realtime = pf.RealtimeConfig.kEnforce if config.realtime == "enforce" else pf.RealtimeConfig.kIgnore
-        try:
-            self._robot = pf.Robot(host, realtime)
-            self._state = self._robot.read_once()
-        except pf.FrankaException as error:
-            raise FrankaError(f"--robot franka:{host}: {error}") from None
+        self._robot, self._state = _connect(pf, host, realtime, config.connect_timeout_s)
         self.check_ready()
         self._check_frame()
         try:
