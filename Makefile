@@ -28,7 +28,7 @@ test: venv $(SIM_VENV)/.installed
 # out/bench_reconstruction), matching about 35 min then its timing a few minutes (timing wants a quiet
 # machine), the thesis's experiments about 45 min (resume with --reuse). `make -k bench` goes on past
 # a failing one; run a single line to redo one table.
-bench: venv
+bench: venv $(SIM_VENV)/.installed
 	$(BIN)/python bench/foundation.py --out bench/foundation.md
 	$(BIN)/python bench/calibration/bench_calibration.py --trials 100 --out bench/calibration/results.md
 	$(BIN)/python bench/speed/run.py --out bench/speed/results.md
@@ -40,6 +40,7 @@ bench: venv
 	  --only block_clamp_right block_shelf_left bottle_bracket_far bottle_shelf_right bottle_tote_low bracket_clamp_far bracket_plate_left
 	$(BIN)/python bench/matching/run.py --out bench/matching --other-grid 8
 	$(BIN)/python bench/matching/timing.py --views bench/matching/views.csv --out bench/matching/timing.md --opencv --max-views 12
+	$(BIN)/python bench/real_cells/bench_franka.py --trials 10 --out bench/real_cells/results.md
 	$(BIN)/python bench/thesis_experiments/run.py --out bench/thesis_experiments/results.md --seeds 10 --sensitivity-seeds 3
 
 venv: $(VENV)/.installed

@@ -134,6 +134,13 @@ def test_a_host_that_does_not_answer_is_one_line_and_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and len(err) == 1 and "does not answer on port 1337 within 5 s" in err[0], err
     assert time.monotonic() - start < 20.0 and not (tmp_path / "out").exists()
+    # calibrate and reconstruct take the same flags.
+    for command in (["calibrate", str(_fr3_scenario(tmp_path)), "--poses", "6"],
+                    ["reconstruct", str(_fr3_scenario(tmp_path)), "--auto", "--scans", "2", "--no-mesh"]):
+        assert main([*command, "--robot", "franka:192.0.2.1", "--out", str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "franka:192.0.2.1: the robot does not answer on port 1337 within 5 s" in err[0], err
+    assert not (tmp_path / "out").exists()
     # --dry-run reads a real robot: without one it is an input error.
     assert main(["inspect", str(_fr3_scenario(tmp_path)), "--plan", str(plan), "--dry-run", "--no-meshcat",
                  "--out", str(tmp_path / "out")]) == 2
@@ -268,6 +275,19 @@ def test_the_first_motion_waits_for_the_operator(sim):
     confirmed = ConfirmedRobot(robot, f"franka:{HOST} (fr3)", lambda prompt: asked.append(prompt) or "yes")
     assert confirmed.execute(path).completed and confirmed.move_to(q0).completed
     assert len(asked) == 4  # asked once, before the first motion
+
+
+@pytest.mark.xdist_group("franka_sim")
+def test_calibrate_dry_run_reads_the_robot_and_calibrates_the_twin(sim, tmp_path):
+    from bestview_drake.calibration.io import load_calibrated_X_ES
+    from bestview_drake.cli import main
+
+    q0 = _joints()
+    assert main(["calibrate", str(_fr3_scenario(tmp_path)), "--robot", f"franka:{HOST}", "--dry-run", "--poses", "6",
+                 "--render-size", "640", "360", "--out", str(tmp_path / "calib")]) == 0
+    X_ES = load_calibrated_X_ES(tmp_path / "calib" / "calibration.yaml")
+    assert np.linalg.norm(X_ES.translation() - [-0.02, 0.0, 0.05285]) < 0.01  # the twin's mounting, about
+    np.testing.assert_allclose(_joints(), q0, atol=3e-4)
 
 
 @pytest.mark.xdist_group("franka_sim")

@@ -113,10 +113,11 @@ def main() -> int:
         "`--enforce-motion-limits`, the driver at realtime ignore).", "",
         f"Per speed factor: {args.trials} seeds x 2 motions (3 random waypoints within 0.5 rad of home, then home). "
         "Final error |q - goal| after the goal is held (settle_s 0.5): median and max over the motions, mrad, joints 1-7. "
-        "Wall / planned: the motion's wall time (streaming, holding, settling) over its ruckig duration. Cycles / ms: "
-        "commands streamed per millisecond of trajectory (1 = every 1 kHz cycle).", "",
+        "Wall / planned: the motion's wall time (streaming, holding the goal until the arm is there and at rest, "
+        "reading it back) over its ruckig duration. Commands / ms: the commands streamed (the hold included) per "
+        "millisecond of the trajectory.", "",
         "| speed factor | motions | median error j1..j7 (mrad) | max error j1..j7 (mrad) | wall / planned (median, max) "
-        "| cycles / ms (median) | stopped |",
+        "| commands / ms (median) | stopped |",
         "|---|---|---|---|---|---|---|",
     ]
     for speed, count, errors, ratios, cycles, stopped in rows:

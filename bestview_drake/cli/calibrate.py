@@ -8,7 +8,9 @@
         calibrates from recorded files (see calibration/io.py for their layout);
     bestview calibrate SCENARIO --replay DIR [--pixel-noise 0.3] --out out/calib
         plans the same poses and takes them from a recorded cell (`--simulate --record DIR` writes
-        one; hardware/record.py gives its format) instead of the twin.
+        one; hardware/record.py gives its format; or a ROS 1 / ROS 2 bag) instead of the twin;
+    bestview calibrate SCENARIO --robot franka:HOST --camera realsense [--record DIR [--bag]] --out out/calib
+        the same poses on a real cell (cli/cells.py: --camera twin, --dry-run, --yes).
 
 Either way calibration.yaml holds X_ES (translation, quaternion x y z w) and the residuals of
 every method; a scenario uses it with `sensor: {calibration_file: out/calib/calibration.yaml}`.
@@ -21,6 +23,7 @@ import logging
 from pathlib import Path
 
 from bestview_drake.calibration.errors import CalibrationError
+from bestview_drake.cli.cells import add_cell_options, open_cell, real_cell_asked
 from bestview_drake.cli.args import (
     finite_float,
     in_place,
@@ -55,6 +58,7 @@ def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
                         help="with --simulate: record the twin's moves and images into DIR (for --replay)")
     parser.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag "
                         "(--replay DIR/bag replays it)")
+    add_cell_options(parser, source)
     parser.add_argument("--robot-poses", type=Path, help="CSV: image,x,y,z,qx,qy,qz,qw (X_BE per image)")
     parser.add_argument("--intrinsics", type=Path, help="YAML: width, height, fx, fy, cx, cy, distortion, X_SC")
     parser.add_argument("--config", type=Path, help="calibration settings YAML (calibration/config.py)")
@@ -118,17 +122,28 @@ def _calibrate(args: argparse.Namespace, config, out: Path) -> int:
     from bestview_drake.scenario import load_scenario, pose
 
     X_ES_true = None
-    if args.record is not None and not args.simulate:
+    real = real_cell_asked(args)
+    if args.record is not None and not (args.simulate or real):
         raise CalibrationError("calibrate --record: records the twin; give --simulate too")
-    if args.simulate or args.replay is not None:
-        form = "--simulate" if args.simulate else "--replay DIR"
+    if real and (args.simulate or args.replay is not None or args.images is not None):
+        raise CalibrationError("calibrate --robot/--camera calibrates a real cell: leave --simulate, --replay and "
+                               "--images out")
+    if args.bag and args.record is None:
+        raise CalibrationError("calibrate --bag writes the recording as a ROS 2 bag: give --record DIR too")
+    if args.simulate or args.replay is not None or real:
+        form = "--simulate" if args.simulate else "--replay DIR" if args.replay is not None else "--robot franka:HOST"
         if args.scenario is None:
             raise CalibrationError(f"calibrate {form}: give the scenario YAML file (bestview calibrate SCENARIO {form})")
         for name in ("robot_poses", "intrinsics"):
             if getattr(args, name) is not None:
                 raise CalibrationError(f"calibrate {form}: --{name.replace('_', '-')} is for recorded data (--images); leave it out")
         scenario = load_scenario(args.scenario)
-        if args.simulate:
+        opened = None
+        if real:
+            from bestview_drake.calibration.simulation import twin
+
+            opened = cell = open_cell(args, scenario, lambda: twin(scenario, config))
+        elif args.simulate:
             from bestview_drake.calibration.simulation import twin
 
             cell = twin(scenario, config)
@@ -143,11 +158,15 @@ def _calibrate(args: argparse.Namespace, config, out: Path) -> int:
 
             recording = Recording(args.record, robot, camera)
             robot, camera = recording.robot, recording.camera
-        acquired = acquire(scenario, config, robot, camera)
+        try:
+            acquired = acquire(scenario, config, robot, camera)
+        finally:
+            if opened is not None:
+                opened.close()
         if args.record is not None:
             from bestview_drake.hardware.rosbag import close_recording
 
-            print(f"the twin's moves and images recorded into {close_recording(recording, args.bag).parent}")
+            print(f"the cell's moves and images recorded into {close_recording(recording, args.bag).parent}")
         if args.replay is not None:
             cell.finish()
         observations, intrinsics, X_SC = acquired.observations, acquired.intrinsics, pose(config.X_SC)

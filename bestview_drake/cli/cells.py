@@ -42,9 +42,10 @@ def camera_spec(text: str) -> tuple[str, str]:
     raise argparse.ArgumentTypeError(f"expected twin or realsense[:SERIAL], got {text!r}")
 
 
-def add_cell_options(parser: argparse.ArgumentParser) -> None:
+def add_cell_options(parser: argparse.ArgumentParser, source=None) -> None:
+    """The flags, `--robot` into `source` where the command's sources are mutually exclusive."""
     group = parser.add_argument_group("a real cell")
-    group.add_argument("--robot", type=robot_spec, default=None, metavar="franka:HOST",
+    (source or group).add_argument("--robot", type=robot_spec, default=None, metavar="franka:HOST",
                        help="a Franka arm (libfranka; pip install 'bestview_drake[franka]'); default: the twin")
     group.add_argument("--camera", type=camera_spec, default=("twin", ""), metavar="twin|realsense[:SERIAL]",
                        help="the camera: the twin rendering at the robot's reported joints (default), or a RealSense "

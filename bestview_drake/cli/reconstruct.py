@@ -3,6 +3,7 @@
     bestview reconstruct SCENARIO --truth TRUTH --auto --scans 5 --out out/recon
     bestview reconstruct [SCENARIO] --scans-dir DIR --poses poses.csv --calibration calibration.yaml --out out/recon
     bestview reconstruct SCENARIO --replay DIR --auto --scans 5 --out out/recon
+    bestview reconstruct SCENARIO --robot franka:HOST --camera realsense --auto --scans 5 --out out/recon
 
 The first form scans the digital twin of the real cell (the scenario plus the truth file) along a
 spherical path around the part (--auto) or from the scenario's reconstruction.sensor_poses; the
@@ -20,6 +21,7 @@ import argparse
 from pathlib import Path
 
 from bestview_drake.cli.args import finite_float, in_place, nonnegative_int, output_dir, positive_float, positive_int
+from bestview_drake.cli.cells import add_cell_options, open_cell, real_cell_asked
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import check_output_dir, write_text_atomic
 
@@ -48,6 +50,7 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
     twin.add_argument("--replay", type=Path, default=None, metavar="DIR",
                       help="take the scans from a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) instead of the twin; "
                       "--truth then only measures the result")
+    add_cell_options(parser)
     recorded = parser.add_argument_group("recorded scans")
     recorded.add_argument("--scans-dir", type=Path, default=None, help="folder of the scans (PLY, sensor frame)")
     recorded.add_argument("--poses", type=Path, default=None, help="CSV image,x,y,z,qx,qy,qz,qw of X_BE per scan")
@@ -61,6 +64,29 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--no-mesh", dest="mesh", action="store_false", help="do not write scene_mesh.obj")
     parser.set_defaults(run=run_reconstruct)
     return parser
+
+
+def _reconstruct_real_cell(args: argparse.Namespace, scenario, truth, config, out: Path, X_ES):
+    """The reconstruction of a real cell (`cli.cells.open_cell`), recorded with --record."""
+    from bestview_drake.reconstruction.workflow import reconstruct_cell, twin
+
+    cell = open_cell(args, scenario, lambda: twin(scenario, truth, config))
+    recording = None
+    try:
+        robot, camera = cell.robot, cell.camera
+        if args.record is not None:
+            from bestview_drake.hardware.record import Recording
+
+            recording = Recording(args.record, robot, camera)
+            robot, camera = recording.robot, recording.camera
+        return reconstruct_cell(scenario, config, robot, camera, out, auto=args.auto, X_ES=X_ES, mesh=args.mesh,
+                                source=f"franka:{args.robot}")
+    finally:
+        cell.close()
+        if recording is not None:
+            from bestview_drake.hardware.rosbag import close_recording
+
+            close_recording(recording, args.bag)
 
 
 def run_reconstruct(args: argparse.Namespace) -> int:
@@ -89,9 +115,9 @@ def run_reconstruct(args: argparse.Namespace) -> int:
     if args.scans_dir is not None:
         if args.poses is None:
             raise BestviewError("--scans-dir needs --poses: the robot's pose for every scan")
-        if args.truth is not None or args.auto or args.record is not None or args.replay is not None:
-            raise BestviewError("--scans-dir reads recorded scans: --truth, --auto, --record and --replay are for "
-                                "scanning a cell")
+        if args.truth is not None or args.auto or args.record is not None or args.replay is not None or real_cell_asked(args):
+            raise BestviewError("--scans-dir reads recorded scans: --truth, --auto, --record, --replay, --robot and "
+                                "--camera are for scanning a cell")
         if X_ES is None:
             if scenario is None:
                 raise BestviewError("recorded scans need --calibration (or a scenario whose sensor.X_ES to use)")
@@ -108,7 +134,14 @@ def run_reconstruct(args: argparse.Namespace) -> int:
         from bestview_drake.twin.truth import load_truth
 
         truth = load_truth(args.truth) if args.truth is not None else None
-        if args.replay is not None:
+        if args.bag and args.record is None:
+            raise BestviewError("reconstruct --bag writes the recording as a ROS 2 bag: give --record DIR too")
+        if args.replay is not None and real_cell_asked(args):
+            raise BestviewError("--replay reads a recording: --robot and --camera are for scanning a live cell")
+        if real_cell_asked(args):
+            def reconstruct(out):
+                return _reconstruct_real_cell(args, scenario, truth, config, out, X_ES)
+        elif args.replay is not None:
             if args.record is not None:
                 raise BestviewError("--replay reads a recording: --record is for scanning the twin")
 

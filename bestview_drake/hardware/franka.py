@@ -115,8 +115,8 @@ def _connect(pf, host: str, realtime, timeout_s: float):
 
 
 def _arrived(state, goal: np.ndarray, config: FrankaConfig) -> bool:
-    """The arm within a fifth of the goal tolerance of the goal and at rest (|dq| < 1 mrad/s)."""
-    return (float(np.max(np.abs(np.asarray(state.q) - goal))) < 0.2 * config.goal_tolerance_rad
+    """The arm within the goal tolerance of the goal and at rest (|dq| < 1 mrad/s)."""
+    return (float(np.max(np.abs(np.asarray(state.q) - goal))) < config.goal_tolerance_rad
             and float(np.max(np.abs(state.dq))) < 1e-3)
 
 
