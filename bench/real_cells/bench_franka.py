@@ -126,7 +126,7 @@ def main() -> int:
         lines.append(f"| {speed:g} | {count} | {median} | {worst} | {np.median(ratios):.2f}, {ratios.max():.2f} | "
                      f"{np.median(cycles):.2f} | {len(stopped)}{': ' + '; '.join(sorted(set(stopped))) if stopped else ''} |")
     lines += ["", "franka-sim's joint 7 holds about 2 mrad off any goal (its servo; the other joints settle within "
-              "0.1 mrad), hence `hardware.franka.goal_tolerance_rad` 3 mrad.", ""]
+              "a quarter of a mrad), hence `hardware.franka.goal_tolerance_rad` 3 mrad.", ""]
     write_text_atomic(args.out, "\n".join(lines))
     print("\n".join(lines))
     return 0
