@@ -8,6 +8,10 @@ PYTHON  ?= $(shell for p in python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.
              $$p -c 'import sys; assert sys.version_info[:2] == (3, 12)' >/dev/null 2>&1 && { echo $$p; break; }; done)
 APT_PKGS := libusb-1.0-0 libegl1 libgl1 libglx-mesa0 libegl-mesa0 libgomp1 chromium
 DEMO    := scenes/demo.yaml
+# franka-sim (the libfranka protocol on MuJoCo, for the Franka driver's tests) pins numpy 1.26: its own
+# environment, as a real robot is another machine. Its FR3 model comes from shared/ beside the repository.
+SIM_VENV := .venv-franka-sim
+export FR3_MJCF ?= $(abspath $(CURDIR)/../shared/robots/fr3_nomesh.xml)
 
 .PHONY: demo test bench system-deps venv clean
 
@@ -17,7 +21,7 @@ demo: venv
 	$(BIN)/bestview plan $(DEMO) --method bo --out out/demo/plan && t2=$$(date +%s) && \
 	echo "make demo: sense $$((t1 - t0)) s, plan $$((t2 - t1)) s (install: see above, once)"
 
-test: venv
+test: venv $(SIM_VENV)/.installed
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 # Every benchmark under bench/, each rewriting its committed results table; the README's table lists
@@ -26,7 +30,7 @@ test: venv
 # out/bench_reconstruction), matching about 35 min then its timing a few minutes (timing wants a quiet
 # machine), the thesis's experiments about 45 min (resume with --reuse). `make -k bench` goes on past
 # a failing one; run a single line to redo one table.
-bench: venv
+bench: venv $(SIM_VENV)/.installed
 	$(BIN)/python bench/foundation.py --out bench/foundation.md
 	$(BIN)/python bench/calibration/bench_calibration.py --trials 100 --out bench/calibration/results.md
 	$(BIN)/python bench/speed/run.py --out bench/speed/results.md
@@ -38,6 +42,7 @@ bench: venv
 	  --only block_clamp_right block_shelf_left bottle_bracket_far bottle_shelf_right bottle_tote_low bracket_clamp_far bracket_plate_left
 	$(BIN)/python bench/matching/run.py --out bench/matching --other-grid 8
 	$(BIN)/python bench/matching/timing.py --views bench/matching/views.csv --out bench/matching/timing.md --opencv --max-views 12
+	$(BIN)/python bench/real_cells/bench_franka.py --trials 10 --out bench/real_cells/results.md
 	$(BIN)/python bench/thesis_experiments/run.py --out bench/thesis_experiments/results.md --seeds 10 --sensitivity-seeds 3
 
 venv: $(VENV)/.installed
@@ -51,6 +56,13 @@ $(VENV)/.installed: pyproject.toml | system-deps
 	$(BIN)/python -m bestview_drake.cli.warmup && t2=$$(date +%s) && \
 	echo "install: pip $$((t1 - t0)) s, numba warm-up $$((t2 - t1)) s" && touch $@
 
+$(SIM_VENV)/.installed:
+	@test -n "$(PYTHON)" || { echo "Python 3.12 not found: install it or pass PYTHON=/path/to/python3.12"; exit 1; }
+	test -x $(SIM_VENV)/bin/python || $(PYTHON) -m venv $(SIM_VENV)
+	$(SIM_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(SIM_VENV)/bin/python -m pip install --quiet 'franka-sim>=1.1,<2'
+	touch $@
+
 system-deps:
 	@missing=$$(for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
 	if [ -n "$$missing" ]; then \
@@ -63,4 +75,4 @@ system-deps:
 	fi
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) $(SIM_VENV) out

@@ -101,12 +101,9 @@ def run_plan(args: argparse.Namespace) -> int:
 
 def _meshcat(port: int | None):
     """A live Meshcat server for --meshcat (its URL printed once the plan is drawn)."""
-    from pydrake.geometry import Meshcat, MeshcatParams
+    from bestview_drake.station.meshcats import open_meshcat
 
-    params = MeshcatParams()
-    if port is not None:
-        params.port = port
-    return Meshcat(params)
+    return open_meshcat(port)
 
 
 def _reasons(records) -> str:

@@ -3,6 +3,7 @@
     recording.json        the manifest (`replay.py` reads it back; format below)
     frames/NNN_depth.npy  each capture's depth image, (H, W) float32 metres (lossless)
     frames/NNN_color.png  its colour image, RGB (where the camera gave one)
+    bag/                  the same session as a ROS 2 bag, when asked for (`rosbag.close_recording`)
 
 The manifest lists the steps in the order the workflow took them:
 
