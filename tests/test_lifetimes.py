@@ -123,3 +123,26 @@ def test_collect_here_keeps_what_is_still_used():
     obj = owned(_Cyclic())
     collect_here()
     assert owned_count() >= 1 and obj.cycle is obj
+
+
+def _calls(name: str):
+    """(module, line, wrapped in owned(...)) of every call `...name(...)` in the package."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "bestview_drake"
+    for path in sorted(root.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        owned_args = {id(arg) for node in ast.walk(tree) if isinstance(node, ast.Call)
+                      and getattr(node.func, "id", getattr(node.func, "attr", None)) == "owned" for arg in node.args}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", getattr(node.func, "attr", None)) == name:
+                yield path.relative_to(root).as_posix(), node.lineno, id(node) in owned_args
+
+
+def test_every_meshcat_is_made_by_open_meshcat():
+    assert [(m, line) for m, line, _ in _calls("Meshcat") if m != "station/meshcats.py"] == []
+
+
+def test_every_diagram_and_simulator_is_owned_by_its_thread():
+    assert [(m, line) for name in ("Build", "Simulator") for m, line, kept in _calls(name) if not kept] == []
