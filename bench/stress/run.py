@@ -29,11 +29,12 @@ _log = logging.getLogger("bench.stress")
 ROOT = Path(__file__).resolve().parents[2]
 
 #: The tests that start threads or processes while stations, Meshcats and render engines wait for
-#: collection: the process pools (decomposition, plan workers), the GC regression test.
+#: collection: the process pool where `make test` aborted, the regression tests of the abort.
 TESTS = [
-    "tests/test_decompose_once.py",
-    "tests/test_lifetimes.py",
-    "tests/test_workers.py::test_grid_on_two_workers_equals_the_grid_in_process",
+    "tests/test_decompose_once.py::test_processes_that_miss_the_cache_together_decompose_once",
+    "tests/test_lifetimes.py::test_a_meshcat_collected_on_another_thread_does_not_abort",
+    "tests/test_lifetimes.py::test_a_rendered_station_is_freed_on_its_own_thread",
+    "tests/test_lifetimes.py::test_plans_collected_on_another_thread_do_not_abort",
 ]
 
 _GUI_LOOP = """
