@@ -47,12 +47,15 @@ bench: venv $(SIM_VENV)/.installed
 
 venv: $(VENV)/.installed
 
+# setuptools warns at every editable install that a folder named like the package may shadow it
+# (that folder is the point of -e): silenced by its message, nothing else.
 $(VENV)/.installed: pyproject.toml | system-deps
 	@test -n "$(PYTHON)" || { echo "Python 3.12 not found: install it or pass PYTHON=/path/to/python3.12"; exit 1; }
 	@t0=$$(date +%s); \
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV); \
 	$(BIN)/python -m pip install --quiet --upgrade pip && \
-	$(BIN)/python -m pip install --quiet -e '.[test]' && t1=$$(date +%s) && \
+	PYTHONWARNINGS='ignore:Editable installation' $(BIN)/python -m pip install --quiet -e '.[test]' && \
+	t1=$$(date +%s) && \
 	$(BIN)/python -m bestview_drake.cli.warmup && t2=$$(date +%s) && \
 	echo "install: pip $$((t1 - t0)) s, numba warm-up $$((t2 - t1)) s" && touch $@
 
