@@ -36,6 +36,10 @@ SMALL = {"planner": {"grid_n_phi": 3, "grid_n_theta": 4}}
 #: Two reachable views of the demo far apart (the arm turns to the other side).
 VIEW_A, VIEW_B = (55.0, -116.0), (55.0, 120.0)
 
+# The tests share one GuiServer and run in this order (the page file, then save, then stop): one
+# xdist worker takes them all.
+pytestmark = pytest.mark.xdist_group("gui")
+
 
 @pytest.fixture(scope="module")
 def demo(demo_yaml):

@@ -6,6 +6,7 @@ colour sensor), come back through the driver as a Capture, and are recorded to a
 plays back through the same driver.
 """
 
+import gc
 import threading
 
 import numpy as np
@@ -132,7 +133,8 @@ def test_a_bag_recorded_from_the_device_plays_back_the_same_capture(twin, tmp_pa
     finally:
         camera.close()
         device.stop()
-        del recorder
+    del camera, recorder  # the recorder closes its sqlite file when the last reference goes
+    gc.collect()
     _same_capture(recorded, rendered)
     playback = rs.context().load_device(str(bag))
     replayed = _camera(playback, scenario, cell.robot)
