@@ -22,7 +22,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from bestview_drake.cli.inspect import EXIT_STATUS
 from bestview_drake.geometry.poses import pose_list
 from bestview_drake.online.manual_plan import write_manual_plan
-from bestview_drake.online.measure import exact_symmetries, fixture_support, nominal_evidence
+from bestview_drake.online.measure import fixture_support, nominal_evidence
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.sequence import inspect, part_model
@@ -177,29 +177,46 @@ def test_a_free_match_on_the_fixture_is_told_from_the_part():
     assert fixture_support(part, raised, plate, sensor, tree, 0.002) == 0.0  # nothing there: no support
 
 
+def _exact(mesh, distance_m=0.0004):
+    """The exact symmetries S of a mesh's dense samples (`symmetry.twins` at distance_m)."""
+    from bestview_drake.perception.sampling import sample_oriented
+    from bestview_drake.perception.symmetry import near_symmetries, twins
+
+    p, n = sample_oriented(mesh, 0.002, 0)
+    dense_p, dense_n = sample_oriented(mesh, 0.0015, 1)
+    return [t.S for t in twins(dense_p, dense_n, near_symmetries(p, n, 0.002, most=6), distance_m) if t.exact]
+
+
 def test_the_deviation_is_taken_from_the_nominal_pose_an_exactly_symmetric_part_cannot_be_told_from():
     """A 60 x 40 x 30 mm box maps onto itself under the half turns about its axes: one turned a half
     turn about z is at its nominal pose; a keyed one is not (its key breaks the symmetry)."""
-    from bestview_drake.perception.sampling import sample_oriented
-    from bestview_drake.scenario.matching import MatcherConfig
-
     box = trimesh.creation.box([0.06, 0.04, 0.03])
-    p, n = sample_oriented(box, 0.002, 0)
-    model = types.SimpleNamespace(p_PM=p, n_PM=n, diameter_m=float(np.linalg.norm([0.06, 0.04, 0.03])))
-    exact = exact_symmetries(model, MatcherConfig())
+    exact = _exact(box)
     assert len(exact) == 3 and all(np.isclose(np.trace(S[:3, :3]), -1.0) for S in exact)
     X_WPn = RigidTransform(RollPitchYaw(0, 0, 0.3), [0.5, 0.1, 0.02]).GetAsMatrix4()
     half_turn = np.diag([-1.0, -1.0, 1.0, 1.0])
     X_WPe = X_WPn @ half_turn @ RigidTransform([0.001, 0, 0]).GetAsMatrix4()
     turned = deviation(nearest_equivalent(X_WPn, X_WPe, exact), X_WPe)
-    # S is found about the samples' principal axes: good to a tenth of a degree and millimetre.
-    assert turned.angle_deg < 0.3 and turned.distance_mm == pytest.approx(1.0, abs=0.2)
+    # S is refined onto the surface (`symmetry.refine`): good to a hundredth of a degree and millimetre.
+    assert turned.angle_deg < 0.05 and turned.distance_mm == pytest.approx(1.0, abs=0.05)
     assert deviation(nearest_equivalent(X_WPn, X_WPe, []), X_WPe).angle_deg == pytest.approx(180.0)
     key = trimesh.creation.box([0.01, 0.01, 0.01])
     key.apply_translation([0.035, 0.0, 0.0])
-    p, n = sample_oriented(trimesh.util.concatenate([box, key]), 0.002, 0)
-    keyed = types.SimpleNamespace(p_PM=p, n_PM=n, diameter_m=model.diameter_m)
-    assert all(not np.allclose(S[:3, :3], half_turn[:3, :3]) for S in exact_symmetries(keyed, MatcherConfig()))
+    assert all(not np.allclose(S[:3, :3], half_turn[:3, :3], atol=0.01) for S in _exact(trimesh.util.concatenate([box, key])))
+
+
+def test_a_small_feature_makes_the_twin_a_defect_but_the_body_alone_is_exact():
+    """A revolved bottle whose nozzle sits 7 mm off its axis (issue 23): its body covers itself
+    under the half turn about z within the score's 2 % of d nearly everywhere, but the nozzle's
+    samples (about 4 %) leave the surface: the twin is to be detected, not taken modulo. A plain
+    cylinder of its body maps onto itself within 0.4 mm everywhere: exact."""
+    from bestview_drake.suite.parts import nozzle_bottle
+
+    bottle = nozzle_bottle()
+    assert _exact(bottle) == []
+    body = trimesh.creation.cylinder(0.022, 0.06, sections=48)
+    body.apply_translation([0, 0, 0.03])
+    assert len(_exact(body)) >= 1
 
 
 def test_the_deviation_carries_its_uncertainty_and_straddling_is_undetermined():

@@ -53,6 +53,7 @@ from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import inlier_distance_m
 from bestview_drake.perception.scene import scan_noise, voxel_down
 from bestview_drake.perception.score import pose_constraint
+from bestview_drake.perception.twins import part_twins
 from bestview_drake.perception.visibility import seen_through, visible_from
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.scenario.inspection import FixtureConfig
@@ -298,7 +299,10 @@ class Measurer:
         self.X_WP_nominal = pose(scenario.part.X_WP).GetAsMatrix4()
         self.p_Wc = apply(self.X_WP_nominal, model.p_PO[None])[0]
         self.fixture = scene_fixture(scenario, model, self.X_WP_nominal, config) if config.enabled else None
-        self.exact_symmetries = exact_symmetries(model, scenario.matching)
+        # The part's near-symmetries as the inspection sees them: the exact ones (the deviation is
+        # taken modulo them, `verdict.nearest_equivalent`) and the twins to tell apart.
+        self.twins = part_twins(scenario, model)
+        self.exact_symmetries = [t.S for t in self.twins if t.exact]
         self._fixture_tree = cKDTree(self.fixture.p_WF) if self.fixture is not None and len(self.fixture.p_WF) else None
         self._telling = telling_sets(model, scenario.matching)
         tolerance = scenario.inspection.tolerance
@@ -360,19 +364,9 @@ class Measurer:
         return Estimate(X_WP_base, np.asarray(X_WP, dtype=float), base, covariance + m.fixture.covariance)
 
 
-#: A near-symmetry is exact when it maps at least this share of the part's samples onto its surface.
+#: A near-symmetry whose telling samples (at the score's distance) are fewer than 1 - this share
+#: gives the free-space test no set of its own (`telling_sets`).
 EXACT_OVERLAP = 0.98
-
-
-def exact_symmetries(model: SurfaceModel, matching) -> list[np.ndarray]:
-    """The part's exact symmetries S (4, 4) in P (`perception.symmetry.near_symmetries` at
-    EXACT_OVERLAP, the score's distance and normal criteria): poses the part cannot be told
-    from, which the deviation is not taken against (`verdict.nearest_equivalent`)."""
-    from bestview_drake.perception.model import symmetry_distance_m
-    from bestview_drake.perception.symmetry import near_symmetries
-
-    return near_symmetries(model.p_PM, model.n_PM, symmetry_distance_m(model, matching), matching.score_normal_deg,
-                           min_overlap=EXACT_OVERLAP, most=12)
 
 
 def sensor_pose_covariance(p_WS: np.ndarray, p_Wc: np.ndarray, sigma_m: float, sigma_rad: float) -> np.ndarray:

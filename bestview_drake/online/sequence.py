@@ -51,6 +51,7 @@ from bestview_drake.online.verdict import (
     MISSING,
     NO_PATH,
     STOPPED,
+    TWIN,
     UNDETERMINED,
     UNREACHABLE,
     Attempt,
@@ -59,8 +60,10 @@ from bestview_drake.online.verdict import (
     deviation,
     judge,
     nearest_equivalent,
+    within_tolerance,
 )
 from bestview_drake.perception.matcher import far_in_pose
+from bestview_drake.perception.twins import tell_margin, told_apart
 from bestview_drake.scenario import Scenario
 from bestview_drake.scenario.inspection import InspectionConfig
 
@@ -142,9 +145,32 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
         _log.info("verdict: %s", result.summary())
         return Inspection(result, obstacle_map, capture, executions)
 
-    def judgement(view: PlannedView, measurement, X_WP: np.ndarray, score: float, what: str) -> Inspection:
+    # The part's twins (near-symmetries that are not exact): a view must tell the part from them.
+    twins = [t for t in measurer.twins if not t.exact]
+    min_margin = tell_margin(twins)
+    ambiguous: list[tuple[PlannedView, object, float]] = []  # (view, twin, margin) of views that cannot tell
+
+    def twin_at(X_WP: np.ndarray):
+        """The twin whose pose (X_WPn S) the estimate X_WP is at, within the tolerances; None if none."""
+        return next((t for t in twins if within_tolerance(deviation(X_WP_nominal @ t.S, X_WP), tol.translation_mm,
+                                                          tol.rotation_deg)), None)
+
+    def judgement(view: PlannedView, measurement, X_WP: np.ndarray, score: float, what: str,
+                  margin: float) -> Inspection | None:
         """The verdict of a pose X_WP found in the measurement's judged cloud: both deviations, the
-        fixture-referenced one judged when the fixture constrained the correction."""
+        fixture-referenced one judged when the fixture constrained the correction. None when the
+        view cannot tell the part from a twin (its match's margin under `twins.tell_margin`): the
+        next view is tried."""
+        turned = twin_at(X_WP) if twins else None
+        if twins and not told_apart(margin, twins):
+            twin = turned or min(twins, key=lambda t: t.telling)
+            attempt = attempts[-1]
+            attempt.outcome, attempt.X_WP_estimated = TWIN, pose_list(X_WP)
+            attempt.detail = (f"this view cannot tell the part from its {twin.angle_deg:.0f} deg twin about "
+                              f"{twin.axis_words()} (margin {margin:.3f} < {min_margin:.3f}; {what})")
+            _log.info("view %s: %s", view.label, attempt.detail)
+            ambiguous.append((view, twin, margin))
+            return None
         estimate = measurer.estimate(measurement, X_WP)
         c, floor = measurement.p_Wc, (config.systematic_mm, config.systematic_deg)
         exact = measurer.exact_symmetries  # the deviation from the nominal pose the part cannot be told from
@@ -155,6 +181,9 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
                                   estimate.covariance_fixture, c, *floor))
         dev = fixture or base
         status, reason = judge(dev, tol.translation_mm, tol.rotation_deg, config.uncertainty_sigmas)
+        if turned is not None:
+            reason = (f"the part is turned {turned.words()}: it is its twin, which this view tells apart (margin "
+                      f"{margin:.3f}); {reason}")
         if measurement.reference != FIXTURE and measurement.fixture is not None:
             reason += f"; measured in the base frame: {measurement.fixture.reason}"
         attempt = attempts[-1]
@@ -163,7 +192,8 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
         return verdict(status, reason, score, view.rank, deviation=dev, deviation_fixture=fixture,
                        deviation_base=base, reference=measurement.reference,
                        fixture=fixture_summary(measurement.fixture),
-                       X_WP_estimated=pose_list(X_WP if fixture is not None else estimate.X_WP_base))
+                       X_WP_estimated=pose_list(X_WP if fixture is not None else estimate.X_WP_base),
+                       twin="" if turned is None else turned.words())
 
     def contradicted(view: PlannedView, measurement, score: float) -> Inspection:
         """The verdict of a part whose surface is there but whose nominal pose free space rules out:
@@ -241,14 +271,22 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
             if free_here and free.score > match.score and far_in_pose(free.X_CP, match.X_CP, model.diameter_m):
                 # A pose far from the nominal one fits the scan better than the near-nominal fit
                 # (a flipped or turned part whose mis-fit scores above min_score): a deviation.
-                return judgement(view, measurement, free.X_CP, free.score,
-                                 f"the free search's pose fits better (score {free.score:.3f} against the nominal "
-                                 f"search's {match.score:.3f})")
-            return judgement(view, measurement, match.X_CP, match.score, f"score {match.score:.3f}")
+                judged = judgement(view, measurement, free.X_CP, free.score,
+                                   f"the free search's pose fits better (score {free.score:.3f} against the "
+                                   f"nominal search's {match.score:.3f})", free.margin)
+            else:
+                judged = judgement(view, measurement, match.X_CP, match.score, f"score {match.score:.3f}",
+                                   match.margin)
+            if judged is not None:
+                return judged
+            continue
         if free_here:
             # The part is on its place but far off in rotation (a flipped part): a deviation.
-            return judgement(view, measurement, free.X_CP, free.score,
-                             f"not near its nominal pose; the free search's score {free.score:.3f}")
+            judged = judgement(view, measurement, free.X_CP, free.score,
+                               f"not near its nominal pose; the free search's score {free.score:.3f}", free.margin)
+            if judged is not None:
+                return judged
+            continue
         evidence = measurement.evidence
         present = evidence is not None and evidence.present(config.min_score)
         contradiction = measurement.contradiction
@@ -279,6 +317,11 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
 
     tried = len(attempts)
     outcomes = ", ".join(f"#{a.rank}: {a.outcome}" for a in attempts) or "no views"
+    if ambiguous:
+        view, twin, margin = max(ambiguous, key=lambda a: a[2] if math.isfinite(a[2]) else -1.0)
+        return verdict(UNDETERMINED, f"this view cannot tell the part from its {twin.angle_deg:.0f} deg twin about "
+                                     f"{twin.axis_words()} (margin {margin:.3f}, view #{view.rank}; a view must reach "
+                                     f"{min_margin:.3f}; {outcomes})", twin=twin.words())
     if absences and not any(a.outcome == LOW_SCORE for a in attempts):
         return verdict(MISSING, f"the part is missing: the views scanned saw nothing that is the part near its "
                                 f"nominal pose ({outcomes})")

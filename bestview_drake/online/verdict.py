@@ -54,6 +54,7 @@ NO_PATH = "no path"
 STOPPED = "stopped"
 LOW_SCORE = "low score"
 ABSENT = "absent"  # nothing that is the part near its nominal pose in this view
+TWIN = "twin"  # the view cannot tell the part from a twin (a near-symmetry that is not exact)
 MATCHED = "matched"
 
 # What a judged deviation is measured against.
@@ -166,7 +167,7 @@ class Attempt:
     Fields:
         rank: the view's rank in the plan (1 = best).
         phi_deg, theta_deg: the view on the sphere.
-        outcome: UNREACHABLE, BLOCKED, NO_PATH, STOPPED, LOW_SCORE or MATCHED.
+        outcome: UNREACHABLE, BLOCKED, NO_PATH, STOPPED, LOW_SCORE, ABSENT, TWIN or MATCHED.
         detail: why, in words.
         planning_time_s: the motion planner's time (NaN if it did not plan).
         path_length_rad: joint-space length of the executed path (0 if none).
@@ -274,6 +275,9 @@ class Verdict:
         deviation_base: in the robot's base frame (the reported sensor pose); None without a match.
         fixture: the registration of the scan judged (None without a scan judged).
         uncertainty_sigmas: k of the intervals value +- k sigma the verdict judged.
+        twin: the part's twin the verdict is about, in words ("180 deg about the part's axis
+            (0.00, 0.00, 1.00)"): the part turned to it (fail), or the twin no view told it
+            from (undetermined); "" otherwise.
     """
 
     status: str
@@ -295,13 +299,15 @@ class Verdict:
     deviation_base: Deviation | None = None
     fixture: FixtureSummary | None = None
     uncertainty_sigmas: float = math.nan
+    twin: str = ""
 
     def summary(self) -> str:
         """One line for the terminal."""
         if self.deviation is None:
             return f"{self.status.upper()}: {self.reason}"
         d = self.deviation
-        line = (f"{self.status.upper()}: part off its nominal pose by {d.distance_mm:.2f} mm and "
+        turned = f"turned {self.twin} (its twin); " if self.twin and self.status == "fail" else ""
+        line = (f"{self.status.upper()}: {turned}part off its nominal pose by {d.distance_mm:.2f} mm and "
                 f"{d.angle_deg:.2f} deg ({self.reference or 'base'}-referenced")
         if not math.isnan(d.distance_sigma_mm):
             line += f", sigma {d.distance_sigma_mm:.3f} mm, {d.angle_sigma_deg:.3f} deg"

@@ -13,6 +13,10 @@ small feature, the case where a matcher finds the part turned by 180 degrees (is
 | keyed_cylinder | 50 mm cylinder, 50 mm high, centre bore, one keyway (6 x 3 mm) | 180 deg about z but for the keyway |
 | chamfered_block | 60 x 40 x 30 mm block, blind centre hole, one chamfered corner (12 mm) | 180 deg about z but for the chamfer |
 | tabbed_bottle | revolved bottle (44 mm body, 90 mm high), one tab (8 x 4 x 20 mm) | 180 deg about z but for the tab |
+| nozzle_bottle | revolved bottle (44 mm body, 86 mm high), nozzle (8 mm) 7 mm off its axis | 180 deg about z but for the nozzle |
+| tabbed_oval | open oval container (60 x 36 x 40 mm), one small tab (5 x 6 x 10 mm) | 180 deg about z but for the tab |
+| keyed_flange | 80 mm flange, hub, six bolt holes, one keyed (4 x 3 mm slot) | 60 deg turns about z but for the key |
+| pin_connector | 44 x 22 x 16 mm housing, three 4 mm pins in a row, a fourth off it | 180 deg about z but for the fourth pin |
 
 `angle_bracket` and `valve_body` are the matching benchmark's parts (bench/matching/parts.py
 imports them from here).
@@ -183,6 +187,75 @@ def _tab_volume() -> float:
     return out * width * height
 
 
+# ---- issue 23's near-symmetric parts: the difference is one small feature ----------------------
+_NOZZLE_PROFILE = ((0.0, 0.0), (0.020, 0.0), (0.022, 0.002), (0.022, 0.060), (0.012, 0.070), (0.0, 0.070))
+_NOZZLE = (0.004, 0.007, 0.016)  # radius, offset from the axis along +x, height above the shoulder's top
+
+
+def nozzle_bottle() -> trimesh.Trimesh:
+    """A bottle revolved about z (44 mm body to z = 60 mm, a shoulder to a 24 mm flat top at 70 mm)
+    with its nozzle off centre: 8 mm wide, 16 mm high, its axis 7 mm along +x. Only the nozzle
+    tells a turn of 180 degrees about z apart."""
+    solid = manifold3d.Manifold.revolve(manifold3d.CrossSection([np.array(_NOZZLE_PROFILE)]),
+                                        circular_segments=_SEGMENTS)
+    radius, offset, height = _NOZZLE
+    top = _NOZZLE_PROFILE[-1][1]
+    return to_trimesh(solid + _cylinder_z(radius, top - 0.002, top + height, offset, 0.0))
+
+
+_OVAL = (0.030, 0.018, 0.040, 0.004)  # semi-axes (x, y), height, wall of the open container
+_OVAL_TAB = (0.005, 0.006, 0.010, 0.022)  # radial length outside the wall, width (y), height, bottom z
+
+
+def tabbed_oval() -> trimesh.Trimesh:
+    """An open oval container (60 x 36 mm, 40 mm high, 4 mm walls and floor) with one small tab on
+    its +x side: 5 mm out, 6 mm wide, 10 mm high from z = 22 mm. Only the tab tells a turn of 180
+    degrees about z apart."""
+    a, b, h, wall = _OVAL
+    outer = manifold3d.Manifold.cylinder(h, 1.0, circular_segments=2 * _SEGMENTS).scale((a, b, 1.0))
+    inner = manifold3d.Manifold.cylinder(h, 1.0, circular_segments=2 * _SEGMENTS).scale((a - wall, b - wall, 1.0))
+    out, width, height, z0 = _OVAL_TAB
+    solid = outer - inner.translate((0.0, 0.0, wall))
+    return to_trimesh(solid + _box((a - 0.002, -width / 2, z0), (a + out, width / 2, z0 + height)))
+
+
+_FLANGE = (0.040, 0.010, 0.016, 0.024, 0.008)  # disc radius, thickness, hub radius, hub top z, bore radius
+_FLANGE_HOLES = (0.029, 0.0045, 6)  # pitch radius, hole radius, count
+_FLANGE_KEY = (0.004, 0.003)  # the key's width and depth, cut outward from hole 0
+
+
+def keyed_flange() -> trimesh.Trimesh:
+    """A flange: an 80 mm disc 10 mm thick, a 32 mm hub to z = 24 mm with a 16 mm bore, six 9 mm
+    bolt holes on a 58 mm pitch circle, one of them (on +x) keyed: a 4 x 3 mm slot cut outward from
+    it. Only the key tells the turns of 60 degree multiples about z apart."""
+    radius, thickness, hub, hub_top, bore = _FLANGE
+    pitch, hole, count = _FLANGE_HOLES
+    solid = _cylinder_z(radius, 0.0, thickness, 0.0, 0.0) + _cylinder_z(hub, 0.0, hub_top, 0.0, 0.0)
+    solid -= _cylinder_z(bore, -0.001, hub_top + 0.001, 0.0, 0.0)
+    for k in range(count):
+        angle = 2 * math.pi * k / count
+        solid -= _cylinder_z(hole, -0.001, thickness + 0.001, pitch * math.cos(angle), pitch * math.sin(angle))
+    width, depth = _FLANGE_KEY
+    return to_trimesh(solid - _box((pitch, -width / 2, -0.001), (pitch + hole + depth, width / 2, thickness + 0.001)))
+
+
+_HOUSING = (0.044, 0.022, 0.016)  # the connector's housing (x, y, z), centred on the z axis
+_PINS = ((-0.010, 0.0), (0.0, 0.0), (0.010, 0.0), (0.016, 0.006))  # (x, y) of the pins; the last one off the row
+_PIN = (0.002, 0.012)  # radius, height above the housing
+
+
+def pin_connector() -> trimesh.Trimesh:
+    """A connector: a 44 x 22 x 16 mm housing with four 4 mm pins 12 mm high on its top, three in a
+    row along x through its centre and the fourth at (16, 6) mm, off the row. Only the fourth pin
+    (and where the turn puts it) tells a turn of 180 degrees about z apart."""
+    hx, hy, h = _HOUSING[0] / 2, _HOUSING[1] / 2, _HOUSING[2]
+    solid = _box((-hx, -hy, 0.0), (hx, hy, h))
+    radius, height = _PIN
+    for x, y in _PINS:
+        solid += _cylinder_z(radius, h - 0.001, h + height, x, y)
+    return to_trimesh(solid)
+
+
 _Z = (0.0, 0.0, 1.0)
 
 #: The library, by name.
@@ -196,6 +269,14 @@ PARTS: dict[str, Part] = {part.name: part for part in (
          Symmetry(_Z, 180.0, _BLOCK_CHAMFER ** 3 / 6.0)),
     Part("tabbed_bottle", tabbed_bottle, "revolved bottle with one tab",
          Symmetry(_Z, 180.0, _tab_volume())),
+    Part("nozzle_bottle", nozzle_bottle, "revolved bottle with an off-centre nozzle",
+         Symmetry(_Z, 180.0, math.pi * _NOZZLE[0] ** 2 * _NOZZLE[2])),
+    Part("tabbed_oval", tabbed_oval, "open oval container with one small tab",
+         Symmetry(_Z, 180.0, _OVAL_TAB[0] * _OVAL_TAB[1] * _OVAL_TAB[2])),
+    Part("keyed_flange", keyed_flange, "flange with six bolt holes, one keyed",
+         Symmetry(_Z, 180.0, _FLANGE_KEY[0] * _FLANGE_KEY[1] * _FLANGE[1])),
+    Part("pin_connector", pin_connector, "connector housing with four pins, one off the row",
+         Symmetry(_Z, 180.0, math.pi * _PIN[0] ** 2 * _PIN[1])),
 )}
 
 

@@ -28,3 +28,8 @@ scenes:
   - {name: demo_clamp_center, seed: 112, part: demo_part, fixture: clamp, placement: center, occluders: 1, obstacle: true}
   - {name: keyed_cylinder_plate_right, seed: 113, part: keyed_cylinder, fixture: bolted_plate, placement: right, occluders: 0}
   - {name: bottle_tote_low, seed: 114, part: tabbed_bottle, fixture: tote, placement: low, occluders: 1}
+  # Issue 23: near-symmetric parts whose difference is one small feature.
+  - {name: nozzle_bottle_plate_right, seed: 115, part: nozzle_bottle, fixture: bolted_plate, placement: right, occluders: 0}
+  - {name: oval_plate_left, seed: 116, part: tabbed_oval, fixture: bolted_plate, placement: left, occluders: 0}
+  - {name: flange_plate_center, seed: 117, part: keyed_flange, fixture: bolted_plate, placement: center, occluders: 0}
+  - {name: connector_plate_near, seed: 118, part: pin_connector, fixture: bolted_plate, placement: near, occluders: 0}
