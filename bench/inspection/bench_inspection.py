@@ -52,9 +52,10 @@ from pydrake.math import RigidTransform, RotationMatrix
 _log = logging.getLogger("bench.inspection")
 
 LEVELS = ("none", "realistic", "severe")
-CASES = ("correct", "wrong", "flip", "absent")
-#: The case of trial t: correct, wrong, correct, wrong, flip, absent, then again.
-CYCLE = ("correct", "wrong", "correct", "wrong", "flip", "absent")
+CASES = ("correct", "wrong", "flip", "twin", "absent")
+#: The case of trial t: correct, wrong, correct, wrong, flip, absent, correct, wrong, twin, then
+#: again ("twin" is "flip" for a part without a twin).
+CYCLE = ("correct", "wrong", "correct", "wrong", "flip", "absent", "correct", "wrong", "twin")
 #: scene: (scenario path under the repository, views (phi, theta, score) best first).
 SCENES = {
     # tests/test_online_inspection.py's views.
@@ -67,6 +68,9 @@ SCENES = {
     "keyed_cylinder_plate_right": ("scenes/suite/keyed_cylinder_plate_right.yaml",
                                    [(36.3158, 86.8421, 0.286), (45.2632, 86.8421, 0.251),
                                     (49.7368, 86.8421, 0.215)]),
+    # Issue 23's near-symmetric parts (the difference one small feature): the best three views of
+    # `bestview plan scenes/suite/NAME.yaml --method bo --workers 1`.
+    # NEW_SCENES
 }
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -123,6 +127,11 @@ class _Scene:
         self.scene = PlanningScene(self.scenario, config.motion.margin_m)
         self.model = part_model(self.scenario)
         self.flip = flip_of(self.model)
+        from bestview_drake.perception.twins import part_twins
+
+        twins = [t for t in part_twins(self.scenario, self.model) if not t.exact]
+        #: The part's hardest twin (the fewest telling samples): X_WPn S, exactly where it fits.
+        self.twin = min(twins, key=lambda t: t.telling).S if twins else None
 
 
 _scenes: dict[str, _Scene] = {}
@@ -146,6 +155,8 @@ def truth_of(scene: _Scene, level: str, case: str, seed: int):
         return truth, 0.0, 0.0
     if case == "wrong":
         X_PnPt = wrong_offset(np.random.default_rng([seed, 13]))
+    elif case == "twin":
+        X_PnPt = RigidTransform(scene.twin)
     else:
         X_PnPt = RigidTransform(scene.flip)
     return (dataclasses.replace(truth, part_X_WP=Transform(X_WPn @ X_PnPt)),
@@ -164,6 +175,8 @@ def run_trial(task: tuple[str, str, int]) -> dict:
         _scenes[name] = _Scene(name)
     scene = _scenes[name]
     case = case_of(trial)
+    if case == "twin" and scene.twin is None:
+        case = "flip"
     seed = 1 + 1000 * LEVELS.index(level) + 100_000 * list(SCENES).index(name) + trial
     truth, true_mm, true_deg = truth_of(scene, level, case, seed)
     config, tol = scene.config, scene.config.tolerance
@@ -179,6 +192,8 @@ def run_trial(task: tuple[str, str, int]) -> dict:
                 status=verdict.status, reference=verdict.reference or "-", base_status=base_status,
                 mm=np.nan if dev is None else dev.distance_mm, deg=np.nan if dev is None else dev.angle_deg,
                 sigma_mm=np.nan if dev is None else dev.distance_sigma_mm,
+                sigma_deg=np.nan if dev is None else dev.angle_sigma_deg, twin=verdict.twin,
+                k=config.uncertainty_sigmas,
                 fixture_mm=np.nan if fixture is None else fixture.distance_mm,
                 base_mm=np.nan if base is None else base.distance_mm,
                 contacts=verdict.contacts, configurations=verdict.executed_configurations,
@@ -197,15 +212,40 @@ def _rate(group, key, status) -> str:
 
 
 #: The verdict each case should get.
-EXPECTED = {"correct": "pass", "wrong": "fail", "flip": "fail", "absent": "missing"}
+EXPECTED = {"correct": "pass", "wrong": "fail", "flip": "fail", "twin": "fail", "absent": "missing"}
+
+
+def covered(r: dict) -> bool | None:
+    """Whether the trial's k-sigma intervals (distance and angle) hold its true deviation; None
+    without a deviation (or its sigma)."""
+    if not (np.isfinite(r["mm"]) and np.isfinite(r["sigma_mm"]) and np.isfinite(r["true_mm"])):
+        return None
+    k = r["k"]
+    return bool(abs(r["mm"] - r["true_mm"]) <= k * r["sigma_mm"] + 1e-9 and
+                abs(r["deg"] - r["true_deg"]) <= k * r["sigma_deg"] + 1e-9)
+
+
+def coverage(group: list[dict]) -> str:
+    hits = [c for c in map(covered, group) if c is not None]
+    return f"{sum(hits)}/{len(hits)} = {100 * sum(hits) / len(hits):.0f} %" if hits else "-"
+
+
+def widths(group: list[dict]) -> str:
+    """The median half-widths (k sigma) of the distance and the angle intervals."""
+    rows = [r for r in group if covered(r) is not None]
+    if not rows:
+        return "-"
+    return (f"{np.median([r['k'] * r['sigma_mm'] for r in rows]):.2f} mm, "
+            f"{np.median([r['k'] * r['sigma_deg'] for r in rows]):.2f} deg")
 
 
 def tables(rows: list[dict]) -> str:
     """The rates per level, scene and case (fixture-referenced and base frame), the collisions,
     the deviation's error, then the per-level totals."""
     lines = ["| level | scene | case | n | expected | fixture-referenced: rate | verdicts | base frame: rate | verdicts | "
-             "deviation error mm, median (max) | its sigma mm, median | s/trial |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "deviation error mm, median (max) | its sigma mm, median | 3-sigma coverage | interval +-, median | "
+             "s/trial |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for level in LEVELS:
         for scene in SCENES:
             for case in CASES:
@@ -220,11 +260,19 @@ def tables(rows: list[dict]) -> str:
                 lines.append(f"| {level} | {scene} | {case} | {len(group)} | {expected} | "
                              f"{_rate(group, 'status', expected)} | {_count(group, 'status')} | "
                              f"{_rate(group, 'base_status', expected)} | {_count(group, 'base_status')} | {error} | "
-                             f"{sigma} | "
+                             f"{sigma} | {coverage(group)} | {widths(group)} | "
                              f"{np.mean([r['seconds'] for r in group]):.1f} |")
+    lines += ["", "Per scene and level, every case with a deviation together:", "",
+              "| level | scene | trials with a deviation | 3-sigma coverage | interval +-, median |", "|---|---|---|---|---|"]
+    for level in LEVELS:
+        for scene in SCENES:
+            group = [r for r in rows if r["level"] == level and r["scene"] == scene]
+            if group:
+                lines.append(f"| {level} | {scene} | {sum(covered(r) is not None for r in group)} | {coverage(group)} | "
+                             f"{widths(group)} |")
     lines += ["", "All scenes together:", "",
               "| level | case | n | fixture-referenced: rate | base frame: rate | correct failed (fixture / base) | "
-              "executed configurations in collision |", "|---|---|---|---|---|---|---|"]
+              "3-sigma coverage | executed configurations in collision |", "|---|---|---|---|---|---|---|---|"]
     for level in LEVELS:
         for case in CASES:
             group = [r for r in rows if r["level"] == level and r["case"] == case]
@@ -236,7 +284,8 @@ def tables(rows: list[dict]) -> str:
             contacts = sum(r["contacts"] for r in group)
             configurations = sum(r["configurations"] for r in group)
             lines.append(f"| {level} | {case} | {len(group)} | {_rate(group, 'status', expected)} | "
-                         f"{_rate(group, 'base_status', expected)} | {failed} | {contacts} of {configurations} |")
+                         f"{_rate(group, 'base_status', expected)} | {failed} | {coverage(group)} | "
+                         f"{contacts} of {configurations} |")
     planning = [t for r in rows for t in r["planning"]]
     if planning:
         lines += ["", f"Planning queries: {len(planning)}, median {np.median(planning):.2f} s, worst {np.max(planning):.2f} s."]

@@ -74,6 +74,11 @@ def run_plan(args: argparse.Namespace) -> int:
         print(f"best view: phi {best['phi_deg']:.1f} deg, theta {best['theta_deg']:.1f} deg, score {best['score']:.3f} "
               f"(pose error {best['translation_error_mm']:.2f} mm, {best['rotation_error_deg']:.2f} deg); "
               f"{result.summary['evaluations']} views evaluated in {result.summary['wall_time_s']:.1f} s")
+    from bestview_drake.offline.twins import warning_line
+
+    warning = warning_line(result.summary.get("twin", {}))
+    if warning is not None:
+        print(f"bestview: {args.scenario}: {warning}", file=sys.stderr)
     print(f"ranked views: {result.csv}")
     print(f"report: {result.report.resolve().as_uri()}")
     return 0

@@ -96,7 +96,7 @@ def save_views_csv(path: str | Path, records: list[ViewRecord]) -> Path:
     writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
     writer.writeheader()
     for record in ranked(records):
-        writer.writerow({k: _format(v) for k, v in asdict(record).items()})
+        writer.writerow({k: _format(v, k in EXACT_COLUMNS) for k, v in asdict(record).items()})
     return write_text_atomic(path, buffer.getvalue())
 
 
@@ -125,9 +125,14 @@ def load_views_csv(path: str | Path) -> list[ViewRecord]:
     return records
 
 
-def _format(value) -> str:
+#: Written exactly (the shortest text that reads back the same float): the sensor pose, so that
+#: the inspection checks the very pose the plan checked (its IK restarts are seeded by it).
+EXACT_COLUMNS = frozenset(("x", "y", "z", "qx", "qy", "qz", "qw"))
+
+
+def _format(value, exact: bool = False) -> str:
     if isinstance(value, float):
-        return "" if math.isnan(value) else f"{value:.6g}"
+        return "" if math.isnan(value) else repr(float(value)) if exact else f"{value:.6g}"
     return str(value)
 
 

@@ -42,6 +42,7 @@ from bestview_drake.offline.evaluator import (
 from bestview_drake.offline.policies import BoPolicy, grid_policy, random_policy
 from bestview_drake.offline.proxy import candidate_forecast
 from bestview_drake.offline.report import write_report
+from bestview_drake.offline.twins import twin_report
 from bestview_drake.offline.workers import LocalPool, check_workers
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.planning.reachability_cache import cache_for
@@ -214,6 +215,7 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
         save_views_csv(tmp / "views.csv", records)
         tic = time.perf_counter()
         summary = _summary(scenario, method, records, run.evaluations, policy.space, time.perf_counter() - start)
+        summary["twin"] = twin_report(scenario, records)
         write_report(tmp, records, summary, view_sphere(scenario).p_WC, surface)
         _write_scene_html(tmp / "scene.html", scenario, records, checker, meshcat)
         stage_times["report"] = time.perf_counter() - tic

@@ -22,7 +22,10 @@ base-frame estimate. The covariances are twists (omega, v) about the part's nomi
 the part fit's (`part_covariance`) plus, fixture-referenced, the correction's
 (`FixtureFit.covariance`; independent: disjoint points), or, in the base frame, the reported
 sensor pose's error (`sensor_pose_covariance`: the calibration's and the arm's accuracy,
-`fixture.sensor_pose_sigma_mm` / `_deg`, propagated to the part), which the registration removes.
+`fixture.sensor_pose_sigma_mm` / `_deg`, propagated to the part), which the registration removes;
+and where the depth scale was not estimated, its error (`fixture.depth_scale_sigma`) times the
+range between the part and the fixture (in the base frame, the part's range:
+`depth_scale_covariance`).
 
 Frames: W the world (the assembly's, as the CAD has it), R the world as the robot reports it,
 P the part, S the sensor. Poses (4, 4), points (N, 3), metres.
@@ -100,6 +103,9 @@ class Measurement:
         free_on_fixture: the share of the free match's support that is the fixture's CAD
             (`fixture_support`; 0 without the fixture model).
         contradiction: what free space says of the nominal pose (`free_space_test`).
+        fixture_range_m: the median range from p_WV of the judged cloud's fixture points (outside
+            the part's region; NaN without the fixture): where an unestimated depth scale is
+            absorbed by the correction (`Measurer.estimate`).
     """
 
     match: Match
@@ -113,6 +119,7 @@ class Measurement:
     evidence: "Evidence | None" = None
     free_on_fixture: float = 0.0
     contradiction: "Contradiction | None" = None
+    fixture_range_m: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -347,8 +354,13 @@ class Measurer:
                       if free.found and self._fixture_tree is not None else 0.0)
         contradiction = free_space_test(self._model, self.X_WP_nominal, self._telling, p_WQ, p_WV, self._matching,
                                         self._envelope_m, None if self.fixture is None else self.fixture.p_WF)
+        fixture_range = float("nan")
+        if self.fixture is not None and len(p_WQ):
+            outside = self.fixture.outside_part(p_WQ)
+            if outside.any():
+                fixture_range = float(np.median(np.linalg.norm(p_WQ[outside] - p_WV, axis=1)))
         return Measurement(match, free, FIXTURE if referenced else BASE, fit, X_WR, p_WQ, p_WV, self.p_Wc, evidence,
-                           on_fixture, contradiction)
+                           on_fixture, contradiction, fixture_range)
 
     def estimate(self, measurement: Measurement, X_WP: np.ndarray) -> Estimate:
         """The pose X_WP (4, 4), found in the measurement's judged cloud, in both references, with
@@ -357,16 +369,34 @@ class Measurer:
         m = measurement
         covariance = part_covariance(X_WP, self._model, m.p_WQ, m.p_WV, m.p_Wc, self._matching)
         X_WP_base = pose_in_reported(m.X_WR, X_WP)
-        base = covariance + sensor_pose_covariance(m.p_WV, m.p_Wc, 1e-3 * self._config.sensor_pose_sigma_mm,
-                                                   np.radians(self._config.sensor_pose_sigma_deg))
+        sigma_scale = self._config.depth_scale_sigma
+        base = (covariance + sensor_pose_covariance(m.p_WV, m.p_Wc, 1e-3 * self._config.sensor_pose_sigma_mm,
+                                                    np.radians(self._config.sensor_pose_sigma_deg))
+                + depth_scale_covariance(m.p_WV, m.p_Wc, sigma_scale, 0.0))
         if m.reference != FIXTURE:
             return Estimate(X_WP_base, None, base, None)
-        return Estimate(X_WP_base, np.asarray(X_WP, dtype=float), base, covariance + m.fixture.covariance)
+        fixture = covariance + m.fixture.covariance
+        if not m.fixture.scale_estimated and np.isfinite(m.fixture_range_m):
+            fixture = fixture + depth_scale_covariance(m.p_WV, m.p_Wc, sigma_scale, m.fixture_range_m)
+        return Estimate(X_WP_base, np.asarray(X_WP, dtype=float), base, fixture)
 
 
 #: A near-symmetry whose telling samples (at the score's distance) are fewer than 1 - this share
 #: gives the free-space test no set of its own (`telling_sets`).
 EXACT_OVERLAP = 0.98
+
+
+def depth_scale_covariance(p_WV: np.ndarray, p_Wc: np.ndarray, sigma_scale: float, reference_range_m: float) -> np.ndarray:
+    """(6, 6) the covariance, as a twist (omega, v) about p_Wc (3,), of a depth scale error of
+    standard deviation sigma_scale seen from p_WV (3,): it moves p_Wc along its ray by
+    scale x (its range - reference_range_m), the reference being where a correction absorbed the
+    scale (the fixture's range), or 0 where none did (the base frame)."""
+    ray = np.asarray(p_Wc, dtype=float) - np.asarray(p_WV, dtype=float)
+    r = float(np.linalg.norm(ray))
+    u = ray / r
+    C = np.zeros((6, 6))
+    C[3:, 3:] = (sigma_scale * (r - reference_range_m)) ** 2 * np.outer(u, u)
+    return C
 
 
 def sensor_pose_covariance(p_WS: np.ndarray, p_Wc: np.ndarray, sigma_m: float, sigma_rad: float) -> np.ndarray:

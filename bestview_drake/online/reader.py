@@ -21,6 +21,8 @@ from bestview_drake.io.views_csv import ViewRecord, load_views_csv, ranked
 
 #: The file of a plan folder that holds the views.
 VIEWS_FILE = "views.csv"
+#: ... and its summary (the plan's seed).
+SUMMARY_FILE = "summary.json"
 
 
 @dataclass(frozen=True)
@@ -75,3 +77,17 @@ def load_plan(plan_dir: str | Path) -> list[PlannedView]:
         raise BestviewError(f"{path}: none of its {len(records)} views is reachable (reach = 1); nothing to inspect from")
     return views
 
+
+
+def plan_seed(plan_dir: str | Path) -> int | None:
+    """The seed the plan checked its views' reachability with (its summary.json's `seed`): the
+    inspection's IK restarts use it too, so that a view gets one reachability answer. None when
+    the folder has no summary (a hand-made plan) or it does not say."""
+    import json
+
+    path = Path(plan_dir) / SUMMARY_FILE
+    try:
+        seed = json.loads(path.read_text()).get("seed")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return int(seed) if isinstance(seed, int) and not isinstance(seed, bool) else None

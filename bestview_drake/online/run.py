@@ -20,7 +20,7 @@ from pathlib import Path
 
 from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.io.atomic import write_text_atomic
-from bestview_drake.online.reader import load_plan
+from bestview_drake.online.reader import load_plan, plan_seed
 from bestview_drake.online.sequence import Inspection, inspect, part_model
 from bestview_drake.online.verdict import save_verdict_json
 from bestview_drake.scenario import Scenario
@@ -65,7 +65,10 @@ def inspect_cell(scenario: Scenario, plan_dir: str | Path, robot: Robot, camera:
     views = load_plan(plan_dir)
     scene = PlanningScene(scenario, config.motion.margin_m, cache_dir)
     # One station of the known cell: the planning scene's collision queries and the IK share it.
-    checker = ReachabilityChecker(scene.station, scenario.reachability, scenario.robot.q_home, scenario.seed)
+    # The plan's seed: the same IK program, restarts and collision geometry as the plan's check.
+    seed = plan_seed(plan_dir)
+    checker = ReachabilityChecker(scene.station, scenario.reachability, scenario.robot.q_home,
+                                  scenario.seed if seed is None else seed)
     model = part_model(scenario)
 
     on_map = on_scan = None

@@ -172,13 +172,24 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
             ambiguous.append((view, twin, margin))
             return None
         estimate = measurer.estimate(measurement, X_WP)
-        c, floor = measurement.p_Wc, (config.systematic_mm, config.systematic_deg)
-        exact = measurer.exact_symmetries  # the deviation from the nominal pose the part cannot be told from
-        base = deviation(nearest_equivalent(X_WP_nominal, estimate.X_WP_base, exact), estimate.X_WP_base,
-                         estimate.covariance_base, c, *floor)
-        fixture = (None if estimate.X_WP_fixture is None
-                   else deviation(nearest_equivalent(X_WP_nominal, estimate.X_WP_fixture, exact), estimate.X_WP_fixture,
-                                  estimate.covariance_fixture, c, *floor))
+        c = measurement.p_Wc
+
+        def from_nominal(X_WPe: np.ndarray):
+            """The deviation of X_WPe from the nominal pose the part cannot be told from (modulo its
+            exact symmetries), the floor widened by that symmetry's residual."""
+            X_eq = nearest_equivalent(X_WP_nominal, X_WPe, measurer.exact_symmetries)
+            residual_m = next((t.residual_m for t in measurer.twins if t.exact and np.allclose(X_WP_nominal @ t.S, X_eq)),
+                              0.0)
+            floor = (math.hypot(config.systematic_mm, 1e3 * residual_m),
+                     math.hypot(config.systematic_deg, math.degrees(residual_m / radius_m)))
+            return X_eq, floor
+
+        X_eq, floor = from_nominal(estimate.X_WP_base)
+        base = deviation(X_eq, estimate.X_WP_base, estimate.covariance_base, c, *floor)
+        fixture = None
+        if estimate.X_WP_fixture is not None:
+            X_eq, floor = from_nominal(estimate.X_WP_fixture)
+            fixture = deviation(X_eq, estimate.X_WP_fixture, estimate.covariance_fixture, c, *floor)
         dev = fixture or base
         status, reason = judge(dev, tol.translation_mm, tol.rotation_deg, config.uncertainty_sigmas)
         if turned is not None:

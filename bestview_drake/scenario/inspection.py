@@ -134,6 +134,10 @@ class FixtureConfig:
             defaults: a good calibration, issue 13's 1 mm / 0.2 deg): the base-frame deviation
             carries them (propagated from the sensor to the part), the fixture-referenced one
             does not (the registration measures that error).
+        depth_scale_sigma: the standard deviation of the sensor's depth scale error (measured =
+            (1 + scale) true; default the realistic level's 0.3 %, a calibrated D400): where the
+            registration did not estimate the scale, the deviation carries it times the range
+            between the part and the fixture along the ray (in the base frame, the part's range).
     """
 
     enabled: bool = True
@@ -144,6 +148,7 @@ class FixtureConfig:
     registration: RegistrationSettings = field(default_factory=RegistrationSettings)
     sensor_pose_sigma_mm: float = 1.0
     sensor_pose_sigma_deg: float = 0.2
+    depth_scale_sigma: float = 0.003
 
 
 @dataclass
@@ -233,6 +238,8 @@ def _check_sigmas(section: object, names: tuple[str, ...], where: Where) -> None
 def _check_fixture(fixture: FixtureConfig, where: Where) -> None:
     check_positive(fixture, ("radius_m", "voxel_m", "spacing_m", "margin_m"), where, "a distance > 0 in metres")
     _check_sigmas(fixture, ("sensor_pose_sigma_mm", "sensor_pose_sigma_deg"), where)
+    if not (finite(fixture.depth_scale_sigma) and 0 <= fixture.depth_scale_sigma < 0.2):
+        fail(where, "depth_scale_sigma", "a relative scale error in [0, 0.2)", fixture.depth_scale_sigma)
     registration, at = fixture.registration, where.at("registration")
     check_positive(registration, ("max_correction_m", "inlier_m"), at, "a distance > 0 in metres")
     if registration.inlier_m > registration.max_correction_m:
