@@ -70,7 +70,14 @@ SCENES = {
                                     (49.7368, 86.8421, 0.215)]),
     # Issue 23's near-symmetric parts (the difference one small feature): the best three views of
     # `bestview plan scenes/suite/NAME.yaml --method bo --workers 1`.
-    # NEW_SCENES
+    "nozzle_bottle_plate_right": ("scenes/suite/nozzle_bottle_plate_right.yaml",
+        [(30.8142, 85.4619, 0.000), (87.3921, 86.5176, 0.000), (30.2881, -149.4290, 0.000)]),
+    "oval_plate_left": ("scenes/suite/oval_plate_left.yaml",
+        [(34.3946, -122.8220, 0.334), (45.7466, -90.7881, 0.312), (43.9042, -100.2600, 0.322)]),
+    "flange_plate_center": ("scenes/suite/flange_plate_center.yaml",
+        [(48.0743, -88.9791, 0.370), (47.5329, -81.3161, 0.359), (58.5671, -112.3950, 0.363)]),
+    "connector_plate_near": ("scenes/suite/connector_plate_near.yaml",
+        [(74.9992, -108.5130, 0.449), (75.4140, -116.1760, 0.454), (71.4479, -112.1310, 0.453)]),
 }
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -180,8 +180,10 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
             X_eq = nearest_equivalent(X_WP_nominal, X_WPe, measurer.exact_symmetries)
             residual_m = next((t.residual_m for t in measurer.twins if t.exact and np.allclose(X_WP_nominal @ t.S, X_eq)),
                               0.0)
+            # The matcher's bias is a surface displacement: over the part's radius, an angle too.
+            systematic_deg = max(config.systematic_deg, math.degrees(1e-3 * config.systematic_mm / radius_m))
             floor = (math.hypot(config.systematic_mm, 1e3 * residual_m),
-                     math.hypot(config.systematic_deg, math.degrees(residual_m / radius_m)))
+                     math.hypot(systematic_deg, math.degrees(residual_m / radius_m)))
             return X_eq, floor
 
         X_eq, floor = from_nominal(estimate.X_WP_base)

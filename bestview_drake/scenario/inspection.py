@@ -173,7 +173,8 @@ class InspectionConfig:
             cannot see (it holds the random depth noise only): the D400's effects at edges, the
             CAD's sampling, what the fixture registration cannot model; added in quadrature to
             the fit's. Defaults: about the largest error bench/inspection/fixture_check.py
-            measured on correct parts at the realistic level (0.11 mm).
+            measured on correct parts at the realistic level (0.11 mm). The angle's is at least
+            systematic_mm over the part's radius (a surface displacement turns a small part more).
         absent_views: this many scanned views with nothing that is the part near its nominal
             pose make the verdict "missing".
         octomap: the map of unexpected obstacles.
