@@ -142,6 +142,10 @@ def test_match_command_nominal(scan, empty_scan, tmp_path, capsys, monkeypatch):
     assert main(["match", "--model", mesh, "--scene", empty, "--json", "--nominal", *numbers]) == 1
     record = json.loads(capsys.readouterr().out)
     assert not record["found"] and np.allclose(record["nominal"], nominal, atol=1e-5)
+    assert record["X_CP"] is None  # not found: no pose, never the nominal echoed back (issue 23)
+    (tmp_path / "lost.json").write_text(json.dumps(record))  # a not-found match is no nominal
+    assert main(["match", "--model", mesh, "--scene", empty, "--nominal", str(tmp_path / "lost.json")]) == 2
+    assert "X_CP is null" in capsys.readouterr().err
     (tmp_path / "bad.yaml").write_text("[[1, 0], [0, 1]]\n")
     for argv, words in [(["--nominal", "1", "2"], "six numbers"), (["--nominal", str(tmp_path / "bad.yaml")], "4 x 4"),
                         (["--nominal", *numbers, "--nominal-angle-deg", "0"], "nominal_angle_deg")]:

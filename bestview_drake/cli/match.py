@@ -23,7 +23,7 @@ symmetric object, against 0.1 d).
 --nominal POSE searches near a known nominal pose of the part instead of the whole scan (the
 inspection case, `perception.matcher.match_near`): the part is "found" only with its centre within
 --nominal-distance-mm (default 30) and its rotation within --nominal-angle-deg (default 30) of the
-nominal, else `found: false` and exit 1. POSE is X_CP, the part in the scan frame (the camera frame
+nominal, else `found: false`, `X_CP: null` (the best pose rejected is `X_CP_rejected`) and exit 1. POSE is X_CP, the part in the scan frame (the camera frame
 for --depth and --bop), translation in the scene's units (metres for --depth and --bop), as either
 six numbers `X Y Z ROLL PITCH YAW` (angles in degrees; R = Rz(yaw) Ry(pitch) Rx(roll), Drake's
 RollPitchYaw), or one JSON or YAML file holding a 4 x 4 matrix (a list of 4 rows), or a mapping with
@@ -125,7 +125,7 @@ def run_match(args: argparse.Namespace) -> int:
     match = find(model, p_CQ * scale, n_CQ, p_CV * scale, X_nominal, config, backend)
     X_CP = match.X_CP.copy()
     X_CP[:3, 3] /= scale
-    record = {"X_CP": X_CP.tolist(), "units": units, "found": match.found, "score": match.score,
+    record = {**_poses(match, X_CP), "units": units, "found": match.found, "score": match.score,
               "score_visible": match.score_visible, "votes": match.votes, "hypotheses": match.hypotheses,
               "time_s": match.time_s, "setup_time_s": setup_s, "backend": match.backend}
     if X_nominal is not None:
@@ -133,7 +133,8 @@ def run_match(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(record))
     else:
-        print(f"pose of the part in the scan frame (X_CP, translation in {units}):")
+        print(f"pose of the part in the scan frame (X_CP, translation in {units}):" if match.found else
+              f"the best pose rejected (not found; translation in {units}):")
         print(np.array2string(X_CP, precision=6, suppress_small=True))
         print(f"score {match.score:.3f} (visible fraction {match.score_visible:.3f}), votes {match.votes:g}, "
               f"{match.hypotheses} hypotheses, match {match.time_s:.2f} s "
@@ -160,6 +161,15 @@ def _not_found(config: MatcherConfig, nominal: bool) -> str:
     return "no pose found: the scan is empty or holds nothing like the part"
 
 
+def _poses(match, X_CP: np.ndarray) -> dict:
+    """The record's poses: X_CP the pose found, null when none is (never the nominal echoed back
+    or a rejected pose passed off as one); X_CP_rejected the best pose the decision rejected (null
+    when found, or when there was none)."""
+    if match.found:
+        return {"X_CP": X_CP.tolist(), "X_CP_rejected": None}
+    return {"X_CP": None, "X_CP_rejected": X_CP.tolist() if match.hypotheses else None}
+
+
 def load_nominal(values: list[str]) -> np.ndarray:
     """--nominal's X_CP (4, 4): six numbers X Y Z ROLL PITCH YAW (degrees), or a JSON/YAML file with a
     4 x 4 matrix or a mapping with X_CP. Raises MatchingError naming the value or the file."""
@@ -184,6 +194,8 @@ def load_nominal(values: list[str]) -> np.ndarray:
     except (OSError, yaml.YAMLError) as e:
         raise MatchingError(f"--nominal: cannot read {path} as JSON or YAML: {e}") from None
     if isinstance(data, dict) and "X_CP" in data:
+        if data["X_CP"] is None:
+            raise MatchingError(f"--nominal: {path}: X_CP is null (the match it records found no pose): expected a pose")
         data = data["X_CP"]
     try:
         X = np.asarray(data, dtype=float)
@@ -284,7 +296,7 @@ def _run_bop_match(args: argparse.Namespace, config: MatcherConfig) -> int:
     match = find(model, depth_to_points(frame.depth_m, frame.K), None, None, X_nominal, config, backend)
     error = metrics.add_or_adi(match.X_CP, truth.X_CP, np.asarray(model_bop.mesh.vertices), model_bop.symmetric)
     correct = match.found and error < 0.1 * model_bop.diameter_m
-    record = {"X_CP": match.X_CP.tolist(), "units": "m", "found": match.found, "score": match.score,
+    record = {**_poses(match, match.X_CP), "units": "m", "found": match.found, "score": match.score,
               "score_visible": match.score_visible, "votes": match.votes, "hypotheses": match.hypotheses,
               "time_s": match.time_s, "setup_time_s": setup_s, "backend": match.backend,
               "frame": list(frame_id), "obj_id": args.obj, "error_mm": 1000 * error,
@@ -294,7 +306,8 @@ def _run_bop_match(args: argparse.Namespace, config: MatcherConfig) -> int:
     if args.json:
         print(json.dumps(record))
     else:
-        print(f"pose of object {args.obj} in the camera frame of {frame_id[0]}/{frame_id[1]} (X_CP, metres):")
+        print(f"pose of object {args.obj} in the camera frame of {frame_id[0]}/{frame_id[1]} (X_CP, metres):"
+              if match.found else f"the best pose of object {args.obj} rejected (not found; metres):")
         print(np.array2string(match.X_CP, precision=6, suppress_small=True))
         print(f"score {match.score:.3f} (visible fraction {match.score_visible:.3f}), {match.hypotheses} hypotheses, "
               f"match {match.time_s:.2f} s (backend {match.backend}); against the ground truth: "
