@@ -67,10 +67,11 @@ def test_near_symmetric_part_differs_from_its_turned_copy_by_its_feature(name):
     mesh = part.build()
     symmetry = part.symmetry
     difference = symmetric_difference_m3(mesh, symmetry.axis, symmetry.angle_deg)
-    # The feature where it is and its image where it is not: twice its volume (0.6 to 1.3 cm^3),
-    # a figure that is 0 without the feature and far larger for a part that is not near-symmetric.
+    # The feature where it is and its image where it is not: twice its volume (0.25 to 1.3 cm^3;
+    # issue 23's key and pin the smallest), a figure that is 0 without the feature and far larger
+    # for a part that is not near-symmetric.
     assert difference == pytest.approx(2 * symmetry.feature_volume_m3, rel=0.1)
-    assert 4e-7 < difference < 0.03 * mesh.volume
+    assert 2e-7 < difference < 0.03 * mesh.volume
 
 
 @pytest.mark.parametrize("name", [n for n, p in PARTS.items() if p.symmetry is None])
