@@ -33,3 +33,6 @@ scenes:
   - {name: oval_plate_left, seed: 116, part: tabbed_oval, fixture: bolted_plate, placement: left, occluders: 0}
   - {name: flange_plate_center, seed: 117, part: keyed_flange, fixture: bolted_plate, placement: center, occluders: 0}
   - {name: connector_plate_near, seed: 118, part: pin_connector, fixture: bolted_plate, placement: near, occluders: 0}
+  # Issue 23: scanned meshes of real objects (LM-O models, scenes/suite/lmo/make_lmo_parts.py).
+  - {name: lmo_duck_plate_center, seed: 119, part: lmo/lmo_duck.obj, units: m, fixture: bolted_plate, placement: center, occluders: 0}
+  - {name: lmo_cat_clamp_left, seed: 120, part: lmo/lmo_cat.obj, units: m, fixture: clamp, placement: left, occluders: 1}

@@ -1,0 +1,30 @@
+# Suite scene lmo_cat_clamp_left: lmo_cat in a clamp, placement left, 1 occluder(s), seed 120.
+# Fixture parameters: clearance 0.008, jaw_height 0.900, bar_gap 0.031, bar_width 1.589, pillars 1.
+# Made by `python -m bestview_drake.suite scenes/suite` from suite.yaml: regenerate, do not edit.
+# Lengths in metres, angles in degrees.
+scene:
+  file: meshes/lmo_cat_clamp_left_assembly.obj
+  collision_file: meshes/lmo_cat_clamp_left_assembly_collision.obj   # 8 convex pieces
+  units: m
+  X_WA: {translation: [0.2880, 0.4020, 0.0000], rotation: !Rpy {deg: [0.0, 0.0, -36.00]}}
+part:
+  file: meshes/part_lmo_cat.obj
+  units: m
+  X_WP: {translation: [0.2880, 0.4020, 0.0205], rotation: !Rpy {deg: [0.0, 0.0, 91.00]}}
+view_sphere:
+  radius: 0.5
+  phi_deg: [5.0, 90.0]
+  theta_deg: [-150.0, 150.0]
+sensor:
+  preset: D415
+  X_ES: {translation: [-0.02, 0.0, 0.05285]}
+  noise: {enabled: true, sigma_disparity_px: 0.08}
+robot:
+  X_WB: {translation: [0.0, 0.0, 0.0]}
+  q_home: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]
+reachability:
+  position_tolerance_m: 0.001
+  orientation_tolerance_deg: 0.5
+  min_distance_m: 0.01
+  restarts: 3
+seed: 0
