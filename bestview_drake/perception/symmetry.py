@@ -32,11 +32,11 @@ def near_symmetries(p_PM: np.ndarray, n_PM: np.ndarray, distance_m: float, norma
     _, axes = np.linalg.eigh(np.cov((p_PM - centre).T))
     tree = cKDTree(p_PM)
     cos_limit = np.cos(np.radians(normal_deg))
-    # About the principal axes through the centroid, then about P's axes through the bounding box's
-    # centre (a small feature tilts the principal axes: a connector's pin off the row), each
-    # candidate refined (`refine`) before its overlap is counted.
+    # About P's axes through the bounding box's centre first (a CAD part's frame; a small feature
+    # tilts the principal axes: a connector's pin off the row), then about the principal axes
+    # through the centroid; a candidate within 5 deg of one found is the same (`twins` refines them).
     box_centre = (p_PM.min(axis=0) + p_PM.max(axis=0)) / 2
-    candidates = [(c, a) for a in axes.T for c in [centre]] + [(box_centre, a) for a in np.eye(3)]
+    candidates = [(box_centre, a) for a in np.eye(3)] + [(centre, a) for a in axes.T]
     found = []
     for c, axis in candidates:
         for angle in ANGLES_DEG:
@@ -44,9 +44,6 @@ def near_symmetries(p_PM: np.ndarray, n_PM: np.ndarray, distance_m: float, norma
             S = np.eye(4)
             S[:3, :3] = R
             S[:3, 3] = c - R @ c
-            if _agreeing(p_PM, n_PM, S, tree, 2 * distance_m, cos_limit).mean() < min_overlap / 2:
-                continue
-            S = refine(p_PM, n_PM, S, tree, 2 * distance_m, normal_deg)
             agree = _agreeing(p_PM, n_PM, S, tree, distance_m, cos_limit).mean()
             if agree >= min_overlap and not any(_same(S, other) for _, _, other in found):
                 found.append((agree, len(found), S))
