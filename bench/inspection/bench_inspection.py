@@ -1,6 +1,6 @@
 """Benchmark of the online inspection against the twin of a real cell (issue 13's table).
 
-    .venv/bin/python bench/inspection/bench_inspection.py --trials 50 --workers 2 --out bench/inspection/results.md
+    .venv/bin/python bench/inspection/bench_inspection.py --trials 9 --workers 2 --out bench/inspection/results.md
 
 For each error level (none, realistic, severe: `twin.error_model`), scene and trial t, the twin of
 the real cell is built with the level's errors drawn from the trial's seed (the calibration's
@@ -13,9 +13,14 @@ part's shape error), and the part
   the part's first near-symmetry, `perception.symmetry`: the keyed cylinder's axis; a part
   without one: its frame's z, the part mounted backwards on its base), so that much of its
   surface lies where the nominal part's does;
+- twin: turned to its twin, exactly (X_WPn S, S the part's near-symmetry that is not exact with
+  the fewest telling samples, `perception.twins.part_twins`; a part without a twin: flip);
 - absent: not in the cell.
-The trials cycle through the cases (correct, wrong, correct, wrong, flip, absent, ...; 2 : 2 : 1 : 1)
-and every draw is seeded by (level, scene, trial): the run is deterministic, for any worker count.
+The trials cycle through the cases (correct, wrong, correct, wrong, flip, absent, correct, wrong,
+twin, ...; 3 : 3 : 1 : 1 : 1) and every draw is seeded by (level, scene, trial): the run is
+deterministic, for any worker count. Coverage: the share of the trials with a deviation whose
+3-sigma intervals (the distance's and the angle's) both hold the true deviation; the interval
+column gives their median half-widths (3 sigma).
 
 The inspection runs with the scenario's settings but without the mapping (no OctoMap: the motion
 is planned on the CAD, RRT-Connect; the truth files' unknown boxes are left out, they are the
