@@ -83,6 +83,9 @@ SCENES = {
         [(48.0743, -88.9791, 0.370), (47.5329, -81.3161, 0.359), (58.5671, -112.3950, 0.363)]),
     "connector_plate_near": ("scenes/suite/connector_plate_near.yaml",
         [(74.9992, -108.5130, 0.449), (75.4140, -116.1760, 0.454), (71.4479, -112.1310, 0.453)]),
+    # Issue 23: a scanned mesh of a real object (the LM-O duck, decimated) on a bolted plate.
+    "lmo_duck_plate_center": ("scenes/suite/lmo_duck_plate_center.yaml",
+        [(46.6463, -86.0521, 0.467), (49.7968, -79.5071, 0.466), (48.9412, -84.2431, 0.462)]),
 }
 ROOT = Path(__file__).resolve().parents[2]
 
