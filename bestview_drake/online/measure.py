@@ -23,9 +23,9 @@ the part fit's (`part_covariance`) plus, fixture-referenced, the correction's
 (`FixtureFit.covariance`; independent: disjoint points), or, in the base frame, the reported
 sensor pose's error (`sensor_pose_covariance`: the calibration's and the arm's accuracy,
 `fixture.sensor_pose_sigma_mm` / `_deg`, propagated to the part), which the registration removes;
-and where the depth scale was not estimated, its error (`fixture.depth_scale_sigma`) times the
-range between the part and the fixture (in the base frame, the part's range:
-`depth_scale_covariance`).
+and where the depth scale was not estimated, its error (`fixture.depth_scale_sigma`) propagated
+through the rigid registration (`scale_sensitivity`: the part's range against what the fit on the
+fixture absorbs; in the base frame, the part's range: `depth_scale_covariance`).
 
 Frames: W the world (the assembly's, as the CAD has it), R the world as the robot reports it,
 P the part, S the sensor. Poses (4, 4), points (N, 3), metres.
@@ -376,14 +376,35 @@ class Measurer:
         if m.reference != FIXTURE:
             return Estimate(X_WP_base, None, base, None)
         fixture = covariance + m.fixture.covariance
-        if not m.fixture.scale_estimated and np.isfinite(m.fixture_range_m):
-            fixture = fixture + depth_scale_covariance(m.p_WV, m.p_Wc, sigma_scale, m.fixture_range_m)
+        if not m.fixture.scale_estimated:
+            g = scale_sensitivity(self.fixture.p_WF, self.fixture.n_WF, m.p_WV, m.p_Wc, self._config.radius_m)
+            fixture = fixture + sigma_scale**2 * np.outer(g, g)
         return Estimate(X_WP_base, np.asarray(X_WP, dtype=float), base, fixture)
 
 
 #: A near-symmetry whose telling samples (at the score's distance) are fewer than 1 - this share
 #: gives the free-space test no set of its own (`telling_sets`).
 EXACT_OVERLAP = 0.98
+
+
+def scale_sensitivity(p_WF: np.ndarray, n_WF: np.ndarray, p_WV: np.ndarray, p_Wc: np.ndarray,
+                      radius_m: float) -> np.ndarray:
+    """(6,) the part pose's error, a twist (omega, v) about p_Wc (3,), per unit of a depth scale
+    error that a rigid registration on the fixture did not estimate: the scale moves each scan
+    point q by s (q - p_WV); the point-to-plane fit on the fixture's CAD samples p_WF, n_WF (M, 3)
+    that face p_WV within radius_m of p_Wc absorbs it as the twist xi = -H^-1 J^T r (a rotation
+    where the fixture is tilted to the ray), and the part moves by s (p_Wc - p_WV) plus xi."""
+    p_WF, n_WF = np.asarray(p_WF, dtype=float), np.asarray(n_WF, dtype=float)
+    c, V = np.asarray(p_Wc, dtype=float), np.asarray(p_WV, dtype=float)
+    use = (np.linalg.norm(p_WF - c, axis=1) < radius_m) & (np.einsum("ij,ij->i", n_WF, V - p_WF) > 0)
+    g = np.concatenate([np.zeros(3), c - V])
+    if use.sum() < 12:
+        return g
+    p, n = p_WF[use], n_WF[use]
+    J = np.hstack([np.cross(p - c, n), n])
+    r = np.einsum("ij,ij->i", n, p - V)
+    xi = -np.linalg.lstsq(J.T @ J, J.T @ r, rcond=None)[0]
+    return g + xi
 
 
 def depth_scale_covariance(p_WV: np.ndarray, p_Wc: np.ndarray, sigma_scale: float, reference_range_m: float) -> np.ndarray:
