@@ -208,6 +208,19 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
                        X_WP_estimated=pose_list(X_WP if fixture is not None else estimate.X_WP_base),
                        twin="" if turned is None else turned.words())
 
+    def unpinned(view: PlannedView, measurement, free, what: str) -> Inspection:
+        """The verdict of a part on its place whose best pose, the free search's far from the
+        nominal, does not beat its rivals (margin <= 0: another pose far from it, or its twin,
+        lays as much of the part on the scan): fail, without a deviation (no number it cannot
+        stand by: a turned bracket's half-fit 37.7 mm off where it is 25.5 mm and 180 deg off)."""
+        attempt = attempts[-1]
+        attempt.outcome, attempt.X_WP_estimated = MATCHED, pose_list(free.X_CP)
+        attempt.detail = f"{what}; its pose does not beat its rivals (margin {free.margin:.3f})"
+        return verdict(FAIL, f"the part is there but not at its nominal pose: {what}, but that pose does not beat "
+                             f"its rivals (margin {free.margin:.3f} <= 0); no match pins the pose it is at (no "
+                             f"deviation measured)", free.score, view.rank, reference=measurement.reference,
+                       fixture=fixture_summary(measurement.fixture))
+
     def contradicted(view: PlannedView, measurement, score: float) -> Inspection:
         """The verdict of a part whose surface is there but whose nominal pose free space rules out:
         fail, without a deviation (the view that rules the pose out does not pin the pose there is)."""
@@ -284,9 +297,11 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
             if free_here and free.score > match.score and far_in_pose(free.X_CP, match.X_CP, model.diameter_m):
                 # A pose far from the nominal one fits the scan better than the near-nominal fit
                 # (a flipped or turned part whose mis-fit scores above min_score): a deviation.
-                judged = judgement(view, measurement, free.X_CP, free.score,
-                                   f"the free search's pose fits better (score {free.score:.3f} against the "
-                                   f"nominal search's {match.score:.3f})", free.margin)
+                what = (f"the free search's pose fits better (score {free.score:.3f} against the nominal search's "
+                        f"{match.score:.3f})")
+                if not free.margin > 0:
+                    return unpinned(view, measurement, free, what)
+                judged = judgement(view, measurement, free.X_CP, free.score, what, free.margin)
             else:
                 judged = judgement(view, measurement, match.X_CP, match.score, f"score {match.score:.3f}",
                                    match.margin)
@@ -295,8 +310,10 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
             continue
         if free_here:
             # The part is on its place but far off in rotation (a flipped part): a deviation.
-            judged = judgement(view, measurement, free.X_CP, free.score,
-                               f"not near its nominal pose; the free search's score {free.score:.3f}", free.margin)
+            what = f"not near its nominal pose; the free search's score {free.score:.3f}"
+            if not free.margin > 0:
+                return unpinned(view, measurement, free, what)
+            judged = judgement(view, measurement, free.X_CP, free.score, what, free.margin)
             if judged is not None:
                 return judged
             continue
