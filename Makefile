@@ -20,7 +20,7 @@ test: venv
 
 # Every benchmark under bench/, each rewriting its committed results table; the README's table lists
 # the same commands. Times on 2 shared cores: foundation and calibration about a minute each,
-# speed see bench/speed, inspection 15 min, reconstruction about 15 min (its planner runs resume from
+# speed see bench/speed, inspection about 40 min (8 scenes), reconstruction about 15 min (its planner runs resume from
 # out/bench_reconstruction), matching about 35 min then its timing a few minutes (timing wants a quiet
 # machine), the thesis's experiments about 45 min (resume with --reuse). `make -k bench` goes on past
 # a failing one; run a single line to redo one table.
@@ -28,7 +28,7 @@ bench: venv
 	$(BIN)/python bench/foundation.py --out bench/foundation.md
 	$(BIN)/python bench/calibration/bench_calibration.py --trials 100 --out bench/calibration/results.md
 	$(BIN)/python bench/speed/run.py --out bench/speed/results.md
-	$(BIN)/python bench/inspection/bench_inspection.py --trials 54 --workers 2 --out bench/inspection/results.md
+	$(BIN)/python bench/inspection/bench_inspection.py --trials 9 --workers 2 --out bench/inspection/results.md
 	$(BIN)/python bench/reconstruction/run.py --out bench/reconstruction/results.md
 	$(BIN)/python bench/suite/check.py --out bench/suite
 	$(BIN)/python bench/suite/run.py --out bench/suite/results.md --seeds 10
