@@ -22,7 +22,10 @@ base-frame estimate. The covariances are twists (omega, v) about the part's nomi
 the part fit's (`part_covariance`) plus, fixture-referenced, the correction's
 (`FixtureFit.covariance`; independent: disjoint points), or, in the base frame, the reported
 sensor pose's error (`sensor_pose_covariance`: the calibration's and the arm's accuracy,
-`fixture.sensor_pose_sigma_mm` / `_deg`, propagated to the part), which the registration removes.
+`fixture.sensor_pose_sigma_mm` / `_deg`, propagated to the part), which the registration removes;
+and where the depth scale was not estimated, its error (`fixture.depth_scale_sigma`) propagated
+through the rigid registration (`scale_sensitivity`: the part's range against what the fit on the
+fixture absorbs; in the base frame, the part's range: `depth_scale_covariance`).
 
 Frames: W the world (the assembly's, as the CAD has it), R the world as the robot reports it,
 P the part, S the sensor. Poses (4, 4), points (N, 3), metres.
@@ -53,6 +56,7 @@ from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import inlier_distance_m
 from bestview_drake.perception.scene import scan_noise, voxel_down
 from bestview_drake.perception.score import pose_constraint
+from bestview_drake.perception.twins import part_twins
 from bestview_drake.perception.visibility import seen_through, visible_from
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.scenario.inspection import FixtureConfig
@@ -99,6 +103,9 @@ class Measurement:
         free_on_fixture: the share of the free match's support that is the fixture's CAD
             (`fixture_support`; 0 without the fixture model).
         contradiction: what free space says of the nominal pose (`free_space_test`).
+        fixture_range_m: the median range from p_WV of the judged cloud's fixture points (outside
+            the part's region; NaN without the fixture): where an unestimated depth scale is
+            absorbed by the correction (`Measurer.estimate`).
     """
 
     match: Match
@@ -112,6 +119,7 @@ class Measurement:
     evidence: "Evidence | None" = None
     free_on_fixture: float = 0.0
     contradiction: "Contradiction | None" = None
+    fixture_range_m: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -298,7 +306,10 @@ class Measurer:
         self.X_WP_nominal = pose(scenario.part.X_WP).GetAsMatrix4()
         self.p_Wc = apply(self.X_WP_nominal, model.p_PO[None])[0]
         self.fixture = scene_fixture(scenario, model, self.X_WP_nominal, config) if config.enabled else None
-        self.exact_symmetries = exact_symmetries(model, scenario.matching)
+        # The part's near-symmetries as the inspection sees them: the exact ones (the deviation is
+        # taken modulo them, `verdict.nearest_equivalent`) and the twins to tell apart.
+        self.twins = part_twins(scenario, model)
+        self.exact_symmetries = [t.S for t in self.twins if t.exact]
         self._fixture_tree = cKDTree(self.fixture.p_WF) if self.fixture is not None and len(self.fixture.p_WF) else None
         self._telling = telling_sets(model, scenario.matching)
         tolerance = scenario.inspection.tolerance
@@ -343,8 +354,13 @@ class Measurer:
                       if free.found and self._fixture_tree is not None else 0.0)
         contradiction = free_space_test(self._model, self.X_WP_nominal, self._telling, p_WQ, p_WV, self._matching,
                                         self._envelope_m, None if self.fixture is None else self.fixture.p_WF)
+        fixture_range = float("nan")
+        if self.fixture is not None and len(p_WQ):
+            outside = self.fixture.outside_part(p_WQ)
+            if outside.any():
+                fixture_range = float(np.median(np.linalg.norm(p_WQ[outside] - p_WV, axis=1)))
         return Measurement(match, free, FIXTURE if referenced else BASE, fit, X_WR, p_WQ, p_WV, self.p_Wc, evidence,
-                           on_fixture, contradiction)
+                           on_fixture, contradiction, fixture_range)
 
     def estimate(self, measurement: Measurement, X_WP: np.ndarray) -> Estimate:
         """The pose X_WP (4, 4), found in the measurement's judged cloud, in both references, with
@@ -353,26 +369,55 @@ class Measurer:
         m = measurement
         covariance = part_covariance(X_WP, self._model, m.p_WQ, m.p_WV, m.p_Wc, self._matching)
         X_WP_base = pose_in_reported(m.X_WR, X_WP)
-        base = covariance + sensor_pose_covariance(m.p_WV, m.p_Wc, 1e-3 * self._config.sensor_pose_sigma_mm,
-                                                   np.radians(self._config.sensor_pose_sigma_deg))
+        sigma_scale = self._config.depth_scale_sigma
+        base = (covariance + sensor_pose_covariance(m.p_WV, m.p_Wc, 1e-3 * self._config.sensor_pose_sigma_mm,
+                                                    np.radians(self._config.sensor_pose_sigma_deg))
+                + depth_scale_covariance(m.p_WV, m.p_Wc, sigma_scale, 0.0))
         if m.reference != FIXTURE:
             return Estimate(X_WP_base, None, base, None)
-        return Estimate(X_WP_base, np.asarray(X_WP, dtype=float), base, covariance + m.fixture.covariance)
+        fixture = covariance + m.fixture.covariance
+        if not m.fixture.scale_estimated:
+            g = scale_sensitivity(self.fixture.p_WF, self.fixture.n_WF, m.p_WV, m.p_Wc, self._config.radius_m)
+            fixture = fixture + sigma_scale**2 * np.outer(g, g)
+        return Estimate(X_WP_base, np.asarray(X_WP, dtype=float), base, fixture)
 
 
-#: A near-symmetry is exact when it maps at least this share of the part's samples onto its surface.
+#: A near-symmetry whose telling samples (at the score's distance) are fewer than 1 - this share
+#: gives the free-space test no set of its own (`telling_sets`).
 EXACT_OVERLAP = 0.98
 
 
-def exact_symmetries(model: SurfaceModel, matching) -> list[np.ndarray]:
-    """The part's exact symmetries S (4, 4) in P (`perception.symmetry.near_symmetries` at
-    EXACT_OVERLAP, the score's distance and normal criteria): poses the part cannot be told
-    from, which the deviation is not taken against (`verdict.nearest_equivalent`)."""
-    from bestview_drake.perception.model import symmetry_distance_m
-    from bestview_drake.perception.symmetry import near_symmetries
+def scale_sensitivity(p_WF: np.ndarray, n_WF: np.ndarray, p_WV: np.ndarray, p_Wc: np.ndarray,
+                      radius_m: float) -> np.ndarray:
+    """(6,) the part pose's error, a twist (omega, v) about p_Wc (3,), per unit of a depth scale
+    error that a rigid registration on the fixture did not estimate: the scale moves each scan
+    point q by s (q - p_WV); the point-to-plane fit on the fixture's CAD samples p_WF, n_WF (M, 3)
+    that face p_WV within radius_m of p_Wc absorbs it as the twist xi = -H^-1 J^T r (a rotation
+    where the fixture is tilted to the ray), and the part moves by s (p_Wc - p_WV) plus xi."""
+    p_WF, n_WF = np.asarray(p_WF, dtype=float), np.asarray(n_WF, dtype=float)
+    c, V = np.asarray(p_Wc, dtype=float), np.asarray(p_WV, dtype=float)
+    use = (np.linalg.norm(p_WF - c, axis=1) < radius_m) & (np.einsum("ij,ij->i", n_WF, V - p_WF) > 0)
+    g = np.concatenate([np.zeros(3), c - V])
+    if use.sum() < 12:
+        return g
+    p, n = p_WF[use], n_WF[use]
+    J = np.hstack([np.cross(p - c, n), n])
+    r = np.einsum("ij,ij->i", n, p - V)
+    xi = -np.linalg.lstsq(J.T @ J, J.T @ r, rcond=None)[0]
+    return g + xi
 
-    return near_symmetries(model.p_PM, model.n_PM, symmetry_distance_m(model, matching), matching.score_normal_deg,
-                           min_overlap=EXACT_OVERLAP, most=12)
+
+def depth_scale_covariance(p_WV: np.ndarray, p_Wc: np.ndarray, sigma_scale: float, reference_range_m: float) -> np.ndarray:
+    """(6, 6) the covariance, as a twist (omega, v) about p_Wc (3,), of a depth scale error of
+    standard deviation sigma_scale seen from p_WV (3,): it moves p_Wc along its ray by
+    scale x (its range - reference_range_m), the reference being where a correction absorbed the
+    scale (the fixture's range), or 0 where none did (the base frame)."""
+    ray = np.asarray(p_Wc, dtype=float) - np.asarray(p_WV, dtype=float)
+    r = float(np.linalg.norm(ray))
+    u = ray / r
+    C = np.zeros((6, 6))
+    C[3:, 3:] = (sigma_scale * (r - reference_range_m)) ** 2 * np.outer(u, u)
+    return C
 
 
 def sensor_pose_covariance(p_WS: np.ndarray, p_Wc: np.ndarray, sigma_m: float, sigma_rad: float) -> np.ndarray:
