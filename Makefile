@@ -22,7 +22,7 @@ demo: venv
 	echo "make demo: sense $$((t1 - t0)) s, plan $$((t2 - t1)) s (install: see above, once)"
 
 test: venv $(SIM_VENV)/.installed
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --durations=25
 
 # Every benchmark under bench/, each rewriting its committed results table; the README's table lists
 # the same commands. Times on 2 shared cores: foundation and calibration about a minute each,

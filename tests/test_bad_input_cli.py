@@ -89,7 +89,8 @@ def test_no_traceback_from_the_real_entry_point(dataset):  # noqa: F811
 def test_the_unspoilt_folder_matches(dataset, capsys, monkeypatch, tmp_path):  # noqa: F811
     monkeypatch.setenv("BESTVIEW_CACHE", str(tmp_path / "cache"))
     assert main(["match", "--bop", str(dataset), "--obj", str(OBJ), "--json"]) in (0, 1)
-    assert np.array(json.loads(capsys.readouterr().out)["X_CP"]).shape == (4, 4)
+    record = json.loads(capsys.readouterr().out)
+    assert np.array(record["X_CP"] if record["found"] else record["X_CP_rejected"]).shape == (4, 4)
 
 
 # Issue 14: the command line's bad inputs, found by a user trial. Each is one line naming the file

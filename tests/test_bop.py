@@ -206,7 +206,10 @@ def test_match_command_reads_a_bop_frame(dataset, tmp_path, capsys, monkeypatch)
     code = main(["match", "--bop", str(dataset), "--obj", str(OBJ), "--json"])
     record = json.loads(capsys.readouterr().out)
     assert code == (0 if record["found"] else 1)
-    assert record["frame"] == [SCENE, IMAGE] and record["metric"] == "ADI" and np.array(record["X_CP"]).shape == (4, 4)
+    # A pose found is X_CP; one not found is no X_CP (issue 23), the pose rejected X_CP_rejected.
+    pose = record["X_CP"] if record["found"] else record["X_CP_rejected"]
+    assert (record["X_CP"] is None) == (not record["found"])
+    assert record["frame"] == [SCENE, IMAGE] and record["metric"] == "ADI" and np.array(pose).shape == (4, 4)
     assert record["error_mm"] >= 0 and isinstance(record["correct"], bool)
     assert main(["match", "--bop", str(dataset)]) == 2
     assert "--obj" in capsys.readouterr().err

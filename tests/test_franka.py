@@ -335,21 +335,23 @@ def test_a_robot_in_a_reflex_is_refused_and_nothing_moves(sim):
 def test_the_sim_killed_mid_motion_gives_an_execution_with_the_reason(sim):
     robot = _robot(speed_factor=0.1)
     q0 = robot.joints()
-    goal = q0 + [0.6, 0, 0, 0, 0, 0, 0]
+    goal = q0 + [1.2, 0, 0, 0, 0, 0, 0]  # about 6 s at this speed: the kill lands mid-motion on a busy machine
     result = {}
     worker = threading.Thread(target=lambda: result.update(execution=robot.execute(np.array([q0, goal]))))
     worker.start()
     time.sleep(1.0)
-    sim.kill()
-    worker.join(timeout=30)
-    assert not worker.is_alive()
-    execution = result["execution"]
-    assert not execution.completed and execution.configurations > 100
-    assert execution.reason.startswith("network error after"), execution.reason
-    assert 0 < abs(execution.q[0] - q0[0]) < 0.6  # stopped part of the way, and says so
-    again = robot.execute(np.array([execution.q, q0]))
-    assert not again.completed and "lost" in again.reason
-    sim.start()
+    try:
+        sim.kill()
+        worker.join(timeout=30)
+        assert not worker.is_alive()
+        execution = result["execution"]
+        assert not execution.completed and execution.configurations > 100
+        assert execution.reason.startswith("network error after"), execution.reason
+        assert 0 < abs(execution.q[0] - q0[0]) < 1.2  # stopped part of the way, and says so
+        again = robot.execute(np.array([execution.q, q0]))
+        assert not again.completed and "lost" in again.reason
+    finally:
+        sim.start()  # the next tests need it, whatever happened here
 
 
 def _joints() -> np.ndarray:

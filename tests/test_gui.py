@@ -158,7 +158,9 @@ def server(demo, tmp_path_factory):
     from bestview_drake.gui.server import GuiServer, ServerOptions
 
     out = tmp_path_factory.mktemp("gui")
-    gui = GuiServer(demo, open_meshcat(), ServerOptions(out_dir=out, reach_cache=False))
+    # An ephemeral port: under xdist another worker's Meshcat may hold 7000 on the other address family
+    # (IPv4 and IPv6 'localhost'), and Chromium would connect to that one.
+    gui = GuiServer(demo, open_meshcat(0), ServerOptions(out_dir=out, reach_cache=False))
     gui._button(ui.PLAN_GRID)  # the button's action (a click is counted by the browser): the plan
     # of the 3 x 4 grid runs in its process while the tests below use the page
     yield gui
