@@ -15,7 +15,6 @@ import hashlib
 import json
 import logging
 import math
-import os
 import time
 import zipfile
 from dataclasses import dataclass, field
@@ -27,6 +26,7 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from bestview_drake.errors import MeshError
 from bestview_drake.io.atomic import atomic_path
+from bestview_drake.paths import cache_dir as cache_root
 from bestview_drake.perception.ppf import PpfTable, train_ppf
 from bestview_drake.perception.sampling import sample_oriented
 from bestview_drake.perception.symmetry import near_symmetries
@@ -173,7 +173,7 @@ def symmetry_distance_m(model: SurfaceModel, config: MatcherConfig) -> float:
 
 def default_model_cache() -> Path:
     """$BESTVIEW_CACHE/ppf, or ~/.cache/bestview_drake/ppf."""
-    return Path(os.environ.get("BESTVIEW_CACHE", Path.home() / ".cache" / "bestview_drake")) / "ppf"
+    return cache_root() / "ppf"
 
 
 def _check_mesh(mesh: trimesh.Trimesh) -> None:

@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from bestview_drake.io.atomic import atomic_path
+from bestview_drake.paths import cache_dir as cache_root
 from bestview_drake.sensing.hpr import sample_surface_uniform
 
 #: Vidal et al.'s normal threshold for keeping two points of one voxel.
@@ -109,8 +110,7 @@ def cached_samples(mesh_file: Path, units: str, load, spacing_m: float, seed: in
         spacing_m, seed: see `sample_oriented`.
         cache_dir: default $BESTVIEW_CACHE/samples (or ~/.cache/bestview_drake/samples).
     """
-    folder = Path(cache_dir or Path(os.environ.get("BESTVIEW_CACHE", Path.home() / ".cache" / "bestview_drake"))
-                  / "samples")
+    folder = Path(cache_dir or cache_root() / "samples")
     digest = hashlib.sha256(Path(mesh_file).read_bytes())
     digest.update(f"v{SAMPLES_VERSION} {units} {spacing_m!r} {seed}".encode())
     path = folder / f"samples_{digest.hexdigest()[:24]}.npz"
@@ -120,8 +120,6 @@ def cached_samples(mesh_file: Path, units: str, load, spacing_m: float, seed: in
     except (OSError, KeyError, ValueError, zipfile.BadZipFile):
         pass
     p, n = sample_oriented(load(), spacing_m, seed)
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
-    np.savez(tmp, p=p, n=n)
-    os.replace(tmp, path)  # atomic: a reader sees the whole file or none
+    with atomic_path(path) as tmp:  # a reader sees the whole file or none
+        np.savez(tmp, p=p, n=n)
     return p, n

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import hashlib
 import logging
-import os
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
@@ -25,6 +24,7 @@ import numpy as np
 import trimesh
 
 from bestview_drake.errors import BestviewError
+from bestview_drake.paths import cache_dir as cache_root
 
 _log = logging.getLogger(__name__)
 
@@ -41,7 +41,7 @@ VISUAL_MIN_FACES = 200
 
 def default_cache_dir() -> Path:
     """The folder where converted models are cached: $BESTVIEW_CACHE or ~/.cache/bestview_drake."""
-    return Path(os.environ.get("BESTVIEW_CACHE", Path.home() / ".cache" / "bestview_drake"))
+    return cache_root()
 
 
 def panda_description_dir() -> Path:
