@@ -89,28 +89,19 @@ def collect_here(new_since_last: int = 0) -> int:
 
 
 def _collect_at_exit() -> None:
-    """At exit (on the main thread): free the main thread's objects before the interpreter tears
-    its modules down; another thread's objects cannot be freed on this one, so they are left to
-    the process's end."""
-    collect_here()
-    with _LOCK:
-        others = {ident: objs for ident, objs in _OWNED.items() if objs}
-    if others:
-        # Kept referenced past interpreter shutdown: freeing them here would abort.
-        _LEFT_AT_EXIT.extend(obj for objs in others.values() for obj in objs)
-        for obj in _LEFT_AT_EXIT:
-            _leak(obj)
-        _log.debug("%d objects of other threads left to the process's end", len(_LEFT_AT_EXIT))
-
-
-_LEFT_AT_EXIT: list[object] = []
-
-
-def _leak(obj: object) -> None:
-    """One reference that is never given back, so interpreter shutdown does not free `obj`."""
+    """At exit (on the main thread): free the main thread's dead objects before the interpreter
+    tears its modules down. What is left (still in use, or another thread's) gets one reference
+    that is never given back, so interpreter shutdown does not free it (off its thread, or with
+    Drake half torn down)."""
     import ctypes
 
-    ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+    collect_here()
+    with _LOCK:
+        left = [obj for objs in _OWNED.values() for obj in objs]
+    for obj in left:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+    if left:
+        _log.debug("%d objects left to the process's end", len(left))
 
 
 atexit.register(_collect_at_exit)

@@ -11,15 +11,12 @@ import threading
 
 from bestview_drake.lifetimes import collect_here, owned, owned_count
 
-# The package's Meshcat, held by an object in a reference cycle (as the GUI's page and a plan's
-# drawing hold theirs), then the garbage collected on another thread: what a pool's manager
+# An object in a reference cycle holds what `setup` made (as the GUI's page and a plan's drawing
+# hold theirs); it is dropped and the garbage collected on another thread: what a pool's manager
 # thread or the GUI's loop does when its allocation triggers the collector.
-_MESHCAT_THEN_THREAD = """
+_IN_A_CYCLE_THEN_THREAD = """
 import gc, sys, threading
-try:
-    from bestview_drake.station.meshcats import open_meshcat
-except ImportError:  # the code before issue 22 made its Meshcats here
-    from bestview_drake.gui.page import open_meshcat
+{imports}
 
 class Holder:
     pass
@@ -27,7 +24,7 @@ class Holder:
 for _ in range(3):
     holder = Holder()
     holder.cycle = holder
-    holder.meshcat = open_meshcat()
+{setup}
     del holder
     worker = threading.Thread(target=gc.collect)
     worker.start()
@@ -35,31 +32,24 @@ for _ in range(3):
 print("survived")
 """
 
-# A rendered station and its context, kept as the package's objects keep theirs, in a cycle.
-_STATION_THEN_THREAD = """
-import gc, sys, threading
+# The package's Meshcat.
+_MESHCAT_THEN_THREAD = _IN_A_CYCLE_THEN_THREAD.format(imports="""\
+try:
+    from bestview_drake.station.meshcats import open_meshcat
+except ImportError:  # the code before issue 22 made its Meshcats here
+    from bestview_drake.gui.page import open_meshcat""", setup="    holder.meshcat = open_meshcat()")
+
+# A rendered station and its context, kept as the package's objects keep theirs.
+_STATION_THEN_THREAD = _IN_A_CYCLE_THEN_THREAD.format(imports="""\
 from bestview_drake.lifetimes import owned
 from bestview_drake.scenario import load_scenario
 from bestview_drake.station.builder import make_station
 from bestview_drake.station.meshcats import open_meshcat
 
-scenario = load_scenario(sys.argv[1])
-
-class Holder:
-    pass
-
-for _ in range(3):
-    holder = Holder()
-    holder.cycle = holder
+scenario = load_scenario(sys.argv[1])""", setup="""\
     holder.station = make_station(scenario, open_meshcat(0))
     holder.context = owned(holder.station.CreateDefaultContext())
-    holder.station.GetOutputPort("camera.depth_image").Eval(holder.context)
-    del holder
-    worker = threading.Thread(target=gc.collect)
-    worker.start()
-    worker.join()
-print("survived")
-"""
+    holder.station.GetOutputPort("camera.depth_image").Eval(holder.context)""")
 
 # The same through the command line: plans (each draws scene.html in a Meshcat), then a thread
 # collects whatever they left.
