@@ -33,3 +33,9 @@ class MatchingError(BestviewError):
 class ReconstructionError(BestviewError):
     """Reconstruction input that cannot give a scene: a bad setting, an empty scan, a scan in the
     wrong units, a pose file that does not match the scans. The message names the file or field."""
+
+
+class CalibrationError(BestviewError):
+    """Calibration input that cannot give a transform: too few or too similar poses, a bad
+    recorded file (images, robot poses, intrinsics) or a bad calibration file. The message names
+    the file or field and what to change."""

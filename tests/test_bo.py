@@ -7,7 +7,6 @@ import pytest
 
 from bestview_drake.geometry.viewpoints import SphereLimits, angles, direction
 from bestview_drake.optimization.bo import (
-    BoConfig,
     FeasibilityMemory,
     budget_spent,
     candidate_views,
@@ -17,7 +16,8 @@ from bestview_drake.optimization.bo import (
     propose_batch,
     ucb_kappa,
 )
-from bestview_drake.optimization.costs import CostConfig, cost, j1, j2
+from bestview_drake.optimization.costs import cost, j1, j2
+from bestview_drake.scenario.planner import BoConfig, CostConfig
 
 LIMITS = SphereLimits()
 

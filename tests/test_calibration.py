@@ -8,22 +8,11 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
-from bestview_drake.calibration.config import (
-    X_ES_ANALYTIC,
-    X_ES_TRUE,
-    CalibrationConfig,
-    PosesConfig,
-    load_calibration_config,
-)
 from bestview_drake.calibration.detection import CameraIntrinsics, detect_tag, estimate_tag_pose, project
-from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.io import (
     calibration_file,
-    load_calibrated_X_ES,
-    load_calibration,
     load_intrinsics,
     load_recorded,
-    load_robot_poses,
     save_calibration,
     save_intrinsics,
     save_recorded,
@@ -39,10 +28,20 @@ from bestview_drake.calibration.solve import (
     check_samples,
 )
 from bestview_drake.calibration.target import TagSpec, tag_corners, tag_image, write_board_model
-from bestview_drake.errors import ScenarioError
+from bestview_drake.errors import CalibrationError, ScenarioError
 from bestview_drake.geometry.poses import pose_error
-from bestview_drake.paths import MODELS_DIR
-from bestview_drake.scenario import load_scenario, pose
+from bestview_drake.io.calibration_file import load_calibrated_X_ES, load_calibration
+from bestview_drake.io.robot_poses import load_robot_poses
+from bestview_drake.io.typed_yaml import read_yaml_file
+from bestview_drake.paths import MODELS_DIR, SCENES_DIR
+from bestview_drake.scenario import dump_scenario, load_scenario, pose, scenario_from_text
+from bestview_drake.scenario.calibration import (
+    X_ES_ANALYTIC,
+    X_ES_TRUE,
+    CalibrationConfig,
+    PosesConfig,
+    calibration_settings,
+)
 from bestview_drake.sensing.realsense import intrinsics
 
 CAMERA = CameraIntrinsics.pinhole(1280, 720, intrinsics(1280, 720, 69.4, 42.5))
@@ -182,10 +181,10 @@ def test_calibration_file_round_trip_and_scenario_points_to_it(tmp_path, box_sce
     result = calibrate(samples, CAMERA, 0.08)
     record = calibration_file(result, tag_id=0, tag_size_m=0.08, pixel_noise_px=0.0, seed=0, X_ES_true=X_ES_TRUE)
     path = save_calibration(tmp_path / "calib" / "calibration.yaml", record)
-    again = load_calibration(path)
+    again = load_calibration(path, CalibrationError)
     assert again.methods.keys() == record.methods.keys() and again.used == record.used
     assert again.residuals.error_translation_m < 1e-6
-    np.testing.assert_allclose(load_calibrated_X_ES(path).GetAsMatrix4(), result.X_ES.GetAsMatrix4(), atol=1e-12)
+    np.testing.assert_allclose(load_calibrated_X_ES(path, CalibrationError).GetAsMatrix4(), result.X_ES.GetAsMatrix4(), atol=1e-12)
     # A scenario with sensor.calibration_file takes X_ES from it (relative to the YAML file).
     scenario_path = box_scenario(name="calibrated.yaml")
     scenario_path.write_text(scenario_path.read_text().replace("sensor:\n", "sensor:\n  calibration_file: calib/calibration.yaml\n"))
@@ -209,20 +208,20 @@ def test_scenario_with_a_missing_or_bad_calibration_file_names_the_field(tmp_pat
 def test_robot_poses_csv_round_trip_and_errors(tmp_path):
     X = [RigidTransform(RollPitchYaw(0.1 * i, -0.2, 0.3), [0.1 * i, 0.2, 0.3]) for i in range(3)]
     path = save_robot_poses(tmp_path / "poses.csv", ["a.png", "b.png", "c.png"], X)
-    loaded = load_robot_poses(path)
+    loaded = load_robot_poses(path, CalibrationError)
     assert [name for name, _ in loaded] == ["a.png", "b.png", "c.png"]
     for (_, X_loaded), X_saved in zip(loaded, X):
         np.testing.assert_allclose(X_loaded.GetAsMatrix4(), X_saved.GetAsMatrix4(), atol=1e-15)
     bad = tmp_path / "bad.csv"
     bad.write_text("image,x,y,z,qx,qy,qz\na.png,0,0,0,0,0,0\n")
     with pytest.raises(CalibrationError, match=r"bad.csv: line 1: missing column\(s\) qw"):
-        load_robot_poses(bad)
+        load_robot_poses(bad, CalibrationError)
     bad.write_text("image,x,y,z,qx,qy,qz,qw\na.png,0,0,0,0,0,0,1\nb.png,0,0,0,0,0,0,2\n")
     with pytest.raises(CalibrationError, match=r"bad.csv: line 3: the quaternion .* norm 2.0"):
-        load_robot_poses(bad)
+        load_robot_poses(bad, CalibrationError)
     bad.write_text("image,x,y,z,qx,qy,qz,qw\na.png,0,zero,0,0,0,0,1\n")
     with pytest.raises(CalibrationError, match=r"line 2: expected numbers"):
-        load_robot_poses(bad)
+        load_robot_poses(bad, CalibrationError)
 
 
 def test_recorded_folder_round_trip_and_errors(tmp_path):
@@ -252,15 +251,22 @@ def test_recorded_folder_round_trip_and_errors(tmp_path):
 def test_calibration_settings_reject_unknown_keys(tmp_path):
     path = tmp_path / "settings.yaml"
     path.write_text("poses: {num_poses: 10, distance_m: [0.3, 0.4]}\ndetection: {pixel_noise_px: 0.1}\n")
-    config = load_calibration_config(path)
+    config = calibration_settings([read_yaml_file(path)], str(path))
     assert config.poses.num_poses == 10 and config.detection.pixel_noise_px == 0.1
     assert config.target.size_m == CalibrationConfig().target.size_m
-    path.write_text("poses: {num_posess: 10}\n")
-    with pytest.raises(CalibrationError, match=r"settings.yaml: .*num_posess"):
-        load_calibration_config(path)
-    path.write_text("solve: {min_poses: 2}\n")
-    with pytest.raises(CalibrationError, match=r"solve.min_poses: expected >= 3"):
-        load_calibration_config(path)
+    with pytest.raises(ScenarioError, match=r"settings.yaml: .*num_posess"):
+        calibration_settings([{"poses": {"num_posess": 10}}], str(path))
+    with pytest.raises(ScenarioError, match=r"settings.yaml: solve.min_poses: expected >= 3"):
+        calibration_settings([{"solve": {"min_poses": 2}}], str(path))
+
+
+def test_calibration_is_a_scenario_section_with_its_check(tmp_path):
+    # The section loads from a scenario, round-trips, and its check names the dotted field.
+    scenario = load_scenario(SCENES_DIR / "demo.yaml", [{"calibration": {"poses": {"num_poses": 7}}}], "a test")
+    assert scenario.calibration.poses.num_poses == 7
+    assert scenario_from_text(dump_scenario(scenario), "x").calibration.poses.num_poses == 7
+    with pytest.raises(ScenarioError, match=r"demo.yaml with a test: calibration.target.size_m: expected a tag size > 0 m"):
+        load_scenario(SCENES_DIR / "demo.yaml", [{"calibration": {"target": {"size_m": 0.0}}}], "a test")
 
 
 # --- poses ----------------------------------------------------------------------------------------

@@ -7,18 +7,21 @@ import pytest
 import yaml
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from bestview_drake.calibration.config import X_ES_ANALYTIC, CalibrationConfig, schema_transform, with_overrides
 from bestview_drake.calibration.detection import detect_corners, project
-from bestview_drake.calibration.errors import CalibrationError
-from bestview_drake.calibration.io import load_calibrated_X_ES, load_recorded, save_recorded
+from bestview_drake.calibration.io import load_recorded, save_recorded
+from bestview_drake.io.calibration_file import load_calibrated_X_ES
 from bestview_drake.calibration.poses import PlannedPose
 from bestview_drake.calibration.simulation import observe, twin
 from bestview_drake.calibration.solve import METHODS, REFINED, rotation_diversity_deg
 from bestview_drake.calibration.target import tag_corners
 from bestview_drake.calibration.workflow import calibrate_observations, simulate_observations
 from bestview_drake.cli import main
+from bestview_drake.errors import CalibrationError
 from bestview_drake.geometry.poses import pose_error
 from bestview_drake.scenario import load_scenario, pose
+from bestview_drake.geometry.transforms import schema_transform
+from bestview_drake.scenario import overlay_of
+from bestview_drake.scenario.calibration import X_ES_ANALYTIC, CalibrationConfig, calibration_settings
 
 CONFIG = CalibrationConfig()  # 15 poses, 0.3 px corner noise, the D415's 1280 x 720
 
@@ -56,8 +59,8 @@ def test_factory_transform_of_equation_5_3_is_applied(scenario):
     # A colour camera 15 mm beside the depth origin (as a D415's RGB module): the twin renders from
     # X_ES_true X_SC; the solve finds that colour mounting, and equation 5.3 gives back X_ES_true.
     X_SC = RigidTransform(RollPitchYaw(np.radians([0.3, -0.2, 0.1])), [0.015, 0.0, 0.0])
-    config = with_overrides(
-        CONFIG, X_SC=schema_transform(X_SC), render_width=640, render_height=360, **{"poses.num_poses": 10})
+    config = calibration_settings([overlay_of(
+        {"X_SC": schema_transform(X_SC), "render_width": 640, "render_height": 360, "poses.num_poses": 10})])
     simulated = simulate_observations(scenario, config)
     result = calibrate_observations(simulated.observations, simulated.intrinsics, config, X_SC)
     dp, dr = pose_error(result.X_ES, simulated.X_ES_true)

@@ -6,18 +6,19 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import ImageRgba8U
 
-from bestview_drake.calibration.config import CalibrationConfig, with_overrides
 from bestview_drake.calibration.detection import detect_tag, rng_for_image
-from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.simulation import twin_cell
 from bestview_drake.calibration.solve import HandEyeSample, calibrate
 from bestview_drake.calibration.workflow import calibrate_observations, calibration_cores, simulate_observations
+from bestview_drake.errors import CalibrationError
 from bestview_drake.geometry.poses import pose_error
 from bestview_drake.scenario import load_scenario, pose
+from bestview_drake.scenario import overlay_of
+from bestview_drake.scenario.calibration import calibration_settings
 from bestview_drake.systems.calibrator import Calibrator, EndEffectorPose
 
 # Small and quick: 6 poses at 640 x 360; these tests check the systems, not the accuracy.
-CONFIG = with_overrides(CalibrationConfig(), render_width=640, render_height=360, **{"poses.num_poses": 6})
+CONFIG = calibration_settings([overlay_of({"render_width": 640, "render_height": 360, "poses.num_poses": 6})])
 
 
 @pytest.fixture(scope="module")

@@ -46,9 +46,10 @@ from bestview_drake.online.verdict import (
     save_verdict_json,
 )
 from bestview_drake.paths import SCENES_DIR
-from bestview_drake.perception.fixture import RegistrationSettings, fixture_model, register_fixture
+from bestview_drake.perception.fixture import fixture_model, register_fixture
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import load_scenario, pose
+from bestview_drake.scenario.inspection import RegistrationSettings
 from bestview_drake.scenario.inspection import FixtureConfig
 from bestview_drake.twin.cell import real_cell
 from bestview_drake.twin.sim import SimCell

@@ -279,7 +279,7 @@ def test_the_first_motion_waits_for_the_operator(sim):
 
 @pytest.mark.xdist_group("franka_sim")
 def test_calibrate_dry_run_reads_the_robot_and_calibrates_the_twin(sim, tmp_path):
-    from bestview_drake.calibration.io import load_calibrated_X_ES
+    from bestview_drake.io.calibration_file import load_calibrated_X_ES
     from bestview_drake.cli import main
 
     q0 = _joints()

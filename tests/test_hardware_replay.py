@@ -208,7 +208,7 @@ def test_an_inspection_replayed_gives_the_same_verdict(demo, tmp_path):
 
 
 def test_a_calibration_replayed_gives_the_same_mounting(demo_yaml, tmp_path, capsys):
-    from bestview_drake.calibration.io import load_calibrated_X_ES
+    from bestview_drake.io.calibration_file import load_calibrated_X_ES
 
     small = ["--poses", "6", "--render-size", "640", "360"]
     assert main(["calibrate", str(demo_yaml), "--simulate", *small, "--record", str(tmp_path / "rec"),

@@ -17,8 +17,9 @@ ROOT = Path(__file__).resolve().parents[1] / PACKAGE
 #: Bottom to top. A module may import its own layer's and lower layers' modules.
 #: - io/ (file formats) and geometry/ (poses, viewpoints) know nothing of the rest; demo_scene
 #:   makes meshes from numpy and trimesh alone.
-#: - The typed scenario (scenario/, config.py, views.py: the scenario's view sphere) beside the
-#:   pure cores it configures (sensing/, perception/, optimization/).
+#: - scenario/: every setting, typed, with its check; it imports none of what it configures.
+#: - The pure cores it configures (sensing/, perception/, optimization/), with views.py (the
+#:   scenario's view sphere).
 #: - systems/: the LeafSystems around those cores. station/ builds its Diagram from them (the D400
 #:   effects), so it sits above; planning/ (IK, reachability) queries the station; hardware/ is
 #:   the robot and camera seam every workflow drives.
@@ -28,7 +29,8 @@ ROOT = Path(__file__).resolve().parents[1] / PACKAGE
 LAYERS: list[tuple[str, ...]] = [
     ("errors", "paths", "lifetimes"),
     ("io", "geometry", "demo_scene"),
-    ("scenario", "config", "views", "sensing", "perception", "optimization"),
+    ("scenario",),
+    ("views", "sensing", "perception", "optimization"),
     ("systems",),
     ("station", "planning", "hardware"),
     ("offline", "online", "calibration", "reconstruction", "twin", "suite"),

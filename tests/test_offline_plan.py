@@ -12,9 +12,9 @@ import pytest
 from bestview_drake.io.views_csv import DETECTABLE_COLUMNS, load_views_csv, objective
 from bestview_drake.offline import run as offline_run
 from bestview_drake.offline.report import FIGURES
-from bestview_drake.optimization.bo import BoConfig
 from bestview_drake.perception import matcher as matcher_module
 from bestview_drake.scenario import load_scenario
+from bestview_drake.scenario.planner import BoConfig
 from bestview_drake.systems import surface_matcher
 
 

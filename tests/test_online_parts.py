@@ -33,8 +33,8 @@ from bestview_drake.online.verdict import (
     within_tolerance,
 )
 from bestview_drake.paths import SCENES_DIR
-from bestview_drake.perception.fixture import RegistrationSettings
 from bestview_drake.scenario import load_scenario
+from bestview_drake.scenario.inspection import RegistrationSettings
 from bestview_drake.scenario.inspection import (
     FixtureConfig,
     InspectionConfig,

@@ -56,7 +56,7 @@ def test_a_session_written_as_a_ros2_bag_replays_step_for_step(tmp_path):
 
 
 def test_a_calibration_written_as_a_ros2_bag_replays_with_the_same_mounting(demo_yaml, tmp_path):
-    from bestview_drake.calibration.io import load_calibrated_X_ES
+    from bestview_drake.io.calibration_file import load_calibrated_X_ES
 
     small = ["--poses", "6", "--render-size", "640", "360"]
     assert main(["calibrate", str(demo_yaml), "--simulate", *small, "--record", str(tmp_path / "rec"), "--bag",

@@ -15,13 +15,13 @@ import pytest
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from bestview_drake.calibration.config import CalibrationConfig
 from bestview_drake.calibration.io import CalibrationFile, pose_record, save_calibration
 from bestview_drake.cli import main
 from bestview_drake.io.meshes import load_mesh
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.reconstruction.merging import SensorScan
 from bestview_drake.scenario import load_scenario, pose
+from bestview_drake.scenario.calibration import CalibrationConfig
 from bestview_drake.twin.cell import WORST_NOISE, real_cell
 from bestview_drake.twin.error_model import LEVELS, NUM_JOINTS, draw_level, measured_depth, pose_offset_size
 from bestview_drake.twin.kinematics import ArmModel, perturbed_arm_urdf

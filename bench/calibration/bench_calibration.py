@@ -24,15 +24,16 @@ from pathlib import Path
 
 import numpy as np
 
-from bestview_drake.calibration.config import CalibrationConfig, with_overrides
 from bestview_drake.calibration.detection import detect_corners, estimate_tag_pose
-from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.solve import METHODS, REFINED, HandEyeSample, calibrate
 from bestview_drake.calibration.workflow import simulate_observations
+from bestview_drake.errors import CalibrationError
 from bestview_drake.geometry.poses import pose_error
 from bestview_drake.io.atomic import write_text_atomic
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.scenario import load_scenario, pose
+from bestview_drake.scenario import overlay_of
+from bestview_drake.scenario.calibration import calibration_settings
 
 _log = logging.getLogger("bench.calibration")
 
@@ -53,7 +54,7 @@ def main() -> int:
 
     start = time.perf_counter()
     scenario = load_scenario(args.scenario)
-    config = with_overrides(CalibrationConfig(), seed=args.seed, **{"poses.num_poses": max(POSES), "poses.max_candidates": 150})
+    config = calibration_settings([overlay_of({"seed": args.seed, "poses.num_poses": max(POSES), "poses.max_candidates": 150})])
     simulated = simulate_observations(scenario, config)
     intrinsics, size = simulated.intrinsics, config.target.size_m
     detected = [(o, detect_corners(o.image, config.target.tag_id)) for o in simulated.observations]

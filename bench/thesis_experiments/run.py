@@ -33,9 +33,9 @@ import numpy as np
 from bestview_drake.io.views_csv import load_views_csv
 from bestview_drake.offline.compare import best_correct, evaluations_to_reach
 from bestview_drake.offline.run import plan
-from bestview_drake.optimization.bo import BoConfig
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.scenario import load_scenario
+from bestview_drake.scenario.planner import BoConfig
 
 _log = logging.getLogger("bench.thesis")
 

@@ -1,9 +1,9 @@
 """Calibration files: the result, and recorded calibration data. A `load_*`/`save_*` pair each.
 
 The calibration file's format (YAML, `CalibrationFile`: X_ES and the residuals of every method)
-is `io.calibration_file`, the robot poses CSV's `io.robot_poses`; here are the calibration's
-side of them (`calibration_file` of a result; the loaders raising CalibrationError) and the
-intrinsics file.
+is `io.calibration_file` (its loaders take the error to raise: CalibrationError here), the robot
+poses CSV's `io.robot_poses`; here are the calibration's side of them (`calibration_file` of a
+result) and the intrinsics file.
 
 Recorded data, one folder per run (what `save_recorded` writes and `load_recorded` reads):
 
@@ -28,13 +28,12 @@ from pydrake.common.yaml import yaml_dump_typed
 from pydrake.math import RigidTransform
 
 from bestview_drake.calibration.detection import CameraIntrinsics
-from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.observation import Observation
 from bestview_drake.calibration.solve import CalibrationResult
+from bestview_drake.errors import CalibrationError
 from bestview_drake.geometry.poses import pose_error
 from bestview_drake.geometry.transforms import schema_transform
-from bestview_drake.io import calibration_file as calibration_format
-from bestview_drake.io import robot_poses
+from bestview_drake.io import robot_poses as robot_poses_format
 from bestview_drake.io.atomic import atomic_path, write_text_atomic
 from bestview_drake.io.calibration_file import (  # noqa: F401 (the calibration's names for the file's parts)
     CalibrationFile,
@@ -107,22 +106,6 @@ def calibration_file(
     )
 
 
-def load_calibration(path: str | Path) -> CalibrationFile:
-    """Reads a calibration file (`io.calibration_file`); raises CalibrationError naming the file."""
-    return calibration_format.load_calibration(path, CalibrationError)
-
-
-def load_calibrated_X_ES(path: str | Path) -> RigidTransform:
-    """X_ES from a calibration file; raises CalibrationError naming the file."""
-    return calibration_format.load_calibrated_X_ES(path, CalibrationError)
-
-
-def load_robot_poses(path: str | Path) -> list[tuple[str, RigidTransform]]:
-    """(image name, X_BE) per line of a robot poses CSV (`io.robot_poses`); raises
-    CalibrationError naming the line."""
-    return robot_poses.load_robot_poses(path, CalibrationError)
-
-
 def save_intrinsics(path: str | Path, intrinsics: CameraIntrinsics, X_SC: RigidTransform) -> Path:
     """Writes the intrinsics file of a camera atomically."""
     K = intrinsics.K
@@ -179,7 +162,7 @@ def load_recorded(images_dir: str | Path, robot_poses: str | Path, intrinsics_fi
         raise CalibrationError(f"{images_dir}: images folder not found")
     intrinsics, X_SC = load_intrinsics(intrinsics_file)
     observations = []
-    for number, (name, X_BE) in enumerate(load_robot_poses(robot_poses), start=2):
+    for number, (name, X_BE) in enumerate(robot_poses_format.load_robot_poses(robot_poses, CalibrationError), start=2):
         image_path = images_dir / name
         if not image_path.is_file():
             raise CalibrationError(f"{robot_poses}: line {number}: image '{name}' not found in {images_dir}")

@@ -31,9 +31,9 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from scipy.spatial.transform import Rotation
 
-from bestview_drake.calibration.config import PosesConfig
 from bestview_drake.calibration.detection import CameraIntrinsics, project
 from bestview_drake.calibration.target import tag_corners
+from bestview_drake.scenario.calibration import PosesConfig
 
 _log = logging.getLogger(__name__)
 

@@ -26,14 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from bestview_drake.calibration.config import CalibrationConfig
 from bestview_drake.calibration.detection import CameraIntrinsics
-from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.observation import Observation
 from bestview_drake.calibration.poses import PlannedPose
-from bestview_drake.calibration.target import board_sdf
+from bestview_drake.calibration.target import TagSpec, board_sdf
+from bestview_drake.errors import CalibrationError
 from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.scenario import FixedModelConfig, Scenario, pose
+from bestview_drake.scenario.calibration import CalibrationConfig
 from bestview_drake.station.builder import camera_model
 from bestview_drake.station.panda import default_cache_dir
 from bestview_drake.twin.cell import RealCell, real_cell
@@ -52,7 +52,7 @@ def planning_scenario(scenario: Scenario, config: CalibrationConfig, cache_dir: 
     """The scenario with the tag board added (and, if set, the render size); the mounting as it is."""
     board = FixedModelConfig(
         name=BOARD_NAME,
-        file=str(board_sdf(config.target.spec(), cache_dir or default_cache_dir())),
+        file=str(board_sdf(TagSpec(tag_id=config.target.tag_id, size_m=config.target.size_m), cache_dir or default_cache_dir())),
         X_WM=config.target.X_WT,
     )
     sensor = scenario.sensor

@@ -37,8 +37,8 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from bestview_drake.calibration.detection import CameraIntrinsics
-from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.target import tag_corners
+from bestview_drake.errors import CalibrationError
 
 _log = logging.getLogger(__name__)
 

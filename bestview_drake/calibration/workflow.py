@@ -26,15 +26,15 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.sensors import ImageRgba8U
 
-from bestview_drake.calibration.config import CalibrationConfig
 from bestview_drake.calibration.detection import CameraIntrinsics, detect_tag, rng_for_image
-from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.calibration.observation import Observation
 from bestview_drake.calibration.poses import PlannedPose, plan_poses
 from bestview_drake.calibration.solve import CalibrationResult, HandEyeSample, calibrate
+from bestview_drake.errors import CalibrationError
 from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.lifetimes import owned
 from bestview_drake.scenario import Scenario, pose
+from bestview_drake.scenario.calibration import CalibrationConfig
 from bestview_drake.systems.calibrator import Calibrator
 
 _log = logging.getLogger(__name__)

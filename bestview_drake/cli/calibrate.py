@@ -22,8 +22,8 @@ import argparse
 import logging
 from pathlib import Path
 
-from bestview_drake.calibration.errors import CalibrationError
 from bestview_drake.cli.cells import add_cell_options, open_cell, real_cell_asked
+from bestview_drake.errors import CalibrationError
 from bestview_drake.cli.args import (
     finite_float,
     in_place,
@@ -61,7 +61,7 @@ def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
     add_cell_options(parser, source)
     parser.add_argument("--robot-poses", type=Path, help="CSV: image,x,y,z,qx,qy,qz,qw (X_BE per image)")
     parser.add_argument("--intrinsics", type=Path, help="YAML: width, height, fx, fy, cx, cy, distortion, X_SC")
-    parser.add_argument("--config", type=Path, help="calibration settings YAML (calibration/config.py)")
+    parser.add_argument("--config", type=Path, help="calibration settings YAML: the scenario's `calibration` section's keys, merged onto it (scenario/calibration.py)")
     parser.add_argument("--poses", type=positive_int, help="number of robot poses to plan (default 15)")
     parser.add_argument("--tag-id", type=nonnegative_int, help="tag36h11 id (default 0)")
     parser.add_argument("--tag-size", type=positive_float, help="side of the tag's black square, metres (default 0.08 in simulation)")
@@ -79,47 +79,60 @@ def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    """Runs `bestview calibrate`; returns the exit status. Raises CalibrationError (a BestviewError)
-    or ScenarioError for bad input."""
-    from bestview_drake.calibration.config import (
-        CalibrationConfig,
-        load_calibration_config,
-        validate_calibration_config,
-        with_overrides,
-    )
-
+    """Runs `bestview calibrate`; returns the exit status. Raises CalibrationError or ScenarioError
+    (BestviewErrors) for bad input."""
     check_output_dir(args.out)
     if args.record is not None:
         check_output_dir(args.record, "--record")
-    config = load_calibration_config(args.config) if args.config else CalibrationConfig()
-    # Recorded images carry their own noise: none is added unless asked for.
-    pixel_noise = 0.0 if args.pixel_noise is None and not args.simulate else args.pixel_noise
-    config = with_overrides(
-        config,
-        **{
-            "poses.num_poses": args.poses, "target.tag_id": args.tag_id, "target.size_m": args.tag_size,
-            "detection.pixel_noise_px": pixel_noise, "solve.min_rotation_deg": args.min_rotation_deg,
-            "poses.tilt_deg": None if args.tilt_deg is None else list(args.tilt_deg), "seed": args.seed,
-        },
-    )
-    if args.render_size is not None:
-        config = with_overrides(config, render_width=args.render_size[0], render_height=args.render_size[1])
-    if args.poses is not None and config.poses.max_candidates < config.poses.num_poses:
-        config = with_overrides(config, **{"poses.max_candidates": 6 * config.poses.num_poses})
-    validate_calibration_config(config, "command line" if not args.config else str(args.config))
+    scenario, config = _settings(args)
     if (args.simulate or args.replay is not None) and config.poses.num_poses < config.solve.min_poses:
-        where = f"--poses {args.poses}" if args.poses is not None else f"{args.config}: poses.num_poses"
+        where = f"--poses {args.poses}" if args.poses is not None else "calibration.poses.num_poses"
         raise CalibrationError(f"{where}: the solve needs at least {config.solve.min_poses} poses with the tag seen "
                                f"(solve.min_poses; AX = XB needs two motions): plan {config.solve.min_poses} or more")
     with output_dir(args.out) as out:
-        return _calibrate(args, config, out)
+        return _calibrate(args, scenario, config, out)
 
 
-def _calibrate(args: argparse.Namespace, config, out: Path) -> int:
+def _settings(args: argparse.Namespace):
+    """(the scenario or None, its calibration section): the scenario's `calibration`, with the
+    --config file and then the options merged on as overlays (`scenario.calibration`)."""
+    from bestview_drake.errors import ScenarioError
+    from bestview_drake.io.typed_yaml import read_yaml_file
+    from bestview_drake.scenario import apply_overlay, load_scenario, overlay_of
+    from bestview_drake.scenario.calibration import calibration_settings
+
+    file = read_yaml_file(args.config, error=ScenarioError, what="calibration settings file") if args.config else {}
+    # Recorded images carry their own noise: none is added unless asked for.
+    pixel_noise = 0.0 if args.pixel_noise is None and not args.simulate else args.pixel_noise
+    if args.scenario is None or args.images is not None:
+        if args.scenario is not None:
+            _log.info("calibrate --images: the scenario %s is not used", args.scenario)
+        scenario = None
+        base = calibration_settings([file], str(args.config) if args.config else "the calibration settings")
+    else:
+        scenario = load_scenario(args.scenario, [{"calibration": file}] if file else [], where=str(args.config))
+        base = scenario.calibration
+    options = overlay_of({
+        "poses.num_poses": args.poses, "target.tag_id": args.tag_id, "target.size_m": args.tag_size,
+        "detection.pixel_noise_px": pixel_noise, "solve.min_rotation_deg": args.min_rotation_deg,
+        "poses.tilt_deg": None if args.tilt_deg is None else list(args.tilt_deg), "seed": args.seed,
+        "render_width": None if args.render_size is None else args.render_size[0],
+        "render_height": None if args.render_size is None else args.render_size[1],
+        # More poses asked for than candidates to try: six candidates per pose.
+        "poses.max_candidates": 6 * args.poses if args.poses and base.poses.max_candidates < args.poses else None,
+    })
+    if scenario is None:
+        where = f"{args.config} with the command line" if args.config else "the command line"
+        return None, calibration_settings([file, options], where)
+    scenario = apply_overlay(scenario, {"calibration": options}, "the command line")
+    return scenario, scenario.calibration
+
+
+def _calibrate(args: argparse.Namespace, scenario, config, out: Path) -> int:
     """The calibration of `run_calibrate`, its outputs written into `out` (the temporary --out)."""
     from bestview_drake.calibration.io import calibration_file, load_recorded, save_calibration, save_recorded
     from bestview_drake.calibration.workflow import acquire, calibrate_observations
-    from bestview_drake.scenario import load_scenario, pose
+    from bestview_drake.scenario import pose
 
     X_ES_true = None
     real = real_cell_asked(args)
@@ -137,7 +150,6 @@ def _calibrate(args: argparse.Namespace, config, out: Path) -> int:
         for name in ("robot_poses", "intrinsics"):
             if getattr(args, name) is not None:
                 raise CalibrationError(f"calibrate {form}: --{name.replace('_', '-')} is for recorded data (--images); leave it out")
-        scenario = load_scenario(args.scenario)
         opened = None
         if real:
             from bestview_drake.calibration.simulation import twin

@@ -55,7 +55,7 @@ PLAUSIBLE_SCAN_M = (0.005, 20.0)
 
 
 def _largest_image() -> tuple[int, int]:
-    from bestview_drake.sensing.realsense import PRESETS
+    from bestview_drake.scenario.sensor import PRESETS
 
     return max(((p.width, p.height) for p in PRESETS.values()), key=lambda size: size[0] * size[1])
 

@@ -90,7 +90,8 @@ def _reconstruct_real_cell(args: argparse.Namespace, scenario, truth, config, ou
 
 
 def run_reconstruct(args: argparse.Namespace) -> int:
-    from bestview_drake.calibration.io import load_calibrated_X_ES
+    from bestview_drake.errors import CalibrationError
+    from bestview_drake.io.calibration_file import load_calibrated_X_ES
     from bestview_drake.errors import ReconstructionError
     from bestview_drake.io.typed_yaml import load_typed_data
     from bestview_drake.reconstruction.workflow import reconstruct_recorded, reconstruct_replay, reconstruct_twin
@@ -111,7 +112,7 @@ def run_reconstruct(args: argparse.Namespace) -> int:
         scenario = None
         config = load_typed_data(overlay.get("reconstruction", {}), ReconstructionConfig, "the command line",
                                  error=ReconstructionError)
-    X_ES = load_calibrated_X_ES(args.calibration) if args.calibration is not None else None
+    X_ES = load_calibrated_X_ES(args.calibration, CalibrationError) if args.calibration is not None else None
     if args.scans_dir is not None:
         if args.poses is None:
             raise BestviewError("--scans-dir needs --poses: the robot's pose for every scan")

@@ -25,8 +25,9 @@ import numpy as np
 from bestview_drake.geometry.transforms import xyz_quat
 from bestview_drake.io.views_csv import DETECTABLE_COLUMNS, ViewRecord
 from bestview_drake.offline.policies import View
-from bestview_drake.optimization.costs import CostConfig, cost, reach_code
+from bestview_drake.optimization.costs import cost, reach_code
 from bestview_drake.perception.metrics import add, rotation_error_deg, translation_error
+from bestview_drake.scenario.planner import CostConfig
 
 
 @dataclass(frozen=True)

@@ -12,32 +12,9 @@ The penalty term is non-zero only below S_p (it is -(K_p (S - S_p))^2), the boos
 (K_b (S - S_b)).
 """
 
-from dataclasses import dataclass
-
 import numpy as np
 
-
-@dataclass
-class CostConfig:
-    """Cost function and its multipliers (tables 6.2 and 6.4).
-
-    Fields:
-        function: "J1" or "J2".
-        K_r: reachability multiplier.
-        K_s: score multiplier.
-        K_p: penalty multiplier (J2).
-        K_b: boost multiplier (J2).
-        score_p: penalty threshold S_p (J2).
-        score_b: boost threshold S_b (J2).
-    """
-
-    function: str = "J2"
-    K_r: float = 3000.0
-    K_s: float = 5000.0
-    K_p: float = 1000.0
-    K_b: float = 2500.0
-    score_p: float = 0.2
-    score_b: float = 0.4
+from bestview_drake.scenario.planner import CostConfig
 
 
 def reach_code(reachable: bool) -> float:

@@ -35,8 +35,6 @@ some motion leaves every residual unchanged (one plane seen: 3 free motions; two
 along their edge), and up to 1/3 for three orthogonal planes seen alike.
 
 Shapes: points and normals (N, 3), metres, unit normals; poses (4, 4); twists (6,) as (omega, v).
-This module must not use `from __future__ import annotations`: `RegistrationSettings` is a field of
-the inspection's config, read by `yaml_load_typed`.
 """
 
 import dataclasses
@@ -47,6 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bestview_drake.geometry.poses import apply, rotation_error_deg
+from bestview_drake.scenario.inspection import RegistrationSettings
 
 _log = logging.getLogger(__name__)
 
@@ -174,34 +173,6 @@ class FixtureFit:
         X = self.X_WR.copy()
         X[:3, :3] /= np.cbrt(np.linalg.det(X[:3, :3]))
         return X
-
-
-@dataclass
-class RegistrationSettings:
-    """How the scan is registered on the fixture (the inspection's `fixture.registration`).
-
-    Fields:
-        max_correction_m: the first ICP stage's correspondence distance: the largest sensor pose
-            error the registration recovers, metres.
-        inlier_m: the last stage's correspondence distance and Tukey width, metres (a few times
-            the depth noise at the part's range).
-        iterations: Gauss-Newton steps per stage (three stages; fewer once a step is below
-            1 um / 1 urad).
-        min_constraint: the smallest eigenvalue of the normalized information (module
-            docstring; rotations over the part's radius) that constrains the correction; less:
-            the fixture is not seen well enough (the inspection falls back to the base frame).
-        min_inliers: the fewest fixture inliers that constrain the correction.
-        depth_scale: estimate the depth's scale error too (a scaling about the sensor's
-            position: a depth sensor's scale error moves each point along its ray, which a rigid
-            correction cannot undo: of a 0.3 % error it leaves a few tenths of a mm at the part).
-    """
-
-    max_correction_m: float = 0.02
-    inlier_m: float = 0.002
-    iterations: int = 10
-    min_constraint: float = 0.01
-    min_inliers: int = 200
-    depth_scale: bool = True
 
 
 def register_fixture(p_RQ: np.ndarray, p_RV: np.ndarray, model: FixtureModel, p_Wc: np.ndarray,

@@ -16,9 +16,9 @@ are degrees, lengths metres.
     reconstruction.py  reconstruction (spherical path, ICP)
     hardware.py        hardware: the real cell's drivers (franka, realsense)
 
-This layer sits below the workflows: it imports io/, errors and the settings' own building
-blocks (the BO and cost settings, the sensor presets, the fixture registration settings), never
-offline/, online/, reconstruction/ or calibration/ logic. Mesh files are checked when they are
+Every setting of the package is defined here, and this layer sits below the algorithms it
+configures: it imports io/, geometry/ and errors only, never sensing/, perception/,
+optimization/ or a workflow. Mesh files are checked when they are
 loaded (`bestview_drake.io.meshes.load_mesh`), also naming the field.
 
 Command-line options change a scenario through an overlay, a nested mapping in the file's form

@@ -12,7 +12,6 @@ annotations as types.
 from dataclasses import dataclass, field
 
 from bestview_drake.errors import InspectionConfigError
-from bestview_drake.perception.fixture import RegistrationSettings
 from bestview_drake.scenario.checks import Where, check_positive, fail, finite
 
 #: The OMPL planners `MotionConfig.planner` may name. RRTConnect returns its first path; the
@@ -30,6 +29,34 @@ DEFAULT_SCAN_WAYPOINTS = [
     [0.6, -0.9, 0.0, -1.6, 0.0, 1.2, 0.785398],
     [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398],
 ]
+
+
+@dataclass
+class RegistrationSettings:
+    """How the scan is registered on the fixture (the inspection's `fixture.registration`).
+
+    Fields:
+        max_correction_m: the first ICP stage's correspondence distance: the largest sensor pose
+            error the registration recovers, metres.
+        inlier_m: the last stage's correspondence distance and Tukey width, metres (a few times
+            the depth noise at the part's range).
+        iterations: Gauss-Newton steps per stage (three stages; fewer once a step is below
+            1 um / 1 urad).
+        min_constraint: the smallest eigenvalue of the normalized information (module
+            docstring; rotations over the part's radius) that constrains the correction; less:
+            the fixture is not seen well enough (the inspection falls back to the base frame).
+        min_inliers: the fewest fixture inliers that constrain the correction.
+        depth_scale: estimate the depth's scale error too (a scaling about the sensor's
+            position: a depth sensor's scale error moves each point along its ray, which a rigid
+            correction cannot undo: of a 0.3 % error it leaves a few tenths of a mm at the part).
+    """
+
+    max_correction_m: float = 0.02
+    inlier_m: float = 0.002
+    iterations: int = 10
+    min_constraint: float = 0.01
+    min_inliers: int = 200
+    depth_scale: bool = True
 
 
 @dataclass

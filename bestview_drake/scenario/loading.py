@@ -41,6 +41,7 @@ from bestview_drake.scenario.cell import (
     check_robot,
     check_scene,
 )
+from bestview_drake.scenario.calibration import CalibrationConfig, check_calibration
 from bestview_drake.scenario.checks import Where, fail
 from bestview_drake.scenario.hardware import HardwareConfig, check_hardware
 from bestview_drake.scenario.inspection import InspectionConfig, check_inspection
@@ -65,6 +66,7 @@ class Scenario:
     matching: MatcherConfig = field(default_factory=MatcherConfig)
     inspection: InspectionConfig = field(default_factory=InspectionConfig)
     reconstruction: ReconstructionConfig = field(default_factory=ReconstructionConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
     seed: int = 0
     # The file this scenario was read from, set by load_scenario (not a YAML key).
@@ -85,6 +87,7 @@ def check_scenario(scenario: Scenario, where: Where) -> None:
     check_matching(scenario.matching, where.at("matching"))
     check_inspection(scenario.inspection, where.at("inspection"))
     check_reconstruction(scenario.reconstruction, where.at("reconstruction"))
+    check_calibration(scenario.calibration, where.at("calibration"))
     check_hardware(scenario.hardware, where.at("hardware"))
     if scenario.seed < 0:
         fail(where, "seed", "an integer >= 0", scenario.seed)

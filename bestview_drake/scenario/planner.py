@@ -7,8 +7,6 @@ ACQUISITIONS; the command line's choices import them. This module must not use
 
 from dataclasses import dataclass, field
 
-from bestview_drake.optimization.bo import BoConfig
-from bestview_drake.optimization.costs import CostConfig
 from bestview_drake.scenario.checks import Where, check_positive, fail, finite
 
 #: The search methods of the offline planner.
@@ -17,6 +15,92 @@ METHODS = ("bo", "grid", "random")
 COST_FUNCTIONS = ("J1", "J2")
 #: The acquisition functions of the Bayesian optimizer.
 ACQUISITIONS = ("ucb", "ei")
+
+
+@dataclass
+class CostConfig:
+    """Cost function and its multipliers (tables 6.2 and 6.4).
+
+    Fields:
+        function: "J1" or "J2".
+        K_r: reachability multiplier.
+        K_s: score multiplier.
+        K_p: penalty multiplier (J2).
+        K_b: boost multiplier (J2).
+        score_p: penalty threshold S_p (J2).
+        score_b: boost threshold S_b (J2).
+    """
+
+    function: str = "J2"
+    K_r: float = 3000.0
+    K_s: float = 5000.0
+    K_p: float = 1000.0
+    K_b: float = 2500.0
+    score_p: float = 0.2
+    score_b: float = 0.4
+
+
+@dataclass
+class BoConfig:
+    """Bayesian optimization settings (table 6.2).
+
+    Fields:
+        initial_views: views of the space-filling initial design ("BO samples").
+        iterations: views proposed by the acquisition after them ("BO iterations").
+        acquisition: "ucb" or "ei".
+        alpha: the thesis's UCB alpha (cost units); kappa = alpha / std(costs). J2's quadratic
+            penalty (-45000 for a wrong match) inflates std(costs), so with the thesis's 1e4
+            kappa gets small; without the forecast input BO then settled in the first good basin
+            (96% of the grid's best over 10 seeds on the demo); with it 1e4 and 1e5 do alike
+            (bench/thesis_experiments).
+        kappa: if > 0, the UCB weight used as is (no mapping from alpha).
+        xi: EI's exploration margin, in standardized cost units.
+        candidates: Fibonacci points on the whole sphere; those inside the limits are the
+            candidate set.
+        thesis_mode: feed unreachable views to the GP with the penalty cost (the thesis)
+            instead of treating reachability as a known constraint.
+        gp_restarts: restarts of the GP hyperparameter fit.
+        skip_neighbours: skip a candidate (without checking it) when at least this many
+            checked candidates lie within `skip_radius` spacings and none is feasible; 0 checks
+            every candidate the walk reaches (the behaviour before the skip).
+        skip_radius: the neighbourhood radius in candidate spacings (sqrt(4 pi / candidates)).
+        batch_size: views proposed per round (evaluated in parallel); 0 = one per worker.
+        forecast: use the seen-fraction forecast of each candidate (offline/proxy.py, ray casting,
+            no render) as the GP's second input and to aim the initial design.
+        design_forecast: the initial design is spread over the candidates forecast to see at
+            least this fraction of the best forecast (0: over all candidates).
+        samples_per_direction: in the 4-D view space, (roll, radius) samples per candidate
+            direction.
+        local_iterations: the last this many iterations search locally (a trust region): the
+            acquisition is maximized only over the candidates within `local_radius` spacings
+            of the `local_best` best views observed (everywhere, if none is left there).
+        local_radius: the trust region's radius in candidate spacings.
+        local_best: how many of the best views observed the trust region surrounds.
+    """
+
+    initial_views: int = 10
+    iterations: int = 40
+    acquisition: str = "ucb"
+    alpha: float = 1e5
+    kappa: float = 0.0
+    xi: float = 0.01
+    candidates: int = 6000
+    thesis_mode: bool = False
+    gp_restarts: int = 1
+    skip_neighbours: int = 2
+    skip_radius: float = 4.0
+    batch_size: int = 0
+    forecast: bool = True
+    design_forecast: float = 0.5
+    samples_per_direction: int = 4
+    local_iterations: int = 10
+    local_radius: float = 3.0
+    local_best: int = 3
+
+    @property
+    def budget(self) -> int:
+        """The views a run evaluates: the initial design and the iterations."""
+        return self.initial_views + self.iterations
 
 
 @dataclass

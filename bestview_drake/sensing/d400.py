@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from bestview_drake.errors import BestviewError
-from bestview_drake.sensing.realsense import PRESETS, RealSensePreset
+from bestview_drake.scenario.sensor import PRESETS, RealSensePreset
 
 
 @dataclasses.dataclass(frozen=True)

@@ -62,8 +62,9 @@ from bestview_drake.io.meshes import describe_mesh_file
 from bestview_drake.lifetimes import STATION_BATCH, collect_here, owned
 from bestview_drake.paths import MODELS_DIR
 from bestview_drake.scenario import Scenario, pose
+from bestview_drake.scenario.sensor import PRESETS
 from bestview_drake.sensing.d400 import D400Effects
-from bestview_drake.sensing.realsense import PRESETS, intrinsics
+from bestview_drake.sensing.realsense import intrinsics
 from bestview_drake.station.arms import arm_urdf
 from bestview_drake.station.convex_pieces import convex_pieces
 from bestview_drake.station.drake_meshes import drake_obj

@@ -1,9 +1,11 @@
-"""Settings of a hand-eye calibration, as typed dataclasses loaded from YAML.
+"""Settings of a hand-eye calibration (scenario key `calibration`), typed for `yaml_load_typed`.
 
 `CalibrationConfig` groups the target (which tag, how big, where on the table), the robot poses
 (how many, how far and how tilted), the detection (pixel noise), the solve (which rotation is
 too little) and, for the digital twin, the "true" mounting the calibration should recover.
-Every key is optional; `load_calibration_config` rejects unknown keys and names the file.
+Every key is optional. `bestview calibrate --config FILE` merges FILE (this section's keys) onto
+the scenario's section as an overlay; `calibration_settings` gives the section alone (recorded
+images need no scenario).
 
 Two mountings of the sensor on the flange (thesis section 4.3 and 5.2), as poses of the sensor
 (depth optical) frame S in the end-effector frame E (panda_link8):
@@ -24,8 +26,8 @@ Lengths in metres, angles in degrees.
 """
 
 import typing
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
@@ -33,12 +35,10 @@ from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.math import RigidTransform, RotationMatrix
 
-from bestview_drake.calibration.errors import CalibrationError
-from bestview_drake.calibration.target import TagSpec
+from bestview_drake.errors import ScenarioError
 from bestview_drake.geometry.transforms import schema_transform
-from bestview_drake.io.typed_yaml import load_typed_data, load_typed_yaml, merge_yaml, parse_yaml
+from bestview_drake.io.typed_yaml import load_typed_data, merge_yaml, parse_yaml
 from bestview_drake.scenario.checks import Where, check_pose, fail, finite
-from bestview_drake.scenario.loading import overlay_of
 
 X_ES_ANALYTIC = RigidTransform([-0.02, 0.0, 0.05285])
 _q = np.array([0.999845, 0.0066612, -0.0114342, 0.0115436])  # (w, x, y, z)
@@ -62,10 +62,6 @@ class TargetConfig:
     tag_id: int = 0
     size_m: float = 0.08
     X_WT: Transform = field(default_factory=lambda: schema_transform(RigidTransform([0.30, 0.42, 0.0])))
-
-    def spec(self) -> TagSpec:
-        """The printed tag (margins and texture resolution at their defaults)."""
-        return TagSpec(tag_id=self.tag_id, size_m=self.size_m)
 
 
 @dataclass
@@ -143,21 +139,7 @@ class CalibrationConfig:
     seed: int = 0
 
 
-def load_calibration_config(path: str | Path) -> CalibrationConfig:
-    """Reads and checks a calibration settings file; raises CalibrationError naming the file."""
-    path = Path(path)
-    config = load_typed_yaml(path, CalibrationConfig, error=CalibrationError, what="calibration settings file", reserved=())
-    validate_calibration_config(config, str(path))
-    return config
-
-
-def validate_calibration_config(config: CalibrationConfig, where: str = "calibration settings") -> None:
-    """Checks values that types cannot express; raises CalibrationError naming the field.
-
-    Args:
-        where: the settings' file, or what they come from ("command line").
-    """
-    at = Where(where, error=CalibrationError)
+def check_calibration(config: CalibrationConfig, at: Where) -> None:
     target, poses = config.target, config.poses
     if not 0 <= target.tag_id <= 586:
         fail(at, "target.tag_id", "a tag36h11 id in [0, 586]", target.tag_id)
@@ -195,12 +177,13 @@ def validate_calibration_config(config: CalibrationConfig, where: str = "calibra
         fail(at, "seed", "an integer >= 0", config.seed)
 
 
-def with_overrides(config: CalibrationConfig, **values) -> CalibrationConfig:
-    """A copy of config with dotted fields replaced, e.g. with_overrides(c, **{"poses.num_poses": 5}).
-
-    None values are ignored (an unset command-line option). The values are an overlay merged onto
-    the settings' YAML form and read back, as a scenario's are: a value of the wrong type raises
-    CalibrationError naming the field. The values are checked by validate_calibration_config."""
-    data = parse_yaml(yaml_dump_typed(config), "calibration settings", error=CalibrationError)
-    return load_typed_data(merge_yaml(data, overlay_of(values)), CalibrationConfig, "calibration settings",
-                           error=CalibrationError)
+def calibration_settings(overlays: Sequence[Mapping] = (), where: str = "the calibration settings") -> CalibrationConfig:
+    """The calibration section alone (`calibrate --images` needs no scenario): the defaults with
+    `overlays` (mappings in this section's form, e.g. a `--config` file's) merged on in order,
+    loaded and checked. Raises ScenarioError naming `where` and the dotted field."""
+    data = parse_yaml(yaml_dump_typed(CalibrationConfig()), where, error=ScenarioError)
+    for overlay in overlays:
+        data = merge_yaml(data, overlay)
+    config = load_typed_data(data, CalibrationConfig, where, error=ScenarioError)
+    check_calibration(config, Where(where))
+    return config
