@@ -52,8 +52,7 @@ def dataset(tmp_path):
     (tmp_path / "models").mkdir()
     box_mm.export(tmp_path / "models" / f"obj_{OBJ:06d}.ply")
     symmetry_mm = S_Z.reshape(-1).tolist()
-    _write(tmp_path / "models" / "models_info.json",
-           {str(OBJ): {"diameter": float(np.linalg.norm(EXTENTS_MM)), "symmetries_discrete": [symmetry_mm]}})
+    bop.save_models_info(tmp_path, {OBJ: {"diameter": float(np.linalg.norm(EXTENTS_MM)), "symmetries_discrete": [symmetry_mm]}})
     _write(tmp_path / "camera.json", {"fx": FX, "fy": FY, "cx": CX, "cy": CY, "width": WIDTH, "height": HEIGHT,
                                       "depth_scale": 1.0})
     scene = tmp_path / "test" / f"{SCENE:06d}"

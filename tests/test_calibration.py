@@ -120,7 +120,7 @@ def test_no_tag_and_other_tags_give_no_detection():
 
 
 def test_pixel_noise_is_seeded_by_the_image():
-    from bestview_drake.calibration.detection import rng_for_image
+    from bestview_drake.seeds import rng_for_image
 
     image = _render_tag(RigidTransform(RollPitchYaw(np.pi, 0.2, 0.0), [0.0, 0.0, 0.4]))
     a = detect_tag(image, CAMERA, 0, 0.08, 0.3, rng_for_image(0, image))

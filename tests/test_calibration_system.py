@@ -6,7 +6,8 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import ImageRgba8U
 
-from bestview_drake.calibration.detection import detect_tag, rng_for_image
+from bestview_drake.calibration.detection import detect_tag
+from bestview_drake.seeds import rng_for_image
 from bestview_drake.calibration.simulation import twin_cell
 from bestview_drake.calibration.solve import HandEyeSample, calibrate
 from bestview_drake.calibration.workflow import calibrate_observations, calibration_cores, simulate_observations

@@ -39,3 +39,18 @@ def test_a_rotation_about_the_centre():
 def test_rotation_error_of_a_small_turn():
     R = Rotation.from_rotvec(np.radians(0.3) * np.array([1.0, 2.0, 2.0]) / 3.0).as_matrix()
     assert rotation_error_deg(R, np.eye(3)) == pytest.approx(0.3, rel=1e-6)
+
+
+def test_adi_measures_from_the_true_points_as_bop_toolkit_does():
+    # bop_toolkit_lib/pose_error.py: adi = mean over the ground-truth points of the distance to
+    # the nearest estimated point (cKDTree(pts_est).query(pts_gt)). On this elongated cloud and
+    # turn, the other direction (each estimated point to the nearest true one) differs by 5 %.
+    from scipy.spatial import cKDTree
+
+    p_PM = np.random.default_rng(0).normal(size=(50, 3)) * [0.05, 0.02, 0.01]
+    X_est = _pose((0.2, 0.5, 0.1), (0.01, 0.0, 0.005))
+    p_est, p_gt = p_PM @ X_est[:3, :3].T + X_est[:3, 3], p_PM
+    bop_toolkit = cKDTree(p_est).query(p_gt, k=1)[0].mean()
+    reversed_direction = cKDTree(p_gt).query(p_est, k=1)[0].mean()
+    assert adi(X_est, np.eye(4), p_PM) == pytest.approx(bop_toolkit, rel=1e-12)
+    assert abs(bop_toolkit - reversed_direction) > 0.03 * bop_toolkit

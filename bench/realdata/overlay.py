@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bestview_drake.cli.match import depth_to_points  # noqa: E402
+from bestview_drake.geometry.pinhole import backproject  # noqa: E402
 from bestview_drake.io import bop  # noqa: E402
 from bestview_drake.perception import metrics  # noqa: E402
 from bestview_drake.perception.backends import make_backend  # noqa: E402
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     size = (round(SCALE * W), round(SCALE * H))
     image = cv2.resize(image, size, interpolation=cv2.INTER_CUBIC)
     labels = []
-    p_CQ = depth_to_points(frame.depth_m, frame.K)
+    p_CQ = backproject(frame.depth_m, frame.K)
     config = dataclasses.replace(MatcherConfig(), backend="ppf")
     correct_count, accepted_count, missing = 0, 0, []
     for obj in frame.objects:

@@ -57,7 +57,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from bestview_drake.cli.match import depth_to_points
+from bestview_drake.geometry.pinhole import backproject
 from bestview_drake.io import bop
 from bestview_drake.perception import metrics
 from bestview_drake.perception.backends import make_backend
@@ -182,7 +182,7 @@ def run(args: argparse.Namespace) -> tuple[list[Trial], dict]:
             masks[obj.gt_index], source = object_mask(bop_models, frame, obj, rendered, args.mask_dilate)
             info["mask_source"].add(source)
             info["mask_px"][(scene_id, im_id, obj.gt_index)] = int(masks[obj.gt_index].sum())
-        p_CQ = depth_to_points(frame.depth_m, frame.K)
+        p_CQ = backproject(frame.depth_m, frame.K)
         objects = [o for o in frame.objects if not args.objects or o.obj_id in args.objects]
         for backend_name in args.backends:
             config = dataclasses.replace(MatcherConfig(), backend=backend_name)
@@ -206,7 +206,7 @@ def run(args: argparse.Namespace) -> tuple[list[Trial], dict]:
                 modes = [("prior", p_CQ, nominal, obj.obj_id)]
                 if backend_name != "opencv" or args.opencv_whole:
                     modes.append(("whole", p_CQ, None, obj.obj_id))
-                modes.append(("removed", depth_to_points(without(frame.depth_m, masks[obj.gt_index]), frame.K),
+                modes.append(("removed", backproject(without(frame.depth_m, masks[obj.gt_index]), frame.K),
                               nominal, obj.obj_id))
                 n = len(frame.objects)
                 others = [frame.objects[(obj.gt_index + k) % n] for k in range(1, n)]
@@ -217,7 +217,7 @@ def run(args: argparse.Namespace) -> tuple[list[Trial], dict]:
                     m_other, _ = prepared(other.obj_id)
                     X_other = nominal.copy()
                     X_other[:3, 3] += nominal[:3, :3] @ (model.p_PO - m_other.p_PO)
-                    modes.append(("other", depth_to_points(without(frame.depth_m, masks[other.gt_index]), frame.K),
+                    modes.append(("other", backproject(without(frame.depth_m, masks[other.gt_index]), frame.K),
                                   X_other, other.obj_id))
                 for mode, cloud, X_nominal, model_id in modes:
                     m, b = prepared(model_id)

@@ -17,7 +17,6 @@ Pixel coordinates are OpenCV's: x right, y down, the centre of the top-left pixe
 from __future__ import annotations
 
 import logging
-import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,12 +42,6 @@ class TagDetection:
     corners_px: np.ndarray
     X_CT: RigidTransform
     reprojection_rms_px: float
-
-
-def rng_for_image(seed: int, image: np.ndarray) -> np.random.Generator:
-    """A generator seeded by the seed and the image's content: the same image gets the same noise,
-    whether it was rendered now or read from a file."""
-    return np.random.default_rng([seed, zlib.crc32(np.ascontiguousarray(image).tobytes())])
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ to the diagram's inputs and captured by a forced update (the detection with its 
 skipped image, kept in the Context); the output solves AX = XB from the captures. Whether the
 observations come from a cell (the twin's or a replay's Robot and Camera, `calibrate_cell`) or
 from recorded files, on the same images, poses and settings they give the same result, because
-the pixel noise is drawn from the seed and each image's content (`detection.rng_for_image`).
+the pixel noise is drawn from the seed and each image's content (`seeds.rng_for_image`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.sensors import ImageRgba8U
 
-from bestview_drake.calibration.detection import CameraIntrinsics, detect_tag, rng_for_image
+from bestview_drake.calibration.detection import CameraIntrinsics, detect_tag
 from bestview_drake.calibration.observation import Observation
 from bestview_drake.calibration.poses import PlannedPose, plan_poses
 from bestview_drake.calibration.solve import CalibrationResult, HandEyeSample, calibrate
@@ -35,6 +35,7 @@ from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.lifetimes import owned
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.scenario.calibration import CalibrationConfig
+from bestview_drake.seeds import rng_for_image
 from bestview_drake.systems.calibrator import Calibrator
 
 _log = logging.getLogger(__name__)
@@ -62,7 +63,7 @@ def calibration_cores(intrinsics: CameraIntrinsics, config: CalibrationConfig, X
     """The Calibrator's two cores bound to a calibration's settings: (detect, solve).
 
     detect(rgb) is `detection.detect_tag` (config.target, config.detection.pixel_noise_px, the
-    noise drawn from config.seed and the image, `detection.rng_for_image`); solve(captures,
+    noise drawn from config.seed and the image, `seeds.rng_for_image`); solve(captures,
     skipped) is `solve.calibrate` (config.solve) of the captures' (name, X_BE, detection).
     """
     target = config.target
@@ -162,15 +163,18 @@ def acquire(scenario: Scenario, config: CalibrationConfig, robot: Robot, camera:
 
 
 def simulate_observations(scenario: Scenario, config: CalibrationConfig, cache_dir: Path | None = None,
-                          truth=None) -> Acquired:
+                          truth=None, through: Callable | None = None) -> Acquired:
     """Plans config.poses.num_poses poses on the planning model and takes them on the twin.
 
     Args:
         truth: optional errors of the real cell (`twin.truth.TruthConfig`); its mounting offset
             applies to config.X_ES_true.
+        through: optional (robot, camera) -> (robot, camera), the twin's interfaces as the poses
+            are taken through them (`calibrate --record` wraps them in a recording).
     """
     from bestview_drake.calibration.simulation import twin
 
     cell = twin(scenario, config, cache_dir, truth)
-    acquired = acquire(scenario, config, cell.robot, cell.camera, cache_dir)
+    robot, camera = through(cell.robot, cell.camera) if through else (cell.robot, cell.camera)
+    acquired = acquire(scenario, config, robot, camera, cache_dir)
     return Acquired(acquired.observations, acquired.intrinsics, acquired.planned, cell.cell.X_ES_true)

@@ -131,7 +131,7 @@ def _settings(args: argparse.Namespace):
 def _calibrate(args: argparse.Namespace, scenario, config, out: Path) -> int:
     """The calibration of `run_calibrate`, its outputs written into `out` (the temporary --out)."""
     from bestview_drake.calibration.io import calibration_file, load_recorded, save_calibration, save_recorded
-    from bestview_drake.calibration.workflow import acquire, calibrate_observations
+    from bestview_drake.calibration.workflow import acquire, calibrate_observations, simulate_observations
     from bestview_drake.scenario import pose
 
     X_ES_true = None
@@ -150,32 +150,35 @@ def _calibrate(args: argparse.Namespace, scenario, config, out: Path) -> int:
         for name in ("robot_poses", "intrinsics"):
             if getattr(args, name) is not None:
                 raise CalibrationError(f"calibrate {form}: --{name.replace('_', '-')} is for recorded data (--images); leave it out")
-        opened = None
-        if real:
+        recording = None
+
+        def through(robot, camera):
+            """The cell's interfaces, recorded into --record DIR when asked."""
+            nonlocal recording
+            if args.record is None:
+                return robot, camera
+            from bestview_drake.hardware.record import Recording
+
+            recording = Recording(args.record, robot, camera)
+            return recording.robot, recording.camera
+
+        if args.simulate:
+            acquired = simulate_observations(scenario, config, through=through)
+            X_ES_true = acquired.X_ES_true
+        elif real:
             from bestview_drake.calibration.simulation import twin
 
-            opened = cell = open_cell(args, scenario, lambda: twin(scenario, config))
-        elif args.simulate:
-            from bestview_drake.calibration.simulation import twin
-
-            cell = twin(scenario, config)
-            X_ES_true = cell.cell.X_ES_true
+            cell = open_cell(args, scenario, lambda: twin(scenario, config))
+            try:
+                acquired = acquire(scenario, config, *through(cell.robot, cell.camera))
+            finally:
+                cell.close()
         else:
             from bestview_drake.hardware.replay import open_replay
 
             cell = open_replay(args.replay, pose(scenario.robot.X_WB), pose(scenario.sensor.X_ES))
-        robot, camera = cell.robot, cell.camera
-        if args.record is not None:
-            from bestview_drake.hardware.record import Recording
-
-            recording = Recording(args.record, robot, camera)
-            robot, camera = recording.robot, recording.camera
-        try:
-            acquired = acquire(scenario, config, robot, camera)
-        finally:
-            if opened is not None:
-                opened.close()
-        if args.record is not None:
+            acquired = acquire(scenario, config, *through(cell.robot, cell.camera))
+        if recording is not None:
             from bestview_drake.hardware.rosbag import close_recording
 
             print(f"the cell's moves and images recorded into {close_recording(recording, args.bag).parent}")
@@ -189,8 +192,6 @@ def _calibrate(args: argparse.Namespace, scenario, config, out: Path) -> int:
             raise CalibrationError(f"calibrate --images: also give {' and '.join(missing)}")
         if args.tag_size is None and not args.config:
             raise CalibrationError("calibrate --images: give --tag-size, the side of the tag's black square in metres")
-        if args.scenario is not None:
-            _log.info("calibrate --images: the scenario %s is not used", args.scenario)
         observations, intrinsics, X_SC = load_recorded(args.images, args.robot_poses, args.intrinsics)
 
     result = calibrate_observations(observations, intrinsics, config, X_SC)

@@ -44,6 +44,7 @@ import numpy as np
 
 from bestview_drake.cli.args import finite_float, nonnegative_int, positive_float
 from bestview_drake.errors import MatchingError, PointCloudError
+from bestview_drake.geometry.pinhole import backproject
 from bestview_drake.scenario.matching import BACKENDS, MatcherConfig, check_matcher_config
 
 _log = logging.getLogger(__name__)
@@ -124,7 +125,7 @@ def run_match(args: argparse.Namespace) -> int:
         units = args.scene_units
         check_scan_units(p_CQ, scale, f"--scene {args.scene}", "--scene-units", units)
     else:
-        p_CQ, n_CQ = depth_to_points(_read_depth(args.depth, args.depth_scale), load_intrinsics(args.intrinsics)), None
+        p_CQ, n_CQ = backproject(_read_depth(args.depth, args.depth_scale), load_intrinsics(args.intrinsics)), None
         scale, units = 1.0, "m"
         if len(p_CQ):
             _check_depth_scale(p_CQ, args.depth, args.depth_scale)
@@ -334,7 +335,7 @@ def _run_bop_match(args: argparse.Namespace, config: MatcherConfig) -> int:
     backend = make_backend(model, config)
     setup_s = time.perf_counter() - start
     X_nominal = None if args.nominal is None else load_nominal(args.nominal)
-    match = find(model, depth_to_points(frame.depth_m, frame.K), None, None, X_nominal, config, backend)
+    match = find(model, backproject(frame.depth_m, frame.K), None, None, X_nominal, config, backend)
     error = metrics.add_or_adi(match.X_CP, truth.X_CP, np.asarray(model_bop.mesh.vertices), model_bop.symmetric)
     correct = match.found and error < 0.1 * model_bop.diameter_m
     record = {**_poses(match, match.X_CP), "units": "m", "found": match.found, "score": match.score,
@@ -385,13 +386,6 @@ def load_intrinsics(path: Path | None) -> np.ndarray:
     if not (np.all(np.isfinite(K)) and K[0, 0] > 0 and K[1, 1] > 0):
         raise MatchingError(f"{path}: expected positive focal lengths, got K = {K.tolist()}")
     return K
-
-
-def depth_to_points(depth_m: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """The (N, 3) camera-frame points of the pixels with depth > 0 (z forward, pixel centres at integers)."""
-    v, u = np.nonzero(np.isfinite(depth_m) & (depth_m > 0))
-    z = depth_m[v, u]
-    return np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], axis=1)
 
 
 def _read_depth(path: Path, scale: float) -> np.ndarray:

@@ -154,11 +154,6 @@ def changed_groups(old: Settings, new: Settings) -> set[str]:
     return {name for name in ("cell", "sphere", "view") if getattr(old, name) != getattr(new, name)}
 
 
-def with_view(settings: Settings, **fields: float) -> Settings:
-    """The settings with some view fields replaced (phi_deg=..., theta_deg=...)."""
-    return dataclasses.replace(settings, view=dataclasses.replace(settings.view, **fields))
-
-
 def scenario_yaml(scenario: Scenario, path: Path) -> str:
     """The scenario as YAML text for a file at `path`: the mesh and calibration paths written
     relative to its folder (absolute where no relative path exists, e.g. another drive)."""

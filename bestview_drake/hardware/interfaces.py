@@ -25,6 +25,8 @@ from typing import Protocol
 import numpy as np
 from pydrake.math import RigidTransform
 
+from bestview_drake.geometry.pinhole import backproject
+
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
@@ -48,23 +50,12 @@ class CameraIntrinsics:
 
 
 def depth_points(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
-    """The points of a depth image in the camera frame: p_SQ (N, 3), metres.
-
-    Pixel (u, v) with depth z back-projects to ((u - cx) z / fx, (v - cy) z / fy, z), row by row
-    (v, then u: the order of Drake's DepthImageToPointCloud). Pixels without a return (z 0, NaN
-    or infinite) are left out. The depth image is taken as rectified (distortion not applied).
-
-    Args:
-        depth: (H, W) depth along z_S, metres.
-        intrinsics: the depth camera's (H, W must match).
-    """
+    """The points of a depth image in the camera frame: p_SQ (N, 3), metres
+    (`geometry.pinhole.backproject` with the camera's K; the image's size must be the camera's)."""
     depth = np.asarray(depth)
     if depth.shape != (intrinsics.height, intrinsics.width):
         raise ValueError(f"depth image {depth.shape} does not match the intrinsics' {intrinsics.height} x {intrinsics.width}")
-    K = intrinsics.K
-    v, u = np.nonzero(np.isfinite(depth) & (depth > 0))
-    z = depth[v, u].astype(float)
-    return np.column_stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z])
+    return backproject(depth, intrinsics.K)
 
 
 @dataclass(frozen=True)

@@ -321,26 +321,6 @@ class FeasibilityMemory:
         return self.enabled and self._good[index] == 0 and self._bad[index] >= self._minimum
 
 
-def propose(
-    state: BoState,
-    candidates: Candidates,
-    config: BoConfig,
-    feasible: Callable[[int], tuple[bool, object]],
-    seed: int,
-    on_infeasible: Callable[[int, object], None] | None = None,
-    memory: FeasibilityMemory | None = None,
-) -> Proposal | None:
-    """The next view: from the design first, then by the acquisition; None when nothing is left.
-
-    `feasible(index)` returns (reachable, answer). In known-constraint mode an infeasible
-    candidate is recorded in `state.infeasible` (and reported to `on_infeasible`) and the next best
-    one is tried; candidates that `memory` says lie inside a known unreachable region are passed
-    over unchecked. In thesis mode the first proposal is returned whatever its reachability.
-    """
-    batch = propose_batch(state, candidates, config, feasible, seed, 1, on_infeasible, memory)
-    return batch[0] if batch else None
-
-
 def propose_batch(
     state: BoState,
     candidates: Candidates,

@@ -12,7 +12,6 @@ The penalty term is non-zero only below S_p (it is -(K_p (S - S_p))^2), the boos
 (K_b (S - S_b)).
 """
 
-import numpy as np
 
 from bestview_drake.scenario.planner import CostConfig
 
@@ -41,8 +40,3 @@ def cost(reach: float, score: float, config: CostConfig) -> float:
     if config.function == "J2":
         return j2(reach, score, config)
     raise ValueError(f"cost function must be 'J1' or 'J2', got {config.function!r}")
-
-
-def cost_array(reach: np.ndarray, score: np.ndarray, config: CostConfig) -> np.ndarray:
-    """`cost` over arrays of the same shape."""
-    return np.array([cost(r, s, config) for r, s in zip(np.ravel(reach), np.ravel(score))]).reshape(np.shape(score))

@@ -23,8 +23,9 @@ def add(X_est: np.ndarray, X_gt: np.ndarray, p_PM: np.ndarray) -> float:
 
 
 def adi(X_est: np.ndarray, X_gt: np.ndarray, p_PM: np.ndarray) -> float:
-    """ADD for symmetric parts: mean distance of each estimated point to the closest true point, metres."""
-    distance, _ = cKDTree(apply(X_gt, p_PM)).query(apply(X_est, p_PM))
+    """ADD for symmetric parts: mean distance of each true point (X_gt p) to the closest estimated
+    point (X_est p), metres, as bop_toolkit's `pose_error.adi`."""
+    distance, _ = cKDTree(apply(X_est, p_PM)).query(apply(X_gt, p_PM))
     return float(np.mean(distance))
 
 

@@ -28,12 +28,12 @@ librealsense does.
 """
 
 import dataclasses
-import zlib
 
 import numba
 import numpy as np
 
 from bestview_drake.errors import BestviewError
+from bestview_drake.seeds import check_seed, rng_for_image  # noqa: F401 (the effects' seed, for their callers)
 from bestview_drake.scenario.sensor import PRESETS, RealSensePreset
 
 
@@ -594,24 +594,3 @@ def _quantise(out, fb, step_px):
         if z > 0:
             k = np.round(fb / (z * step_px))
             out[i] = fb / (k * step_px) if k > 0 else 0.0
-
-
-def rng_for_image(seed: int, depth_m: np.ndarray) -> np.random.Generator:
-    """A generator seeded by `seed` and the image's bytes (dtype included).
-
-    One seed gives different, reproducible noise for different views.
-
-    Args:
-        seed: non-negative integer.
-        depth_m: the depth image the noise is for.
-    """
-    # The buffer of a C-contiguous array holds the bytes of tobytes(), without the copy.
-    return np.random.default_rng(
-        [check_seed(seed), zlib.crc32(np.ascontiguousarray(depth_m))])
-
-
-def check_seed(seed: int) -> int:
-    """Returns seed as an int; raises BestviewError unless it is a non-negative integer."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise BestviewError(f"seed: expected a non-negative integer, got {seed!r}")
-    return int(seed)
