@@ -19,7 +19,7 @@ from bestview_drake.calibration.io import (
     save_robot_poses,
 )
 from bestview_drake.calibration.observation import Observation
-from bestview_drake.calibration.poses import candidate_views, tag_visible
+from bestview_drake.calibration.tag_views import candidate_views, tag_visible
 from bestview_drake.calibration.solve import (
     METHODS,
     REFINED,
@@ -31,7 +31,7 @@ from bestview_drake.calibration.target import TagSpec, tag_corners, tag_image, w
 from bestview_drake.errors import CalibrationError, ScenarioError
 from bestview_drake.geometry.poses import pose_error
 from bestview_drake.io.calibration_file import load_calibrated_X_ES, load_calibration
-from bestview_drake.io.robot_poses import load_robot_poses
+from bestview_drake.io.robot_poses_csv import load_robot_poses
 from bestview_drake.io.typed_yaml import read_yaml_file
 from bestview_drake.paths import MODELS_DIR, SCENES_DIR
 from bestview_drake.scenario import dump_scenario, load_scenario, pose, scenario_from_text
@@ -321,3 +321,22 @@ def test_other_tags_are_generated_into_the_cache(tmp_path):
     image = cv2.imread(str(sdf.with_suffix(".png")), cv2.IMREAD_GRAYSCALE)
     assert detect_tag(np.pad(image, 40, constant_values=255), CameraIntrinsics.pinhole(
         image.shape[1] + 80, image.shape[0] + 80, np.diag([500.0, 500.0, 1.0])), 7, 0.06) is not None
+
+
+def test_calibrate_config_is_an_overlay_on_the_scenarios_section(tmp_path, capsys):
+    # --config FILE is merged onto the scenario's `calibration` section, then the options are: a
+    # mistake in FILE names the scenario and FILE, one of an option names the command line.
+    from bestview_drake.cli import main
+
+    config = tmp_path / "cal.yaml"
+    config.write_text("poses: {num_posess: 3}\n")
+    demo = str(SCENES_DIR / "demo.yaml")
+    assert main(["calibrate", demo, "--simulate", "--config", str(config), "--out", str(tmp_path / "a")]) == 2
+    assert f"demo.yaml with {config}: unknown key 'calibration.poses.num_posess'" in capsys.readouterr().err
+    config.write_text("solve: {min_poses: 4}\nposes: {num_poses: 3}\n")
+    assert main(["calibrate", demo, "--simulate", "--config", str(config), "--out", str(tmp_path / "b")]) == 2
+    assert "calibration.poses.num_poses: the solve needs at least 4 poses" in capsys.readouterr().err
+    assert main(["calibrate", demo, "--simulate", "--config", str(config), "--tilt-deg", "10", "90",
+                 "--out", str(tmp_path / "c")]) == 2
+    assert "demo.yaml with the command line: calibration.poses.tilt_deg: expected [min, max]" in capsys.readouterr().err
+    assert not any(tmp_path.glob("[abc]"))

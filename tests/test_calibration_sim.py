@@ -9,17 +9,17 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from bestview_drake.calibration.detection import detect_corners, project
 from bestview_drake.calibration.io import load_recorded, save_recorded
-from bestview_drake.io.calibration_file import load_calibrated_X_ES
-from bestview_drake.calibration.poses import PlannedPose
 from bestview_drake.calibration.simulation import observe, twin
 from bestview_drake.calibration.solve import METHODS, REFINED, rotation_diversity_deg
+from bestview_drake.calibration.tag_views import PlannedPose
 from bestview_drake.calibration.target import tag_corners
 from bestview_drake.calibration.workflow import calibrate_observations, simulate_observations
 from bestview_drake.cli import main
 from bestview_drake.errors import CalibrationError
 from bestview_drake.geometry.poses import pose_error
-from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.geometry.transforms import schema_transform
+from bestview_drake.io.calibration_file import load_calibrated_X_ES
+from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.scenario import overlay_of
 from bestview_drake.scenario.calibration import X_ES_ANALYTIC, CalibrationConfig, calibration_settings
 

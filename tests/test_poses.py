@@ -1,4 +1,4 @@
-"""The pose toolbox (`geometry.poses`, `geometry.transforms`) and the pose files (`io.robot_poses`)."""
+"""The pose toolbox (`geometry.poses`, `geometry.transforms`) and the pose files (`io.robot_poses_csv`)."""
 
 import math
 
@@ -19,7 +19,7 @@ from bestview_drake.geometry.poses import (
     rotation_error_deg,
 )
 from bestview_drake.geometry.transforms import rpy_transform, schema_transform, xyz_quat, xyz_quat_transform
-from bestview_drake.io.robot_poses import load_robot_poses, save_robot_poses
+from bestview_drake.io.robot_poses_csv import load_robot_poses, save_robot_poses
 
 
 def _pose(seed: int) -> np.ndarray:

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from bestview_drake.geometry.poses import rotation_angle
-from bestview_drake.perception.poses import cluster_poses
+from bestview_drake.perception.clustering import cluster_poses
 from bestview_drake.perception.ppf import local_frames, pair_alpha, pair_features, train_ppf, vote
 
 

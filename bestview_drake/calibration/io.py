@@ -2,7 +2,7 @@
 
 The calibration file's format (YAML, `CalibrationFile`: X_ES and the residuals of every method)
 is `io.calibration_file` (its loaders take the error to raise: CalibrationError here), the robot
-poses CSV's `io.robot_poses`; here are the calibration's side of them (`calibration_file` of a
+poses CSV's `io.robot_poses_csv`; here are the calibration's side of them (`calibration_file` of a
 result) and the intrinsics file.
 
 Recorded data, one folder per run (what `save_recorded` writes and `load_recorded` reads):
@@ -33,7 +33,7 @@ from bestview_drake.calibration.solve import CalibrationResult
 from bestview_drake.errors import CalibrationError
 from bestview_drake.geometry.poses import pose_error
 from bestview_drake.geometry.transforms import schema_transform
-from bestview_drake.io import robot_poses as robot_poses_format
+from bestview_drake.io import robot_poses_csv
 from bestview_drake.io.atomic import atomic_path, write_text_atomic
 from bestview_drake.io.calibration_file import (  # noqa: F401 (the calibration's names for the file's parts)
     CalibrationFile,
@@ -42,7 +42,7 @@ from bestview_drake.io.calibration_file import (  # noqa: F401 (the calibration'
     pose_record,
     save_calibration,
 )
-from bestview_drake.io.robot_poses import POSE_COLUMNS, save_robot_poses  # noqa: F401
+from bestview_drake.io.robot_poses_csv import POSE_COLUMNS, save_robot_poses  # noqa: F401
 from bestview_drake.io.typed_yaml import load_typed_yaml
 
 IMAGES_DIR = "images"
@@ -162,7 +162,7 @@ def load_recorded(images_dir: str | Path, robot_poses: str | Path, intrinsics_fi
         raise CalibrationError(f"{images_dir}: images folder not found")
     intrinsics, X_SC = load_intrinsics(intrinsics_file)
     observations = []
-    for number, (name, X_BE) in enumerate(robot_poses_format.load_robot_poses(robot_poses, CalibrationError), start=2):
+    for number, (name, X_BE) in enumerate(robot_poses_csv.load_robot_poses(robot_poses, CalibrationError), start=2):
         image_path = images_dir / name
         if not image_path.is_file():
             raise CalibrationError(f"{robot_poses}: line {number}: image '{name}' not found in {images_dir}")

@@ -28,7 +28,7 @@ import numpy as np
 
 from bestview_drake.calibration.detection import CameraIntrinsics
 from bestview_drake.calibration.observation import Observation
-from bestview_drake.calibration.poses import PlannedPose
+from bestview_drake.calibration.tag_views import PlannedPose
 from bestview_drake.calibration.target import TagSpec, board_sdf
 from bestview_drake.errors import CalibrationError
 from bestview_drake.hardware.interfaces import Camera, Robot

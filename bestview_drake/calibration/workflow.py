@@ -28,8 +28,8 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from bestview_drake.calibration.detection import CameraIntrinsics, detect_tag
 from bestview_drake.calibration.observation import Observation
-from bestview_drake.calibration.poses import PlannedPose, plan_poses
 from bestview_drake.calibration.solve import CalibrationResult, HandEyeSample, calibrate
+from bestview_drake.calibration.tag_views import PlannedPose, plan_poses
 from bestview_drake.errors import CalibrationError
 from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.lifetimes import owned

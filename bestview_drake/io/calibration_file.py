@@ -20,7 +20,7 @@ from pydrake.math import RigidTransform
 from bestview_drake.errors import BestviewError
 from bestview_drake.geometry.transforms import xyz_quat
 from bestview_drake.io.atomic import write_text_atomic
-from bestview_drake.io.robot_poses import xyz_quat_pose
+from bestview_drake.io.robot_poses_csv import xyz_quat_pose
 from bestview_drake.io.typed_yaml import load_typed_yaml
 
 

@@ -140,98 +140,161 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
 
 def _plan(scenario: Scenario, method: str, out_dir: Path, surface_from, progress: bool, meshcat, workers: int, pool,
           reachability_cache, start: float) -> PlanResult:
+    """The steps of `plan`: prepare, loop (the diagram simulated until the budget is spent), write."""
     surface = load_views_csv(Path(surface_from) / "views.csv") if surface_from else None
-    timings: dict[str, float] = {}
-    planner = scenario.planner
-    owned_pool = None
     check_meshes(scenario)  # a broken mesh is one line from here, not a traceback from each worker
+    owned_pool = None
     if pool is None and workers > 1:
         owned_pool = pool = LocalPool(scenario, workers)  # the workers build their stations meanwhile
+    bar = None
     try:
-        tic = time.perf_counter()
-        checker = reachability_checker(scenario)
-        cache = None
-        if reachability_cache:
-            cache = cache_for(scenario, None if reachability_cache is True else Path(reachability_cache))
-        model = part_model(scenario)
-        tic_forecast = time.perf_counter()
-        policy = make_policy(scenario, method, checker.check, scenario.seed, cache, model)
-        timings["forecast"] = time.perf_counter() - tic_forecast
-        budget = budget_of(scenario, method)
-        X_WP_true = pose(scenario.part.X_WP).GetAsMatrix4()
-
-        here = {}  # the diagram's station and context, when the views are evaluated here
-        detectable_time = [0.0]
-
-        def record(view, match, iteration):
-            outcome = detectable = None
-            if match is not None:
-                outcome = judge(match.X_CP, match.score, match.time_s, X_WP_true, model.p_PD,
-                                model.diameter_m, planner.correct_add_rel, found=match.found,
-                                margin=match.margin, min_margin=planner.min_margin)
-                if pool is None:  # the station still holds this view's scan
-                    tic_detectable = time.perf_counter()
-                    station_context = here["station"].GetMyContextFromRoot(here["context"])
-                    detectable = view_detectable(here["detectability"], here["station"], station_context, match)
-                    detectable_time[0] += time.perf_counter() - tic_detectable
-                else:
-                    detectable = pool.detectable.pop(view.index, None)
-            return view_record(view, outcome, iteration, method, planner.cost, detectable)
-
-        builder = DiagramBuilder()
-        bar = _ProgressBar(budget, method) if progress else None
-        if pool is None:
-            station, matcher = add_view_pipeline(builder, scenario, model)
-            here.update(station=station, detectability=Detectability(scenario, model))
-            stages = stage_models()
-            controller = builder.AddNamedSystem("view_controller", ViewController(
-                policy, scenario.robot.q_home, record, budget, bar, stages=stages))
-            builder.Connect(controller.GetOutputPort("q"), station.GetInputPort("panda.position"))
-            builder.Connect(matcher.GetOutputPort("match"), controller.GetInputPort("outcome"))
-            for name, port in STAGES:
-                builder.Connect(station.GetOutputPort(port), controller.GetInputPort(name))
-        else:
-            pool = _KeepsDetectable(pool)
-            controller = builder.AddNamedSystem("view_controller", ViewController(
-                policy, scenario.robot.q_home, record, budget, bar, pool=pool,
-                batch=batch_size(scenario, method, pool.workers)))
-        diagram = owned(builder.Build())
-        timings["setup"] = time.perf_counter() - tic
-
-        simulator = owned(Simulator(diagram))
-        here["context"] = simulator.get_context()
-        simulator.Initialize()
-        tic = time.perf_counter()
-        simulator.AdvanceTo(float(budget + len(policy.space) + 2))
-        timings["loop"] = time.perf_counter() - tic
-        run = controller.run_state(controller.GetMyContextFromRoot(simulator.get_context()))
+        search = _prepare(scenario, method, reachability_cache)
+        bar = _ProgressBar(search.budget, method) if progress else None
+        run, recorder = _loop(search, pool, bar)
     finally:
         if owned_pool is not None:
             owned_pool.close()
     if bar is not None:
         bar.close()
-    policy.space.save_cache()
-    records = ranked(list(run.records))
+    search.policy.space.save_cache()
+    stage_times = _stage_times(search, run, recorder)
+    return _write_outputs(out_dir, search, run, stage_times, surface, meshcat, start)
+
+
+@dataclass
+class _Search:
+    """What a plan's loop searches with, made once before it (`_prepare`).
+
+    Fields:
+        scenario, method: as given to `plan`.
+        checker: the render-free reachability checker (planning/reachability.py).
+        model: the part's surface model (`part_model`).
+        policy: the view policy of the method (`make_policy`).
+        budget: the most views it renders (`budget_of`).
+        timings: wall time of the steps, seconds ("setup", "forecast", then "loop").
+        workers: the processes that evaluate the views (set by `_loop`; 1: this one).
+        pooled: whether a worker pool evaluates them (set by `_loop`).
+    """
+
+    scenario: Scenario
+    method: str
+    checker: object
+    model: object
+    policy: object
+    budget: int
+    timings: dict
+    workers: int = 1
+    pooled: bool = False
+
+
+def _prepare(scenario: Scenario, method: str, reachability_cache) -> _Search:
+    """The reachability checker, the part model and the policy (with BO's forecast)."""
+    tic = time.perf_counter()
+    checker = reachability_checker(scenario)
+    cache = None
+    if reachability_cache:
+        cache = cache_for(scenario, None if reachability_cache is True else Path(reachability_cache))
+    model = part_model(scenario)
+    tic_forecast = time.perf_counter()
+    policy = make_policy(scenario, method, checker.check, scenario.seed, cache, model)
+    forecast_s = time.perf_counter() - tic_forecast
+    return _Search(scenario, method, checker, model, policy, budget_of(scenario, method),
+                   {"setup": time.perf_counter() - tic, "forecast": forecast_s})
+
+
+class _Recorder:
+    """The controller's `record(view, match, iteration)`: the view's ViewRecord, the match judged
+    against the part's true pose, with its detectable errors (from the station that still holds
+    the view's scan when the views are evaluated here; from the pool's results otherwise)."""
+
+    def __init__(self, search: _Search, pool):
+        self._search, self._pool = search, pool
+        self._X_WP_true = pose(search.scenario.part.X_WP).GetAsMatrix4()
+        self.station = self.context = self.detectability = None  # set when the views are evaluated here
+        self.detectable_time_s = 0.0
+
+    def __call__(self, view, match, iteration):
+        planner, model = self._search.scenario.planner, self._search.model
+        outcome = detectable = None
+        if match is not None:
+            outcome = judge(match.X_CP, match.score, match.time_s, self._X_WP_true, model.p_PD, model.diameter_m,
+                            planner.correct_add_rel, found=match.found, margin=match.margin,
+                            min_margin=planner.min_margin)
+            if self._pool is None:
+                tic = time.perf_counter()
+                station_context = self.station.GetMyContextFromRoot(self.context)
+                detectable = view_detectable(self.detectability, self.station, station_context, match)
+                self.detectable_time_s += time.perf_counter() - tic
+            else:
+                detectable = self._pool.detectable.pop(view.index, None)
+        return view_record(view, outcome, iteration, self._search.method, planner.cost, detectable)
+
+
+def _loop(search: _Search, pool, bar):
+    """The diagram of figure 4.1 (the views evaluated here, or by `pool`), simulated until the
+    controller's budget is spent; returns (the controller's run state, the recorder)."""
+    scenario = search.scenario
+    tic = time.perf_counter()
+    pool = _KeepsDetectable(pool) if pool is not None else None
+    recorder = _Recorder(search, pool)
+    builder = DiagramBuilder()
+    if pool is None:
+        station, matcher = add_view_pipeline(builder, scenario, search.model)
+        recorder.station, recorder.detectability = station, Detectability(scenario, search.model)
+        controller = builder.AddNamedSystem("view_controller", ViewController(
+            search.policy, scenario.robot.q_home, recorder, search.budget, bar, stages=stage_models()))
+        builder.Connect(controller.GetOutputPort("q"), station.GetInputPort("panda.position"))
+        builder.Connect(matcher.GetOutputPort("match"), controller.GetInputPort("outcome"))
+        for name, port in STAGES:
+            builder.Connect(station.GetOutputPort(port), controller.GetInputPort(name))
+    else:
+        controller = builder.AddNamedSystem("view_controller", ViewController(
+            search.policy, scenario.robot.q_home, recorder, search.budget, bar, pool=pool,
+            batch=batch_size(scenario, search.method, pool.workers)))
+    diagram = owned(builder.Build())
+    search.timings["setup"] += time.perf_counter() - tic
+    simulator = owned(Simulator(diagram))
+    recorder.context = simulator.get_context()
+    simulator.Initialize()
+    tic = time.perf_counter()
+    simulator.AdvanceTo(float(search.budget + len(search.policy.space) + 2))
+    search.timings["loop"] = time.perf_counter() - tic
+    search.workers, search.pooled = (1, False) if pool is None else (pool.workers, True)
+    return controller.run_state(controller.GetMyContextFromRoot(simulator.get_context())), recorder
+
+
+def _stage_times(search: _Search, run, recorder: _Recorder) -> dict:
+    """Wall time per stage, seconds, summed over the workers."""
+    policy = search.policy
     stage_times = dict(run.stage_time_s)
     # Every exact check, here or by a worker, is in the view space's check time; the workers'
     # own "check" stage counts the same checks again.
     stage_times["reachability"] = policy.space.check_time_s
     stage_times.pop("check", None)
-    if pool is None:
-        stage_times["detectable"] = detectable_time[0]
+    if not search.pooled:
+        stage_times["detectable"] = recorder.detectable_time_s
     if isinstance(policy, BoPolicy):
         stage_times["gp"] = policy.gp_time_s
         if policy.candidates.forecast is not None:
-            stage_times["forecast"] = timings["forecast"]
+            stage_times["forecast"] = search.timings["forecast"]
+    return stage_times
+
+
+def _write_outputs(out_dir: Path, search: _Search, run, stage_times: dict, surface, meshcat, start: float
+                   ) -> PlanResult:
+    """views.csv, summary.json, report.html and scene.html, written into place at once."""
+    scenario, method = search.scenario, search.method
+    records = ranked(list(run.records))
     with atomic_dir(out_dir) as tmp:  # an interrupted run leaves no complete-looking folder
         save_views_csv(tmp / "views.csv", records)
         tic = time.perf_counter()
-        summary = _summary(scenario, method, records, run.evaluations, policy.space, time.perf_counter() - start)
+        summary = _summary(scenario, method, records, run.evaluations, search.policy.space,
+                           time.perf_counter() - start)
         summary["twin"] = twin_report(scenario, records)
         write_report(tmp, records, summary, view_sphere(scenario).p_WC, surface)
-        _write_scene_html(tmp / "scene.html", scenario, records, checker, meshcat)
+        _write_scene_html(tmp / "scene.html", scenario, records, search.checker, meshcat)
         stage_times["report"] = time.perf_counter() - tic
-        summary.update(_timing_summary(stage_times, timings, run, pool, time.perf_counter() - start))
+        summary.update(_timing_summary(stage_times, search, run, time.perf_counter() - start))
         write_text_atomic(tmp / "summary.json", json.dumps(summary, indent=2) + "\n")
     return PlanResult(records, summary, out_dir / "views.csv", out_dir / "summary.json", out_dir / "report.html")
 
@@ -252,16 +315,17 @@ class _KeepsDetectable:
         self._pool.close()
 
 
-def _timing_summary(stage_times: dict, timings: dict, run, pool, wall_s: float) -> dict:
+def _timing_summary(stage_times: dict, search: _Search, run, wall_s: float) -> dict:
     """Where the time went: wall time per stage (summed over workers), counts, memory."""
+    timings = search.timings
     return {
         "wall_time_s": round(wall_s, 2),
-        "workers": 1 if pool is None else pool.workers,
+        "workers": search.workers,
         "stage_time_s": {k: round(v, 3) for k, v in sorted(stage_times.items())},
         "setup_time_s": round(timings.get("setup", 0.0), 3),
         "loop_time_s": round(timings.get("loop", 0.0), 3),
         "views_per_s": round(run.evaluations / timings["loop"], 2) if timings.get("loop") else None,
-        "worker_peak_rss_mb": round(run.worker_peak_rss_mb, 1) if pool is not None else None,
+        "worker_peak_rss_mb": round(run.worker_peak_rss_mb, 1) if search.pooled else None,
         "peak_rss_mb": round(peak_rss_mb(), 1),
     }
 

@@ -5,7 +5,7 @@
     poses.csv         image,x,y,z,qx,qy,qz,qw per scan: the pose X_BE of the end effector
                       (panda_link8) in the robot base (panda_link0) that the robot reported when
                       the scan was taken; the image column names the PLY file in DIR. The format
-                      of `bestview calibrate`'s robot_poses.csv (`io.robot_poses`).
+                      of `bestview calibrate`'s robot_poses.csv (`io.robot_poses_csv`).
 
 Every PLY in DIR must have its row and every row its PLY: a scan without a pose (or the other way
 round) is an error naming both files, not a silent skip.
@@ -18,7 +18,7 @@ from pathlib import Path
 from bestview_drake.errors import PointCloudError, ReconstructionError
 from bestview_drake.io.meshes import UNIT_SCALES
 from bestview_drake.io.pointclouds import load_ply, save_ply
-from bestview_drake.io.robot_poses import load_robot_poses, save_robot_poses
+from bestview_drake.io.robot_poses_csv import load_robot_poses, save_robot_poses
 from bestview_drake.reconstruction.merging import SensorScan, check_scan
 
 POSES_CSV = "poses.csv"

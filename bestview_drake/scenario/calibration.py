@@ -66,7 +66,7 @@ class TargetConfig:
 
 @dataclass
 class PosesConfig:
-    """The robot poses around the tag (see calibration/poses.py).
+    """The robot poses around the tag (see calibration/tag_views.py).
 
     Fields:
         num_poses: how many reachable, visible poses to collect (N).

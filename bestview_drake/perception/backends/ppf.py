@@ -11,9 +11,9 @@ import math
 import numpy as np
 
 from bestview_drake.perception.backends.base import Hypothesis
+from bestview_drake.perception.clustering import cluster_poses
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.nominal import Nominal, vote_mask
-from bestview_drake.perception.poses import cluster_poses
 from bestview_drake.perception.ppf import Votes, local_frames, poses_from_votes, reference_stride, vote
 from bestview_drake.perception.refine import icp_target, refine_pose
 from bestview_drake.perception.scene import SceneCloud
