@@ -26,7 +26,8 @@ from bestview_drake.online.measure import fixture_support, nominal_evidence
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.sequence import inspect, part_model
-from bestview_drake.online.verdict import (
+from bestview_drake.online.verdict import deviation, judge, nearest_equivalent
+from bestview_drake.online.verdict_file import (
     ABSENT,
     BASE,
     FAIL,
@@ -39,10 +40,7 @@ from bestview_drake.online.verdict import (
     FixtureSummary,
     MapSummary,
     Verdict,
-    deviation,
-    judge,
     load_verdict_json,
-    nearest_equivalent,
     save_verdict_json,
 )
 from bestview_drake.paths import SCENES_DIR

@@ -395,7 +395,7 @@ def _fr3_plan(tmp_path: Path) -> Path:
 def test_inspect_on_franka_sim_with_the_twin_camera_gives_the_twin_s_verdict(sim, tmp_path, monkeypatch):
     from bestview_drake.cli import main
     from bestview_drake.hardware.record import MANIFEST
-    from bestview_drake.online.verdict import load_verdict_json
+    from bestview_drake.online.verdict_file import load_verdict_json
     scenario, plan = _fr3_scenario(tmp_path), _fr3_plan(tmp_path)
     truth = tmp_path / "truth.yaml"  # demo_truth.yaml's part, 5 mm and 3 deg off (a fail), without its obstacle
     truth.write_text("part_X_WP:\n  translation: [0.503, 0.016, 0.0205]\n  rotation: !Rpy {deg: [0.0, 0.0, 33.0]}\n")

@@ -191,7 +191,7 @@ def test_an_inspection_replayed_gives_the_same_verdict(demo, tmp_path):
     steps = json.loads((tmp_path / "rec" / MANIFEST).read_text())["steps"]
     assert sum(s["step"] == "capture" for s in steps) >= 2 and all(s["command"] == "execute" for s in steps if s["step"] == "move")
     # The command replays it too (exit status 1: fail); --truth is the twin's, not a recording's.
-    from bestview_drake.online.verdict import load_verdict_json
+    from bestview_drake.online.verdict_file import load_verdict_json
     from bestview_drake.scenario import dump_scenario
 
     (tmp_path / "cell.yaml").write_text(dump_scenario(scenario))

@@ -23,14 +23,13 @@ from bestview_drake.online.motion import (
 )
 from bestview_drake.online.occupancy import OccupancyMap, cut_cloud, fill_shadows
 from bestview_drake.online.reader import load_plan
-from bestview_drake.online.verdict import (
+from bestview_drake.online.verdict import deviation, within_tolerance
+from bestview_drake.online.verdict_file import (
     Attempt,
     MapSummary,
     Verdict,
-    deviation,
     load_verdict_json,
     save_verdict_json,
-    within_tolerance,
 )
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.scenario import load_scenario

@@ -21,7 +21,7 @@ from bestview_drake.online.manual_plan import write_manual_plan
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.sequence import inspect, part_model
-from bestview_drake.online.verdict import FAIL, PASS, TWIN, UNDETERMINED
+from bestview_drake.online.verdict_file import FAIL, PASS, TWIN, UNDETERMINED
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception.twins import part_twins, tell_margin, told_apart
 from bestview_drake.planning.reachability import reachability_checker

@@ -181,7 +181,8 @@ def truth_of(scene: _Scene, level: str, case: str, seed: int):
 def run_trial(task: tuple[str, str, int]) -> dict:
     """One trial (level, scene, t): the inspection's verdict, both references, the collisions."""
     from bestview_drake.online.sequence import inspect
-    from bestview_drake.online.verdict import MISSING, judge
+    from bestview_drake.online.verdict import judge
+    from bestview_drake.online.verdict_file import MISSING
     from bestview_drake.twin.cell import real_cell
     from bestview_drake.twin.sim import SimCell
 

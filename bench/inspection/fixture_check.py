@@ -40,7 +40,8 @@ from bestview_drake.online.manual_plan import write_manual_plan
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.sequence import inspect, part_model
-from bestview_drake.online.verdict import MISSING, judge
+from bestview_drake.online.verdict import judge
+from bestview_drake.online.verdict_file import MISSING
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import load_scenario, pose

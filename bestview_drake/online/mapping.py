@@ -27,7 +27,7 @@ from bestview_drake.hardware.interfaces import Camera, Execution, Robot
 from bestview_drake.online.motion import interpolate_path
 from bestview_drake.online.occupancy import OccupancyMap, fill_shadows
 from bestview_drake.online.planning_scene import PlanningScene
-from bestview_drake.online.verdict import MapSummary
+from bestview_drake.online.verdict_file import MapSummary
 from bestview_drake.scenario.inspection import InspectionConfig
 
 _log = logging.getLogger(__name__)

@@ -41,7 +41,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from bestview_drake.geometry.poses import apply, rotation_angle
-from bestview_drake.online.verdict import BASE, FIXTURE
+from bestview_drake.online.verdict_file import BASE, FIXTURE
 from bestview_drake.perception.fixture import (
     FixtureFit,
     fit_covariance,

@@ -21,70 +21,41 @@ assembly's CAD first, `online.measure`) when the fixture constrains the correcti
 robot's base frame ("base", the fallback, said in `fixture.status` and `fixture.reason`); both
 deviations are reported (`deviation_fixture`, `deviation_base`).
 
-`save_verdict_json` / `load_verdict_json` write and read the verdict (atomically; files written
-before the fixture referencing read with its fields empty). Lengths in the JSON are mm where the
-name says so, else metres; angles in degrees; poses as [x, y, z, qx, qy, qz, qw] (the views.csv
-layout).
+`view_ruling` is what one view's scan says (a verdict, or the next view and why) and
+`conclusion` the verdict when no view is left: pure functions of the measurement, the part's
+facts (`PartFacts`) and the settings; the motion loop that feeds them is `online.sequence`. The
+verdict's record and its file are `online.verdict_file`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
-from bestview_drake.errors import BestviewError
-from bestview_drake.geometry.poses import invert, rotation_angle_axis
-from bestview_drake.io.atomic import write_text_atomic
+from bestview_drake.geometry.poses import apply, invert, pose_list, rotation_angle_axis
+from bestview_drake.online.verdict_file import (
+    ABSENT,
+    FAIL,
+    FIXTURE,
+    LOW_SCORE,
+    MATCHED,
+    MISSING,
+    PASS,
+    TWIN,
+    UNDETERMINED,
+    Attempt,
+    Deviation,
+    FixtureSummary,
+)
+from bestview_drake.perception.matcher import far_in_pose
+from bestview_drake.perception.twins import tell_margin, told_apart
 
-PASS = "pass"
-FAIL = "fail"
-MISSING = "missing"
-UNDETERMINED = "undetermined"
-STATUSES = (PASS, FAIL, MISSING, UNDETERMINED)
-
-# Outcomes of one view.
-UNREACHABLE = "unreachable"
-BLOCKED = "blocked"
-NO_PATH = "no path"
-STOPPED = "stopped"
-LOW_SCORE = "low score"
-ABSENT = "absent"  # nothing that is the part near its nominal pose in this view
-TWIN = "twin"  # the view cannot tell the part from a twin (a near-symmetry that is not exact)
-MATCHED = "matched"
-
-# What a judged deviation is measured against.
-FIXTURE = "fixture"
-BASE = "base"
-
-
-@dataclass(frozen=True)
-class Deviation:
-    """The estimated part frame Pe in the nominal one Pn.
-
-    Fields:
-        translation_mm: p_PnPe, (3,) in the nominal part frame, mm.
-        distance_mm: |p_PnPe|, mm.
-        angle_deg: the angle of R_PnPe, degrees in [0, 180].
-        axis: the unit axis of R_PnPe in Pn ((0, 0, 1) for a zero angle).
-        translation_sigma_mm: (3,) the standard deviations of p_PnPe's components, mm (NaN: unknown).
-        rotation_sigma_deg: (3,) of the rotation's components about Pn's axes, degrees.
-        distance_sigma_mm: of the distance (along p_PnPe; the largest direction's for a zero offset).
-        angle_sigma_deg: of the angle (about the axis; the largest for a zero angle).
-    """
-
-    translation_mm: list[float]
-    distance_mm: float
-    angle_deg: float
-    axis: list[float]
-    translation_sigma_mm: list[float] = field(default_factory=lambda: [math.nan] * 3)
-    rotation_sigma_deg: list[float] = field(default_factory=lambda: [math.nan] * 3)
-    distance_sigma_mm: float = math.nan
-    angle_sigma_deg: float = math.nan
+#: A free match whose support is at least this share the fixture's CAD is a match on the fixture.
+MAX_FIXTURE_SUPPORT = 0.5
 
 
 def deviation(X_WP_nominal: np.ndarray, X_WP_estimated: np.ndarray, covariance: np.ndarray | None = None,
@@ -160,215 +131,232 @@ def judge(dev: Deviation, translation_mm: float, rotation_deg: float, sigmas: fl
                           f"{sigmas:g} sigma): the measurement cannot tell")
 
 
-@dataclass
-class Attempt:
-    """One view the inspection tried.
+def fixture_summary(fit) -> FixtureSummary:
+    """The verdict's summary of a fixture registration (`perception.fixture.FixtureFit`; None: off)."""
+    if fit is None:
+        return FixtureSummary()
+    mm, deg = fit.correction()
+    return FixtureSummary(status="registered" if fit.constrained else "fallback", reason=fit.reason,
+                          inliers=fit.inliers, constraint=fit.constraint, rms_mm=1000 * fit.rms_m,
+                          correction_mm=mm, correction_deg=deg, X_WR=pose_list(fit.rigid()) if fit.constrained else [],
+                          depth_scale=fit.depth_scale if fit.constrained else math.nan)
+
+
+@dataclass(frozen=True)
+class PartFacts:
+    """What the rules know of the part and its cell (`part_facts`).
 
     Fields:
-        rank: the view's rank in the plan (1 = best).
-        phi_deg, theta_deg: the view on the sphere.
-        outcome: UNREACHABLE, BLOCKED, NO_PATH, STOPPED, LOW_SCORE, ABSENT, TWIN or MATCHED.
-        detail: why, in words.
-        planning_time_s: the motion planner's time (NaN if it did not plan).
-        path_length_rad: joint-space length of the executed path (0 if none).
-        executed_configurations: configurations the robot went through.
-        min_clearance_m: the smallest true clearance during the motion (inf: nothing within
-            the back end's report distance; NaN: not moved).
-        score: the match score (NaN without a scan).
-        match_time_s: the matcher's time (NaN without a scan).
-        X_WP_estimated: the matched part pose (empty without a match).
-        reference: what the pose was measured against: FIXTURE, BASE ("" without a scan).
-        fixture_constraint: the fixture registration's constraint (NaN: not registered).
+        X_WP_nominal: (4, 4) the part's nominal pose.
+        twins: its near-symmetries (`perception.symmetry.Twin`): the exact ones (the deviation is
+            taken modulo them) and the twins a view must tell it from.
+        radius_m: the largest distance of a dense sample from the part's centre, metres.
+        diameter_m: the part's diameter, metres.
+        p_PO: (3,) the part's centre in its frame, metres.
+        min_constraint: `matching.min_constraint` (a view that would pin the nominal pose).
     """
 
-    rank: int
-    phi_deg: float
-    theta_deg: float
-    outcome: str
-    detail: str = ""
-    planning_time_s: float = math.nan
-    path_length_rad: float = 0.0
-    executed_configurations: int = 0
-    min_clearance_m: float = math.nan
-    score: float = math.nan
-    match_time_s: float = math.nan
-    X_WP_estimated: list[float] = field(default_factory=list)
-    reference: str = ""
-    fixture_constraint: float = math.nan
+    X_WP_nominal: np.ndarray
+    twins: tuple
+    radius_m: float
+    diameter_m: float
+    p_PO: np.ndarray
+    min_constraint: float
+
+    @property
+    def to_tell(self) -> list:
+        """The twins that are not exact: a view must tell the part from them."""
+        return [t for t in self.twins if not t.exact]
+
+    @property
+    def exact_symmetries(self) -> list[np.ndarray]:
+        """(4, 4) transforms S in P of the exact twins."""
+        return [t.S for t in self.twins if t.exact]
 
 
-@dataclass
-class FixtureSummary:
-    """The fixture registration of the scan judged (`perception.fixture`).
-
-    Fields:
-        status: "registered" (the correction held: the deviation is fixture-referenced),
-            "fallback" (the fixture not seen well enough: measured in the base frame) or "off".
-        reason: why it fell back ("" otherwise).
-        inliers: fixture points in the final fit.
-        constraint: the smallest eigenvalue of the normalized information (threshold:
-            inspection.fixture.min_constraint).
-        rms_mm: the fit's weighted rms residual.
-        correction_mm, correction_deg: how far the correction moves the part's nominal centre,
-            and its angle.
-        X_WR: [x, y, z, qx, qy, qz, qw] the correction's rigid part: the reported world in the
-            true one (X_WS_corrected = X_WR X_WS_reported); empty unless registered.
-        depth_scale: the depth's scale error the registration found (measured = (1 + scale)
-            true; 0 when not estimated, NaN unless registered).
-    """
-
-    status: str = "off"
-    reason: str = ""
-    inliers: int = 0
-    constraint: float = math.nan
-    rms_mm: float = math.nan
-    correction_mm: float = math.nan
-    correction_deg: float = math.nan
-    X_WR: list[float] = field(default_factory=list)
-    depth_scale: float = math.nan
+def part_facts(measurer, model, matching) -> PartFacts:
+    """The facts of a `measure.Measurer`'s part (`model`, a SurfaceModel; `matching`, the
+    scenario's MatcherConfig)."""
+    radius_m = float(np.max(np.linalg.norm(model.p_PD - model.p_PO, axis=1)))
+    return PartFacts(measurer.X_WP_nominal, tuple(measurer.twins), radius_m, model.diameter_m, model.p_PO,
+                     matching.min_constraint)
 
 
-@dataclass
-class MapSummary:
-    """The OctoMap that the inspection planned with.
+@dataclass(frozen=True)
+class Ruling:
+    """What one view's scan says.
 
     Fields:
-        clouds: clouds inserted along the scan trajectory.
-        points: points inserted (after subsampling and the depth cut).
-        occupied_voxels: occupied voxels of the map.
-        unexpected_voxels: those left after the known-cell and self filters.
-        obstacle_voxels: those with their shadows (`occupancy.fill_shadows`).
-        obstacle_boxes: the boxes those voxels were merged into for collision checking.
-        time_s: wall time of the mapping (motion, captures, insertion, filters).
-    """
-
-    clouds: int = 0
-    points: int = 0
-    occupied_voxels: int = 0
-    unexpected_voxels: int = 0
-    obstacle_voxels: int = 0
-    obstacle_boxes: int = 0
-    time_s: float = 0.0
-
-
-@dataclass
-class Verdict:
-    """The result of an inspection.
-
-    Fields:
-        status: PASS, FAIL, MISSING or UNDETERMINED.
+        outcome, detail: the view's attempt (MATCHED, TWIN, LOW_SCORE or ABSENT) and why.
+        X_WP_estimated: the attempt's matched pose ([x y z qx qy qz qw]; empty: none).
+        status: the verdict it gives (PASS, FAIL, UNDETERMINED or MISSING); "": the next view.
         reason: the verdict in words.
-        deviation: of the estimated pose from the nominal one, the one judged (`reference`);
-            None without a match judged (undetermined without one, always when missing).
-        translation_tolerance_mm, rotation_tolerance_deg: the tolerances applied.
-        score: the score of the match judged (NaN when undetermined).
-        view_rank: the rank of the view judged (0 when undetermined).
-        X_WP_nominal, X_WP_estimated: [x, y, z, qx, qy, qz, qw] (estimated: empty when undetermined).
-        attempts: every view tried, in order.
-        octomap: the map summary.
-        contacts: executed configurations that touched the cell (the back end's count).
-        executed_configurations: all configurations executed.
-        wall_time_s: the whole inspection.
-        reference: FIXTURE or BASE: what `deviation` is measured against ("" without one).
-        deviation_fixture: relative to the assembly (the scan registered on the fixture); None
-            when the fixture did not constrain the correction (or without a match).
-        deviation_base: in the robot's base frame (the reported sensor pose); None without a match.
-        fixture: the registration of the scan judged (None without a scan judged).
-        uncertainty_sigmas: k of the intervals value +- k sigma the verdict judged.
-        twin: the part's twin the verdict is about, in words ("180 deg about the part's axis
-            (0.00, 0.00, 1.00)"): the part turned to it (fail), or the twin no view told it
-            from (undetermined); "" otherwise.
+        score: the score of the match judged (NaN: none).
+        of_view: whether the verdict is this view's (its rank reported); false for MISSING, which
+            counts every view.
+        judged: the verdict's fields of the match judged (deviation, deviation_fixture,
+            deviation_base, reference, fixture, X_WP_estimated, twin).
+        twin, margin: for TWIN, the twin this view could not tell the part from, and its margin.
     """
 
-    status: str
-    reason: str
-    deviation: Deviation | None
-    translation_tolerance_mm: float
-    rotation_tolerance_deg: float
-    score: float
-    view_rank: int
-    X_WP_nominal: list[float]
-    X_WP_estimated: list[float]
-    attempts: list[Attempt]
-    octomap: MapSummary
-    contacts: int
-    executed_configurations: int
-    wall_time_s: float
-    reference: str = ""
-    deviation_fixture: Deviation | None = None
-    deviation_base: Deviation | None = None
-    fixture: FixtureSummary | None = None
-    uncertainty_sigmas: float = math.nan
-    twin: str = ""
-
-    def summary(self) -> str:
-        """One line for the terminal."""
-        if self.deviation is None:
-            return f"{self.status.upper()}: {self.reason}"
-        d = self.deviation
-        turned = f"turned {self.twin} (its twin); " if self.twin and self.status == "fail" else ""
-        line = (f"{self.status.upper()}: {turned}part off its nominal pose by {d.distance_mm:.2f} mm and "
-                f"{d.angle_deg:.2f} deg ({self.reference or 'base'}-referenced")
-        if not math.isnan(d.distance_sigma_mm):
-            line += f", sigma {d.distance_sigma_mm:.3f} mm, {d.angle_sigma_deg:.3f} deg"
-        line += (f"; tolerances {self.translation_tolerance_mm:g} mm, {self.rotation_tolerance_deg:g} deg), "
-                 f"view #{self.view_rank}, score {self.score:.3f}")
-        if self.reference == FIXTURE and self.deviation_base is not None:
-            b = self.deviation_base
-            line += f"; in the base frame {b.distance_mm:.2f} mm, {b.angle_deg:.2f} deg"
-        elif self.fixture is not None and self.fixture.status == "fallback":
-            line += f"; fixture not used: {self.fixture.reason}"
-        return line
+    outcome: str
+    detail: str
+    X_WP_estimated: list = field(default_factory=list)
+    status: str = ""
+    reason: str = ""
+    score: float = math.nan
+    of_view: bool = True
+    judged: dict = field(default_factory=dict)
+    twin: object = None
+    margin: float = math.nan
 
 
-def save_verdict_json(path: str | Path, verdict: Verdict) -> Path:
-    """Writes the verdict as JSON, atomically (NaN and inf as null)."""
-    return write_text_atomic(path, json.dumps(_jsonable(dataclasses.asdict(verdict)), indent=2) + "\n")
+def view_ruling(measurement, facts: PartFacts, config, estimate: Callable, absences: int) -> Ruling:
+    """The rules of one scan (`online.sequence`'s module docstring), in order.
+
+    Args:
+        measurement: the scan measured (`measure.Measurement`).
+        facts: the part's (`part_facts`).
+        config: the inspection settings (`InspectionConfig`: min_score, tolerance, the intervals'
+            sigmas and systematic terms, absent_views).
+        estimate: X_WP (4, 4) -> `measure.Estimate`, the pose measured in both references
+            (`Measurer.estimate` of this measurement).
+        absences: the views before this one that saw nothing of the part.
+    """
+    match, free = measurement.match, measurement.free_match
+    # The free match counts where it stands on the part's place and is not the fixture itself.
+    free_here = (free is not None and free.found and free.score >= config.min_score and
+                 np.linalg.norm(apply(free.X_CP, facts.p_PO[None])[0] - measurement.p_Wc) <= facts.radius_m and
+                 measurement.free_on_fixture < MAX_FIXTURE_SUPPORT)
+    if match.found and match.score >= config.min_score:
+        if free_here and free.score > match.score and far_in_pose(free.X_CP, match.X_CP, facts.diameter_m):
+            # A pose far from the nominal one fits the scan better than the near-nominal fit
+            # (a flipped or turned part whose mis-fit scores above min_score): a deviation.
+            what = (f"the free search's pose fits better (score {free.score:.3f} against the nominal search's "
+                    f"{match.score:.3f})")
+            if not free.margin > 0:
+                return _unpinned(measurement, free, what)
+            return _judgement(measurement, facts, config, estimate, free.X_CP, free.score, what, free.margin)
+        return _judgement(measurement, facts, config, estimate, match.X_CP, match.score, f"score {match.score:.3f}",
+                          match.margin)
+    if free_here:
+        # The part is on its place but far off in rotation (a flipped part): a deviation.
+        what = f"not near its nominal pose; the free search's score {free.score:.3f}"
+        if not free.margin > 0:
+            return _unpinned(measurement, free, what)
+        return _judgement(measurement, facts, config, estimate, free.X_CP, free.score, what, free.margin)
+    evidence, contradiction = measurement.evidence, measurement.contradiction
+    present = evidence is not None and evidence.present(config.min_score)
+    if present and contradiction is not None and (
+            contradiction.contradicted or
+            (not match.found and contradiction.expected_constraint >= facts.min_constraint)):
+        return _contradicted(measurement)
+    if not match.found and present:
+        return Ruling(LOW_SCORE, f"the part's surface is there ({100 * evidence.surface:.0f} % of what faces the "
+                                 f"sensor) but no match pins its pose (score {match.score:.3f}): a further scan is "
+                                 f"necessary")
+    if not match.found:
+        detail = (f"nothing that is the part near its nominal pose (nominal search: score {match.score:.3f}, not "
+                  f"found; free search: "
+                  f"{'nothing' if free is None or not free.found else f'score {free.score:.3f} elsewhere'})")
+        if absences + 1 >= config.absent_views:
+            return Ruling(ABSENT, detail, status=MISSING, of_view=False,
+                          reason=f"the part is missing: {absences + 1} views saw nothing that is the part near its "
+                                 f"nominal pose")
+        return Ruling(ABSENT, detail)
+    return Ruling(LOW_SCORE, f"match score {match.score:.3f} < {config.min_score:g}: a further scan is necessary")
 
 
-def load_verdict_json(path: str | Path) -> Verdict:
-    """Reads a verdict written by `save_verdict_json`. Raises BestviewError for a bad file."""
-    path = Path(path)
-    if not path.is_file():
-        raise BestviewError(f"{path}: verdict file not found")
-    try:
-        data = json.loads(path.read_text())
-        deviations = {name: _deviation(data.pop(name, None)) for name in ("deviation", "deviation_fixture", "deviation_base")}
-        attempts = [Attempt(**_floats(a, Attempt)) for a in data.pop("attempts")]
-        octomap = MapSummary(**data.pop("octomap"))
-        fixture = data.pop("fixture", None)
-        verdict = Verdict(**_floats(data, Verdict), **deviations, attempts=attempts, octomap=octomap,
-                          fixture=None if fixture is None else FixtureSummary(**_floats(fixture, FixtureSummary)))
-    except (ValueError, TypeError, KeyError) as e:
-        raise BestviewError(f"{path}: not a verdict file: {e}") from None
-    if verdict.status not in STATUSES:
-        raise BestviewError(f"{path}: status: expected one of {', '.join(STATUSES)}, got {verdict.status!r}")
-    return verdict
+def conclusion(attempts: list[Attempt], ambiguous: list[tuple[int, object, float]], absences: int, config,
+               facts: PartFacts) -> tuple[str, str, str]:
+    """(status, reason, twin in words) of an inspection whose views gave no verdict.
+
+    Args:
+        attempts: every view tried.
+        ambiguous: (rank, twin, margin) of the views that could not tell the part from a twin.
+        absences: the views that saw nothing of the part.
+    """
+    outcomes = ", ".join(f"#{a.rank}: {a.outcome}" for a in attempts) or "no views"
+    if ambiguous:
+        rank, twin, margin = max(ambiguous, key=lambda a: a[2] if math.isfinite(a[2]) else -1.0)
+        return UNDETERMINED, (f"this view cannot tell the part from its {twin.angle_deg:.0f} deg twin about "
+                              f"{twin.axis_words()} (margin {margin:.3f}, view #{rank}; a view must reach "
+                              f"{tell_margin(facts.to_tell):.3f}; {outcomes})"), twin.words()
+    if absences and not any(a.outcome == LOW_SCORE for a in attempts):
+        return MISSING, (f"the part is missing: the views scanned saw nothing that is the part near its nominal pose "
+                         f"({outcomes})"), ""
+    return UNDETERMINED, (f"none of the {len(attempts)} views tried gave a match scoring at least {config.min_score:g} "
+                          f"({outcomes})"), ""
 
 
-def _deviation(data: dict | None) -> Deviation | None:
-    if data is None:
-        return None
-    data = _floats(data, Deviation)
-    for name in ("translation_sigma_mm", "rotation_sigma_deg"):  # null components: NaN
-        if name in data:
-            data[name] = [math.nan if v is None else v for v in data[name]]
-    return Deviation(**data)
+def _judgement(measurement, facts: PartFacts, config, estimate: Callable, X_WP: np.ndarray, score: float, what: str,
+               margin: float) -> Ruling:
+    """The ruling on a pose X_WP found in the measurement's judged cloud: both deviations, the
+    fixture-referenced one judged when the fixture constrained the correction; TWIN (the next
+    view) when the match's margin cannot tell the part from a twin (`twins.told_apart`)."""
+    tol, twins = config.tolerance, facts.to_tell
+    turned = next((t for t in twins if within_tolerance(deviation(facts.X_WP_nominal @ t.S, X_WP), tol.translation_mm,
+                                                        tol.rotation_deg)), None)
+    if twins and not told_apart(margin, twins):
+        twin = turned or min(twins, key=lambda t: t.telling)
+        detail = (f"this view cannot tell the part from its {twin.angle_deg:.0f} deg twin about {twin.axis_words()} "
+                  f"(margin {margin:.3f} < {tell_margin(twins):.3f}; {what})")
+        return Ruling(TWIN, detail, pose_list(X_WP), twin=twin, margin=margin)
+    measured = estimate(X_WP)
+    base = _from_nominal(measured.X_WP_base, measured.covariance_base, measurement.p_Wc, facts, config)
+    fixture = None
+    if measured.X_WP_fixture is not None:
+        fixture = _from_nominal(measured.X_WP_fixture, measured.covariance_fixture, measurement.p_Wc, facts, config)
+    dev = fixture or base
+    status, reason = judge(dev, tol.translation_mm, tol.rotation_deg, config.uncertainty_sigmas)
+    if turned is not None:
+        reason = (f"the part is turned {turned.words()}: it is its twin, which this view tells apart (margin "
+                  f"{margin:.3f}); {reason}")
+    if measurement.reference != FIXTURE and measurement.fixture is not None:
+        reason += f"; measured in the base frame: {measurement.fixture.reason}"
+    detail = f"{what}: deviation {dev.distance_mm:.2f} mm, {dev.angle_deg:.2f} deg ({measurement.reference})"
+    judged = dict(deviation=dev, deviation_fixture=fixture, deviation_base=base, reference=measurement.reference,
+                  fixture=fixture_summary(measurement.fixture),
+                  X_WP_estimated=pose_list(X_WP if fixture is not None else measured.X_WP_base),
+                  twin="" if turned is None else turned.words())
+    return Ruling(MATCHED, detail, pose_list(X_WP), status, reason, score, judged=judged)
 
 
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
+def _from_nominal(X_WPe: np.ndarray, covariance, p_Wc, facts: PartFacts, config) -> Deviation:
+    """The deviation of X_WPe from the nominal pose the part cannot be told from (modulo its exact
+    symmetries), the floor widened by that symmetry's residual and by the matcher's bias."""
+    X_eq = nearest_equivalent(facts.X_WP_nominal, X_WPe, facts.exact_symmetries)
+    residual_m = next((t.residual_m for t in facts.twins if t.exact and np.allclose(facts.X_WP_nominal @ t.S, X_eq)),
+                      0.0)
+    # The matcher's bias is a surface displacement: over the part's radius, an angle too.
+    systematic_deg = max(config.systematic_deg, math.degrees(1e-3 * config.systematic_mm / facts.radius_m))
+    floor_mm = math.hypot(config.systematic_mm, 1e3 * residual_m)
+    floor_deg = math.hypot(systematic_deg, math.degrees(residual_m / facts.radius_m))
+    return deviation(X_eq, X_WPe, covariance, p_Wc, floor_mm, floor_deg)
 
 
-def _floats(data: dict, cls) -> dict:
-    """The fields of data with null read back as NaN where the dataclass field is a float."""
-    kinds = {f.name: f.type for f in dataclasses.fields(cls)}
-    return {k: (math.nan if v is None and kinds.get(k) in ("float", float) else v) for k, v in data.items()}
+def _unpinned(measurement, free, what: str) -> Ruling:
+    """A part on its place whose best pose, the free search's far from the nominal, does not beat
+    its rivals (margin <= 0: another pose far from it, or its twin, lays as much of the part on the
+    scan): fail, without a deviation (no number it cannot stand by: a turned bracket's half-fit
+    37.7 mm off where it is 25.5 mm and 180 deg off)."""
+    return Ruling(MATCHED, f"{what}; its pose does not beat its rivals (margin {free.margin:.3f})",
+                  pose_list(free.X_CP), FAIL,
+                  f"the part is there but not at its nominal pose: {what}, but that pose does not beat its rivals "
+                  f"(margin {free.margin:.3f} <= 0); no match pins the pose it is at (no deviation measured)",
+                  free.score, judged=dict(reference=measurement.reference, fixture=fixture_summary(measurement.fixture)))
+
+
+def _contradicted(measurement) -> Ruling:
+    """A part whose surface is there but whose nominal pose free space rules out: fail, without a
+    deviation (the view that rules the pose out does not pin the pose there is)."""
+    c = measurement.contradiction
+    if c.contradicted:
+        seen = (f"the sensor saw through {100 * c.share:.0f} % of {c.which} ({c.count} samples) at its nominal "
+                f"pose, beyond any pose within the tolerances")
+    else:
+        seen = (f"this view would pin its nominal pose (constraint {c.expected_constraint:.4f}), but nothing near "
+                f"that pose fits the scan (nominal search score {measurement.match.score:.3f})")
+    return Ruling(MATCHED, seen, [], FAIL, f"the part is there but not at its nominal pose: {seen}; no match pins the "
+                                           f"pose it is at (no deviation measured)", measurement.match.score,
+                  judged=dict(reference=measurement.reference, fixture=fixture_summary(measurement.fixture)))
