@@ -1,41 +1,13 @@
-"""Bayesian optimization of the view direction on the sphere (thesis sections 4.2 and 6.4 to 6.5).
+"""Bayesian optimization of the view on the sphere (thesis sections 4.2, 6.4 and 6.5).
 
-The search space is the patch of the unit sphere inside the phi/theta limits, represented by a
-dense Fibonacci-sphere candidate set. A view is a unit direction d = e_r(phi, theta), and the
-Gaussian process works on d itself: a Matern 5/2 kernel of the Euclidean (chordal) distance
-between unit vectors is positive definite on the sphere and has neither the seam at theta = +-180
-nor the pole singularity of a kernel on (phi, theta) boxes.
-
-The GP (scikit-learn) has a learned amplitude, length scale and noise term, on standardized
-targets. The acquisition is maximized over the candidate set:
-
-- UCB, mu + kappa sigma (equation 6.3). The thesis used Limbo with alpha = 1e4: Limbo's GP has a
-  unit-variance kernel, so its sigma is in kernel units while mu is in cost units, and alpha only
-  offsets the (unstandardized, thousands-large) costs. On standardized targets the same trade-off
-  is kappa = alpha / std(observed costs): that is our mapping, applied at every iteration
-  (`ucb_kappa`). Setting `kappa` directly bypasses it.
-- EI, the expected improvement over the best observation.
-
-Reachability is a known constraint: a proposed candidate is first checked by the caller's
-`feasible` function; an infeasible one is removed from the candidates and never enters the GP,
-and the next best candidate is tried. `thesis_mode` keeps the thesis's behaviour instead: the
-unreachable view enters the GP with the penalty cost given by the caller.
-
-An exact check costs an IK solve (milliseconds, tens of them for an unreachable pose), and since
-infeasible candidates never enter the GP, the acquisition keeps pointing into an unreachable
-region: walking its order candidate by candidate cost 1,370 checks for 50 views on the demo cell.
-So the walk skips, without checking, a candidate whose neighbourhood (`skip_radius` candidate
-spacings) holds at least `skip_neighbours` checked candidates and none of them feasible: the
-interior of a region already found unreachable. Its boundary is still checked exactly, so a
-reachable island is lost only if it is smaller than the radius and surrounded by checked
-unreachable views.
-
-Batches (`propose_batch`) use the kriging believer (Ginsbourger, Le Riche and Carraro, "Kriging is
-well-suited to parallelize optimization", 2010): each proposal after the first is made as if the
-pending ones had returned the GP's mean, with the hyperparameters of the batch's first fit.
-
-The state of a run (`BoState`) is an immutable value, so the controller LeafSystem can keep it in
-its Context.
+The candidates are a Fibonacci-sphere set inside the limits; the Gaussian process (scikit-learn,
+Matern 5/2 on the unit view direction: no seam, no pole) is fit to standardized costs, and the
+acquisition (UCB with kappa = alpha / std(costs), `ucb_kappa`, or EI) is maximized over the
+candidates. Reachability is a known constraint: the caller's `feasible` checks a proposal and an
+infeasible one is never fed to the GP (`thesis_mode`: fed with the penalty instead); the interior
+of a region already found unreachable is skipped unchecked (`FeasibilityMemory`). Batches use the
+kriging believer (Ginsbourger et al. 2010). `BoState` is immutable, kept in the controller's
+Context. The README's "The offline planner" says why each choice was made.
 """
 
 

@@ -11,22 +11,17 @@ Kinect v1, Primesense and Asus Xtion) measures a disparity with a roughly consta
 on the scan itself (`measure_noise`): the residual of a plane fitted along the rays to each sampled
 point's neighbours in direction from the viewpoint (about the pixels around a pixel; the raw
 points, before any voxel averaging), divided by the square of its range, the median over the
-samples. Curved surfaces and depth edges raise a sample's residual, so the median over a scan
-(mostly smooth surfaces) measures the sensor, and errs on the safe side where it errs. Measured:
-1.55-1.6 mm on the simulated D415 (its model: 0.08 px / (f B) = 1.55 mm), about 1.1 mm on the
-Kinect v1 frame of LM-O (whose depth also comes in steps of about 3 mm at 1 m).
+samples (curved surfaces and depth edges raise a sample's residual, so the median errs on the
+safe side where it errs).
 
 The match score and the final ICP stage count a model point as on the scene surface within
 
     tolerance(r) = sqrt((score_distance_rel d)^2 + (noise_sigmas sigma(r))^2)      (`inlier_distance_m`)
 
-at the model point's range r from the viewpoint: the part-relative tolerance that the sampling
-needs (it alone is the tolerance of a noise-free render), widened by the sensor's noise where it
-is measured. The same part at the same fit then scores alike on a noisy and a clean sensor; a
-wrong pose gains little, as its points are centimetres off, not millimetres. The normals are
-estimated over a radius that grows with the noise as well (`normal_radius_m`): a plane fitted to
+at the model point's range r from the viewpoint, so the same fit scores alike on a noisy and a
+clean sensor. The normals' radius grows with the noise too (`normal_radius_m`): a plane fitted to
 points of scatter sigma within a radius R tilts by about 2 sigma s / (sqrt(pi) R^2) (s: the point
-spacing), so the radius is widened until that tilt is below `MatcherConfig.normal_tilt_deg`.
+spacing), so R is widened until that tilt is below `MatcherConfig.normal_tilt_deg`.
 
 Shapes: points (N, 3) in the cloud frame C, metres; the viewpoint p_CV (3,).
 """

@@ -13,20 +13,12 @@ rotation alpha about its normal, once the normal is aligned with the scene point
 s_r, for (m_r, alpha) of every model pair with its feature. alpha = alpha_s - alpha_m is split
 into a scene part and a model part computed once per pair (Drost section 3.4).
 
-From Vidal, Lin, Lladó and Martí ("A method for 6D pose estimation of free-form rigid objects using
-point pair features on range data", Sensors 2018, the best PPF method of the BOP challenge 2017/18):
-scene pairs are limited to the model diameter; a feature value close to a bin edge also votes in
-the neighbouring bin (in the direction of its quantization error); the votes of a reference point
-for one (feature, alpha_s) are cast once only (their flag array: one bit per alpha bin); and the
-alpha votes spread to the neighbouring alpha bins. One addition of ours: a scene pair votes for at
-most `cap` model pairs of a bin. A fuller bin (coplanar pairs all share a few) is stored in a fixed
-pseudo-random order and each pair takes a window of `cap` entries at its own phase. This weights
-ambiguous features down, much as the inverse bin frequency of Hinterstoisser et al. ("Going
-further with point pair features", ECCV 2016) does, and bounds the votes of a pair.
-
-The voting loop is compiled with numba (`_vote_block`; one pass per reference point, no pair
-arrays), with the angle bins read from a table of cosine thresholds instead of an acos per value
-(`_angle_lookup`, exact); it gives the same peaks as the numpy voting it replaced.
+From Vidal, Lin, Lladó and Martí (Sensors 2018): scene pairs limited to the model diameter, votes
+spread to the neighbouring feature and alpha bins, and a reference point's votes for one (feature,
+alpha_s) cast once (a flag bit per alpha bin). Ours: a scene pair votes for at most `cap` model
+pairs of a bin (a window at its own phase in a fixed pseudo-random order), which weights ambiguous
+features down as the inverse bin frequency of Hinterstoisser et al. (ECCV 2016) does. The voting
+is compiled with numba (`_vote_block`), angle bins read from cosine thresholds (`_angle_lookup`).
 
 Shapes: model points p_PM (N, 3) and normals n_PM (N, 3) in the part frame P, metres; scene points
 p_CS (S, 3), normals n_CS (S, 3) in the cloud frame C.

@@ -393,15 +393,9 @@ def apply_d400_effects(depth_m: np.ndarray, K: np.ndarray, effects: D400Effects,
     4. mixed pixels at the disparity jumps of the depth after step 0 (`mix_edge_disparities`: two
        float32 uniforms per candidate), which replace what steps 2-3 left there;
     5. disparity quantisation (`quantise_disparity`, no random numbers).
-    So the output is a function of the image, the effects and the generator's state. The grazing
-    dropout also thins the pixels along depth steps, whose estimated normals are nearly
-    perpendicular to the ray, much as a D400 loses data on object edges.
-
-    The arithmetic is float32, except the range and band tests, which compare the input depth with
-    the float64 limits exactly. The per-pixel work is two compiled passes (`_range_band_and_
-    candidates`, `_add_depth_noise`); numpy does the per-candidate angles and the random numbers. A
-    1280x720 view takes ~4 ms on one core; the shadow, mixing and quantisation stages (three more
-    compiled passes) add ~10 ms (measured on a loaded 2-core machine, where the rest took 18 ms).
+    So the output is a function of the image, the effects and the generator's state. The
+    arithmetic is float32, except the range and band tests (the input depth against the float64
+    limits, exactly).
 
     Args:
         depth_m: (H, W) ideal depth image, metres, in Drake's convention (0 = too close or no
