@@ -26,7 +26,8 @@ from bestview_drake.online.measure import fixture_support, nominal_evidence
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.sequence import inspect, part_model
-from bestview_drake.online.verdict import (
+from bestview_drake.online.verdict import deviation, judge, nearest_equivalent
+from bestview_drake.online.verdict_file import (
     ABSENT,
     BASE,
     FAIL,
@@ -39,16 +40,14 @@ from bestview_drake.online.verdict import (
     FixtureSummary,
     MapSummary,
     Verdict,
-    deviation,
-    judge,
     load_verdict_json,
-    nearest_equivalent,
     save_verdict_json,
 )
 from bestview_drake.paths import SCENES_DIR
-from bestview_drake.perception.fixture import RegistrationSettings, fixture_model, register_fixture
+from bestview_drake.perception.fixture import fixture_model, register_fixture
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import load_scenario, pose
+from bestview_drake.scenario.inspection import RegistrationSettings
 from bestview_drake.scenario.inspection import FixtureConfig
 from bestview_drake.twin.cell import real_cell
 from bestview_drake.twin.sim import SimCell

@@ -1,41 +1,13 @@
-"""Bayesian optimization of the view direction on the sphere (thesis sections 4.2 and 6.4 to 6.5).
+"""Bayesian optimization of the view on the sphere (thesis sections 4.2, 6.4 and 6.5).
 
-The search space is the patch of the unit sphere inside the phi/theta limits, represented by a
-dense Fibonacci-sphere candidate set. A view is a unit direction d = e_r(phi, theta), and the
-Gaussian process works on d itself: a Matern 5/2 kernel of the Euclidean (chordal) distance
-between unit vectors is positive definite on the sphere and has neither the seam at theta = +-180
-nor the pole singularity of a kernel on (phi, theta) boxes.
-
-The GP (scikit-learn) has a learned amplitude, length scale and noise term, on standardized
-targets. The acquisition is maximized over the candidate set:
-
-- UCB, mu + kappa sigma (equation 6.3). The thesis used Limbo with alpha = 1e4: Limbo's GP has a
-  unit-variance kernel, so its sigma is in kernel units while mu is in cost units, and alpha only
-  offsets the (unstandardized, thousands-large) costs. On standardized targets the same trade-off
-  is kappa = alpha / std(observed costs): that is our mapping, applied at every iteration
-  (`ucb_kappa`). Setting `kappa` directly bypasses it.
-- EI, the expected improvement over the best observation.
-
-Reachability is a known constraint: a proposed candidate is first checked by the caller's
-`feasible` function; an infeasible one is removed from the candidates and never enters the GP,
-and the next best candidate is tried. `thesis_mode` keeps the thesis's behaviour instead: the
-unreachable view enters the GP with the penalty cost given by the caller.
-
-An exact check costs an IK solve (milliseconds, tens of them for an unreachable pose), and since
-infeasible candidates never enter the GP, the acquisition keeps pointing into an unreachable
-region: walking its order candidate by candidate cost 1,370 checks for 50 views on the demo cell.
-So the walk skips, without checking, a candidate whose neighbourhood (`skip_radius` candidate
-spacings) holds at least `skip_neighbours` checked candidates and none of them feasible: the
-interior of a region already found unreachable. Its boundary is still checked exactly, so a
-reachable island is lost only if it is smaller than the radius and surrounded by checked
-unreachable views.
-
-Batches (`propose_batch`) use the kriging believer (Ginsbourger, Le Riche and Carraro, "Kriging is
-well-suited to parallelize optimization", 2010): each proposal after the first is made as if the
-pending ones had returned the GP's mean, with the hyperparameters of the batch's first fit.
-
-The state of a run (`BoState`) is an immutable value, so the controller LeafSystem can keep it in
-its Context.
+The candidates are a Fibonacci-sphere set inside the limits; the Gaussian process (scikit-learn,
+Matern 5/2 on the unit view direction: no seam, no pole) is fit to standardized costs, and the
+acquisition (UCB with kappa = alpha / std(costs), `ucb_kappa`, or EI) is maximized over the
+candidates. Reachability is a known constraint: the caller's `feasible` checks a proposal and an
+infeasible one is never fed to the GP (`thesis_mode`: fed with the penalty instead); the interior
+of a region already found unreachable is skipped unchecked (`FeasibilityMemory`). Batches use the
+kriging believer (Ginsbourger et al. 2010). `BoState` is immutable, kept in the controller's
+Context. The README's "The offline planner" says why each choice was made.
 """
 
 
@@ -48,71 +20,9 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from bestview_drake.geometry.viewpoints import SphereLimits, angles
+from bestview_drake.scenario.planner import BoConfig
 
 _log = logging.getLogger(__name__)
-
-
-@dataclass
-class BoConfig:
-    """Bayesian optimization settings (table 6.2).
-
-    Fields:
-        initial_views: views of the space-filling initial design ("BO samples").
-        iterations: views proposed by the acquisition after them ("BO iterations").
-        acquisition: "ucb" or "ei".
-        alpha: the thesis's UCB alpha (cost units); kappa = alpha / std(costs). J2's quadratic
-            penalty (-45000 for a wrong match) inflates std(costs), so with the thesis's 1e4
-            kappa gets small; without the forecast input BO then settled in the first good basin
-            (96% of the grid's best over 10 seeds on the demo); with it 1e4 and 1e5 do alike
-            (bench/thesis_experiments).
-        kappa: if > 0, the UCB weight used as is (no mapping from alpha).
-        xi: EI's exploration margin, in standardized cost units.
-        candidates: Fibonacci points on the whole sphere; those inside the limits are the
-            candidate set.
-        thesis_mode: feed unreachable views to the GP with the penalty cost (the thesis)
-            instead of treating reachability as a known constraint.
-        gp_restarts: restarts of the GP hyperparameter fit.
-        skip_neighbours: skip a candidate (without checking it) when at least this many
-            checked candidates lie within `skip_radius` spacings and none is feasible; 0 checks
-            every candidate the walk reaches (the behaviour before the skip).
-        skip_radius: the neighbourhood radius in candidate spacings (sqrt(4 pi / candidates)).
-        batch_size: views proposed per round (evaluated in parallel); 0 = one per worker.
-        forecast: use the seen-fraction forecast of each candidate (offline/proxy.py, ray casting,
-            no render) as the GP's second input and to aim the initial design.
-        design_forecast: the initial design is spread over the candidates forecast to see at
-            least this fraction of the best forecast (0: over all candidates).
-        samples_per_direction: in the 4-D view space, (roll, radius) samples per candidate
-            direction.
-        local_iterations: the last this many iterations search locally (a trust region): the
-            acquisition is maximized only over the candidates within `local_radius` spacings
-            of the `local_best` best views observed (everywhere, if none is left there).
-        local_radius: the trust region's radius in candidate spacings.
-        local_best: how many of the best views observed the trust region surrounds.
-    """
-
-    initial_views: int = 10
-    iterations: int = 40
-    acquisition: str = "ucb"
-    alpha: float = 1e5
-    kappa: float = 0.0
-    xi: float = 0.01
-    candidates: int = 6000
-    thesis_mode: bool = False
-    gp_restarts: int = 1
-    skip_neighbours: int = 2
-    skip_radius: float = 4.0
-    batch_size: int = 0
-    forecast: bool = True
-    design_forecast: float = 0.5
-    samples_per_direction: int = 4
-    local_iterations: int = 10
-    local_radius: float = 3.0
-    local_best: int = 3
-
-    @property
-    def budget(self) -> int:
-        """The views a run evaluates: the initial design and the iterations."""
-        return self.initial_views + self.iterations
 
 
 def fibonacci_sphere(n: int) -> np.ndarray:
@@ -381,26 +291,6 @@ class FeasibilityMemory:
     def skip(self, index: int) -> bool:
         """Whether `index` lies inside a region of checked, all unreachable candidates."""
         return self.enabled and self._good[index] == 0 and self._bad[index] >= self._minimum
-
-
-def propose(
-    state: BoState,
-    candidates: Candidates,
-    config: BoConfig,
-    feasible: Callable[[int], tuple[bool, object]],
-    seed: int,
-    on_infeasible: Callable[[int, object], None] | None = None,
-    memory: FeasibilityMemory | None = None,
-) -> Proposal | None:
-    """The next view: from the design first, then by the acquisition; None when nothing is left.
-
-    `feasible(index)` returns (reachable, answer). In known-constraint mode an infeasible
-    candidate is recorded in `state.infeasible` (and reported to `on_infeasible`) and the next best
-    one is tried; candidates that `memory` says lie inside a known unreachable region are passed
-    over unchecked. In thesis mode the first proposal is returned whatever its reachability.
-    """
-    batch = propose_batch(state, candidates, config, feasible, seed, 1, on_infeasible, memory)
-    return batch[0] if batch else None
 
 
 def propose_batch(
