@@ -45,7 +45,7 @@ def _sim_missing() -> str:
 def _config(**changes):
     from bestview_drake.scenario.hardware import FrankaConfig
 
-    values = dict(realtime="ignore", reported_frame="link7", settle_s=0.5)  # speed factor 0.2
+    values = dict(realtime="ignore", reported_frame="link7")  # speed factor 0.2, settle_s 1
     values.update(changes)
     return FrankaConfig(**values)
 
@@ -114,6 +114,42 @@ def test_the_trajectory_follows_the_path_s_lines_within_the_limits():
     bad = np.array([a, b, np.r_[b[:3], 0.1, b[4:]]])
     with pytest.raises(JointLimitError, match=r"waypoint 2 of 3: joint 4 at 0.1000 rad is beyond its limits"):
         JointTrajectory(bad, spec.velocity, spec.acceleration, spec.jerk, 0.2, spec.lower, spec.upper)
+
+
+def test_the_goal_hold_brings_a_joint_stuck_off_its_goal_in_and_stays_smooth():
+    from bestview_drake.hardware.settle import ACCELERATION, GoalHold
+
+    spec, dt = ARMS["fr3"], 1e-3
+    goal = np.array(SIM_HOME)
+
+    def run(hold, q, stuck=None, cycles=3000):
+        """A servo that moves only when its command is more than 2 mrad off (friction), then at
+        20/s; `stuck` joints do not move at all (held by a contact). The commands and q."""
+        commands = []
+        for k in range(cycles):
+            command = hold.command(q, dt) if hold is not None else goal
+            commands.append(command)
+            if hold is not None and hold.settled:
+                break
+            off = command - q
+            q = q + dt * 20.0 * np.sign(off) * np.maximum(np.abs(off) - 2e-3, 0.0) * (stuck is None or ~stuck)
+        return np.array(commands), q
+
+    start = goal + np.array([1.8, -1.5, 0.5, 0.0, -1.9, 1.0, 1.9]) * 1e-3  # inside the 2 mrad dead band
+    _, q = run(None, start)
+    assert np.max(np.abs(q - goal)) == pytest.approx(1.9e-3)  # the goal alone leaves them where they are
+    hold = GoalHold(goal, 2e-4, 5.0, 5e-3, spec.lower, spec.upper)
+    commands, q = run(hold, start)
+    assert hold.settled and np.max(np.abs(q - goal)) <= 2e-4 and len(commands) < 3000
+    np.testing.assert_allclose(commands[0], goal, atol=1e-6)  # no jump from the trajectory's end
+    acceleration = np.diff(commands, 2, axis=0) / dt ** 2
+    assert np.max(np.abs(acceleration)) <= ACCELERATION + 1e-6
+    # A joint held 10 mrad off (a contact): the correction approaches its bound and no further.
+    stuck = np.array([False] * 6 + [True])
+    hold = GoalHold(goal, 2e-4, 5.0, 5e-3, spec.lower, spec.upper)
+    commands, q = run(hold, goal + [0, 0, 0, 0, 0, 0, -10e-3], stuck, cycles=4000)
+    assert not hold.settled and 5e-3 <= hold.correction[6] < 6e-3 and abs(commands[-1][6] - commands[-2][6]) < 1e-9
+    np.testing.assert_allclose(q[:6], goal[:6], atol=2e-4)
 
 
 def test_a_host_that_does_not_answer_is_one_line_and_exit_2(tmp_path, capsys):
@@ -243,7 +279,10 @@ def test_the_driver_executes_a_path_and_reports_the_flange(sim):
     execution = robot.execute(path)
     assert execution.completed, execution.reason
     q = robot.joints()
-    assert np.max(np.abs(q - goal)[:6]) < 1e-3 and abs(q[6] - goal[6]) < 2.5e-3  # franka-sim's joint 7: 2 mrad
+    # Every joint within 1 mrad (franka-sim's joint 7 wanders 2 mrad under the goal alone: the hold's
+    # integral brings it in), the Execution's final error what the robot reports.
+    assert np.max(np.abs(q - goal)) < 1e-3 and execution.goal_error_rad <= 1e-3
+    assert execution.goal_error_rad == pytest.approx(np.max(np.abs(execution.q - goal)), abs=1e-12)
     np.testing.assert_allclose(execution.q, q, atol=1e-4)
     # X_BE: the robot's own flange pose (franka-sim's float32), the model's kinematics of the joints.
     X_BE, X_model = robot.X_BE().GetAsMatrix4(), dh_X_BE(robot.joints())
@@ -251,7 +290,7 @@ def test_the_driver_executes_a_path_and_reports_the_flange(sim):
     np.testing.assert_allclose(X_BE[:3, :3], X_model[:3, :3], atol=2e-4)
     assert execution.configurations > 500  # streamed at 1 kHz: the trajectory lasts > 0.5 s
     back = robot.move_to(q0)
-    assert back.completed and np.max(np.abs(robot.joints() - q0)[:6]) < 1e-3
+    assert back.completed and np.max(np.abs(robot.joints() - q0)) < 1e-3
 
 
 @pytest.mark.xdist_group("franka_sim")
@@ -376,7 +415,7 @@ def _fr3_scenario(tmp_path: Path) -> Path:
         scenario = load_scenario(SCENES_DIR / "demo.yaml", [{
             "robot": {"model": "fr3", "q_home": SIM_HOME},
             "inspection": {"scan": {"waypoints": []}, "motion": {"time_limit_s": 3.0}},
-            "hardware": {"franka": {"realtime": "ignore", "reported_frame": "link7", "settle_s": 0.5}}}])
+            "hardware": {"franka": {"realtime": "ignore", "reported_frame": "link7"}}}])
         path.write_text(dump_scenario(dataclasses.replace(scenario)))
     return path
 

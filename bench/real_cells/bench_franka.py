@@ -9,7 +9,9 @@ factor (0.2, 0.5) and seed, executes a path of 3 random waypoints (each joint dr
 0.5 rad of franka-sim's home, inside the FR3's limits) and returns home. Reports per speed
 factor: the final error per joint (median and max over the motions, mrad), the motion's wall
 time over its trajectory's duration, the cycles streamed and the motions stopped (with why).
-Writes a Markdown table with the command that made it.
+After each motion home it also waits --idle-s and reads the joints again: franka-sim's own hold of
+where the driver left the arm (no client in control). Writes a Markdown table with the command
+that made it.
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ def start_sim(mjcf: Path, log: Path) -> subprocess.Popen:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--trials", type=int, default=20)
+    parser.add_argument("--idle-s", type=float, default=1.0, help="wait after each motion home, then read again")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "real_cells" / "results.md")
     parser.add_argument("--mjcf", type=Path, default=Path(os.environ.get("FR3_MJCF", ROOT.parent / "shared" / "robots" /
                                                                          "fr3_nomesh.xml")))
@@ -75,9 +78,9 @@ def main() -> int:
     started = time.monotonic()
     try:
         for speed in SPEEDS:
-            config = FrankaConfig(realtime="ignore", reported_frame="link7", speed_factor=speed, settle_s=0.5)
+            config = FrankaConfig(realtime="ignore", reported_frame="link7", speed_factor=speed)
             robot = FrankaRobot("127.0.0.1", spec, config)
-            errors, ratios, cycles, stopped = [], [], [], []
+            errors, ratios, cycles, stopped, holds, idle = [], [], [], [], [], []
             for seed in range(args.trials):
                 rng = np.random.default_rng([25, seed])
                 waypoints = np.clip(HOME + rng.uniform(-0.5, 0.5, (3, 7)), spec.lower + 0.05, spec.upper - 0.05)
@@ -95,9 +98,14 @@ def main() -> int:
                     errors.append(np.abs(robot.joints() - path[-1]))
                     ratios.append(wall / planned)
                     cycles.append(execution.configurations / planned / 1000)
+                    holds.append(execution.configurations / 1000 - planned)  # about: 1 kHz cycles
+                    if np.array_equal(path[-1], HOME):
+                        time.sleep(args.idle_s)
+                        idle.append(np.abs(robot.joints() - HOME))
                 _log.info("speed %g, seed %d: %d motions, %d stopped", speed, seed, len(errors), len(stopped))
             errors = np.array(errors) * 1e3
-            rows.append((speed, len(errors) + len(stopped), errors, np.array(ratios), np.array(cycles), stopped))
+            rows.append((speed, len(errors) + len(stopped), errors, np.array(ratios), np.array(cycles), stopped,
+                         np.array(holds), np.array(idle) * 1e3))
             robot.close()
     finally:
         os.killpg(process.pid, signal.SIGINT)
@@ -112,21 +120,30 @@ def main() -> int:
         f"({minutes:.1f} min on {os.cpu_count()} shared cores, {platform.python_version()}; franka-sim with "
         "`--enforce-motion-limits`, the driver at realtime ignore).", "",
         f"Per speed factor: {args.trials} seeds x 2 motions (3 random waypoints within 0.5 rad of home, then home). "
-        "Final error |q - goal| after the goal is held (settle_s 0.5): median and max over the motions, mrad, joints 1-7. "
-        "Wall / planned: the motion's wall time (streaming, holding the goal until the arm is there and at rest, "
-        "reading it back) over its ruckig duration. Commands / ms: the commands streamed (the hold included) per "
-        "millisecond of the trajectory.", "",
-        "| speed factor | motions | median error j1..j7 (mrad) | max error j1..j7 (mrad) | wall / planned (median, max) "
-        "| commands / ms (median) | stopped |",
-        "|---|---|---|---|---|---|---|",
+        "Final error |q - goal| when the driver lets go (the goal held until every joint is within 0.2 mrad and "
+        "still, at most settle_s 1): median and max over the motions, mrad, joints 1-7. "
+        "Hold: the cycles streamed past the trajectory's duration (1 kHz), s. "
+        f"Idle: max |q - home| over the motions home after {args.idle_s:g} s more without a client (franka-sim's own "
+        "hold), mrad, joints 1-7. "
+        "Wall / planned: the motion's wall time (streaming, the hold, reading it back) over its ruckig duration. "
+        "Commands / ms: the commands streamed (the hold included) per millisecond of the trajectory.", "",
+        "| speed factor | motions | median error j1..j7 (mrad) | max error j1..j7 (mrad) | hold s (median, max) "
+        f"| idle {args.idle_s:g} s max j1..j7 (mrad) | wall / planned (median, max) | commands / ms (median) | stopped |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for speed, count, errors, ratios, cycles, stopped in rows:
+    for speed, count, errors, ratios, cycles, stopped, holds, idle in rows:
         median = " ".join(f"{v:.2f}" for v in np.median(errors, axis=0)) if len(errors) else "-"
         worst = " ".join(f"{v:.2f}" for v in errors.max(axis=0)) if len(errors) else "-"
-        lines.append(f"| {speed:g} | {count} | {median} | {worst} | {np.median(ratios):.2f}, {ratios.max():.2f} | "
+        idle_worst = " ".join(f"{v:.2f}" for v in idle.max(axis=0)) if len(idle) else "-"
+        lines.append(f"| {speed:g} | {count} | {median} | {worst} | {np.median(holds):.2f}, {holds.max():.2f} | "
+                     f"{idle_worst} | {np.median(ratios):.2f}, {ratios.max():.2f} | "
                      f"{np.median(cycles):.2f} | {len(stopped)}{': ' + '; '.join(sorted(set(stopped))) if stopped else ''} |")
-    lines += ["", "franka-sim's joint 7 holds about 2 mrad off any goal (its servo; the other joints settle within "
-              "a quarter of a mrad), hence `hardware.franka.goal_tolerance_rad` 3 mrad.", ""]
+    lines += ["", "franka-sim's joint-7 servo (KD 200 N m s/rad at its 1 ms step on 0.074 kg m^2: kd dt / I = 2.7, past "
+              "the explicit step's bound of 2) oscillates at 500 Hz against its 12 N m limit, so its stiffness averages "
+              "away and the joint wanders up to about 2 mrad from whatever it is told to hold. The driver's hold "
+              "(`hardware/settle.py`: the goal plus a bounded, acceleration-limited integral of the remaining error) "
+              "brings every joint within `goal_tolerance_rad` 1 mrad before it lets go; the idle column is the "
+              "sim's own hold afterwards, which no client command reaches.", ""]
     write_text_atomic(args.out, "\n".join(lines))
     print("\n".join(lines))
     return 0

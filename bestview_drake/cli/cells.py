@@ -104,9 +104,11 @@ def open_cell(args: argparse.Namespace, scenario, twin_factory) -> OpenCell:
     if kind == "twin":
         camera = twin.following_camera(moving)
     else:
-        from bestview_drake.hardware.realsense import RealSenseCamera
+        from bestview_drake.hardware.realsense import REALSENSE_RECORDING, RealSenseCamera
 
+        record = getattr(args, "record", None)  # --record DIR: the camera's own frames into DIR/realsense.db3
         camera = RealSenseCamera.open(serial, scenario.sensor, scenario.hardware.realsense, moving,
-                                      pose(scenario.robot.X_WB), pose(scenario.sensor.X_ES))
+                                      pose(scenario.robot.X_WB), pose(scenario.sensor.X_ES),
+                                      record_to=None if record is None else record / REALSENSE_RECORDING)
         stack.callback(camera.close)
     return OpenCell(moving, camera, twin, stack.close)

@@ -7,7 +7,11 @@
               the robot's own O_T_EE with its F_T_EE taken off, X_BE = O_T_EE F_T_EE^-1
     execute(path (K, 7)) / move_to(q)        a `trajectory.JointTrajectory` (ruckig: jerk-limited,
               time-optimal under the arm's limits times config.speed_factor, on the path's lines)
-              streamed at 1 kHz through libfranka's joint position interface (joint impedance)
+              streamed at 1 kHz through libfranka's joint position interface (joint impedance),
+              then its end held (`settle.GoalHold`: the goal plus a bounded integral of the
+              remaining error) until every joint is within settle_tolerance_rad and still, or
+              settle_s; completed when the joints then are within goal_tolerance_rad, the
+              Execution's goal_error_rad the final error either way
 
 Nothing raises through a workflow once connected: a path beyond the joint limits (refused
 before anything moves), a reflex (libfranka's ControlException: a collision threshold, a limit)
@@ -27,12 +31,14 @@ import logging
 import math
 import socket
 import time
+from collections import deque
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.errors import BestviewError
 from bestview_drake.hardware.interfaces import Execution
+from bestview_drake.hardware.settle import WINDOW, GoalHold
 from bestview_drake.hardware.trajectory import JointLimitError, JointTrajectory
 from bestview_drake.scenario.hardware import FrankaConfig
 
@@ -112,12 +118,6 @@ def _connect(pf, host: str, realtime, timeout_s: float):
     if "error" in result:
         raise FrankaError(f"--robot franka:{host}: {result['error']}")
     return result["robot"], result["state"]
-
-
-def _arrived(state, goal: np.ndarray, config: FrankaConfig) -> bool:
-    """The arm within the goal tolerance of the goal and at rest (|dq| < 1 mrad/s)."""
-    return (float(np.max(np.abs(np.asarray(state.q) - goal))) < config.goal_tolerance_rad
-            and float(np.max(np.abs(state.dq))) < 1e-3)
 
 
 class FrankaRobot:
@@ -223,21 +223,31 @@ class FrankaRobot:
                                          self._config.speed_factor, arm.lower, arm.upper)
         except JointLimitError as error:
             return Execution(False, 0, 0, math.nan, q0, f"refused, nothing moved: {error}")
-        return self._stream(trajectory, path[-1])
+        return self._stream(trajectory)
 
-    def _stream(self, trajectory: JointTrajectory, goal: np.ndarray) -> Execution:
-        pf = self._pf
+    def _stream(self, trajectory: JointTrajectory) -> Execution:
+        """Streams the trajectory, then holds its end (`settle.GoalHold`) until the arm has settled
+        there or settle_s passed; the Execution carries the final error."""
+        pf, config, arm = self._pf, self._config, self._arm
+        goal = trajectory.at(trajectory.duration)
         _log.info("franka:%s: %d segments, %.2f s", self.host, len(trajectory.corners) - 1, trajectory.duration)
-        cycles, t, reason, contacts = 0, 0.0, "", 0
+        cycles, t, reason, contacts, hold = 0, 0.0, "", 0, None
         try:
             control = self._robot.start_joint_position_control(pf.ControllerMode.JointImpedance)
             state, period = control.readOnce()
-            hold_until = trajectory.duration + self._config.settle_s
             while True:
-                t += period.to_sec()
-                # Past the end the goal is held until the arm is there and at rest (or settle_s).
-                finished = t >= hold_until or (t >= trajectory.duration and _arrived(state, goal, self._config))
-                command = pf.JointPositions(trajectory.at(t).tolist())
+                dt = period.to_sec()
+                t += dt
+                finished = False
+                if t < trajectory.duration:
+                    q_command = trajectory.at(t)
+                else:
+                    if hold is None:
+                        hold = GoalHold(goal, config.settle_tolerance_rad, config.settle_gain,
+                                        config.settle_correction_rad, arm.lower, arm.upper)
+                    q_command = hold.command(state.q, dt)
+                    finished = hold.settled or t >= trajectory.duration + config.settle_s
+                command = pf.JointPositions(q_command.tolist())
                 command.motion_finished = finished
                 control.writeOnce(command)
                 cycles += 1
@@ -255,21 +265,29 @@ class FrankaRobot:
             reason = f"network error after {t:.2f} s: {error}"
         except pf.FrankaException as error:
             reason = f"libfranka error after {t:.2f} s: {error}"
-        q = self._settle()
         if reason:
+            q = self._settle()
             _log.error("franka:%s: the motion stopped: %s", self.host, reason)
-            return Execution(False, cycles, contacts, math.nan, q, reason)
-        off = float(np.max(np.abs(q - goal)))
-        if off > self._config.goal_tolerance_rad:
-            return Execution(False, cycles, 0, math.nan, q, f"the robot ended {off * 1e3:.2f} mrad from the goal "
-                             f"(tolerance {self._config.goal_tolerance_rad * 1e3:g} mrad)")
-        return Execution(True, cycles, 0, math.nan, q)
+            return Execution(False, cycles, contacts, math.nan, q, reason, float(np.max(np.abs(q - goal))))
+        q = np.asarray(self._read().q, dtype=float)  # the robot holds where the hold left it
+        off = np.abs(q - goal)
+        held = t - trajectory.duration
+        _log.info("franka:%s: %s after %.3f s of hold, %.3f mrad from the goal (joint %d)", self.host,
+                  "settled" if hold.settled else "not settled", held, off.max() * 1e3, int(np.argmax(off)) + 1)
+        if off.max() > config.goal_tolerance_rad:
+            return Execution(False, cycles, 0, math.nan, q, f"the robot ended {off.max() * 1e3:.2f} mrad from the goal "
+                             f"(joint {int(np.argmax(off)) + 1}, tolerance {config.goal_tolerance_rad * 1e3:g} mrad) "
+                             f"after holding it {held:.2f} s", float(off.max()))
+        return Execution(True, cycles, 0, math.nan, q, "", float(off.max()))
 
     def _settle(self) -> np.ndarray:
-        """Reads the state until the arm is at rest (|dq| < 1 mrad/s) or settle_s passed; the joints."""
+        """After a stopped motion: reads the state until the arm is still (the spread of the last
+        `settle.WINDOW` reads within settle_tolerance_rad) or settle_s passed; the joints."""
         deadline = time.monotonic() + self._config.settle_s
+        window = deque(maxlen=WINDOW)
         while True:
-            state = self._read()
-            if self._lost or np.max(np.abs(state.dq)) < 1e-3 or time.monotonic() > deadline:
-                return np.asarray(state.q, dtype=float)
-            time.sleep(0.005)
+            window.append(np.asarray(self._read().q, dtype=float))
+            if (self._lost or time.monotonic() > deadline
+                    or (len(window) == WINDOW and np.max(np.ptp(np.array(window), axis=0)) <= self._config.settle_tolerance_rad)):
+                return window[-1]
+            time.sleep(0.001)

@@ -113,6 +113,8 @@ class Execution:
             end cannot tell).
         q: the configuration the robot reports now, (7,) radians.
         reason: "" when completed, else why the robot stopped.
+        goal_error_rad: max over the joints of |q - the path's last configuration| when the
+            motion ended, radians (NaN where the back end does not measure it or nothing moved).
     """
 
     completed: bool
@@ -121,6 +123,7 @@ class Execution:
     min_distance_m: float
     q: np.ndarray
     reason: str = ""
+    goal_error_rad: float = float("nan")
 
 
 def interpolate_path(path: np.ndarray, resolution_rad: float) -> np.ndarray:

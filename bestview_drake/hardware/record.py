@@ -14,13 +14,18 @@ The manifest lists the steps in the order the workflow took them:
         "completed": true, "configurations": 12, "contacts": 0, "min_distance_m": 0.05, "reason": ""},
        {"step": "capture", "depth": "frames/000_depth.npy", "depth_scale_m": 1.0,
         "color": "frames/000_color.png" or null, "intrinsics": intrinsics,
-        "color_intrinsics": intrinsics or null, "X_WS": pose}, ...]}
+        "color_intrinsics": intrinsics or null, "X_WS": pose,
+        "realsense": {"file": "realsense.db3", "depth_frames": [41, 42], "color_frame": 42,
+                      "filters": []}}, ...]}
 
 A pose is a 4x4 row-major matrix (written exactly) or [x, y, z, qx, qy, qz, qw]; intrinsics are
 {"width", "height", "fx", "fy", "cx", "cy", "distortion": [k1, k2, p1, p2, k3]}; "goal" is where
 the move was commanded to (an executed path's last configuration), "q" where the robot reported
 itself after it. A non-finite number is written as the string "inf" or "nan". A depth PNG
 (uint16) may stand for the .npy, with "depth_scale_m" its metres per unit (0.001 for millimetres).
+"realsense" (a RealSense camera recording into the folder, `RealSenseCamera(record_to=...)`): the
+librealsense recording and the frame numbers the capture averaged (through those filters); the
+replay takes the capture's images from that recording.
 """
 
 from __future__ import annotations
@@ -119,9 +124,10 @@ class Recording:
             "q": [float(v) for v in execution.q], "X_BE": pose_matrix(X_BE), "completed": bool(execution.completed),
             "configurations": int(execution.configurations), "contacts": int(execution.contacts),
             "min_distance_m": number(execution.min_distance_m), "reason": execution.reason,
+            "goal_error_rad": number(execution.goal_error_rad),
         })
 
-    def _capture(self, capture: Capture) -> None:
+    def _capture(self, capture: Capture, realsense: dict | None = None) -> None:
         stem = f"{self._captures:03d}"
         self._captures += 1
         depth = Path(FRAMES_DIR) / f"{stem}_depth.npy"
@@ -136,6 +142,11 @@ class Recording:
             "color": None if color is None else color.as_posix(), "intrinsics": intrinsics_record(capture.intrinsics),
             "color_intrinsics": intrinsics_record(capture.color_intrinsics), "X_WS": pose_matrix(capture.X_WS),
         })
+        if realsense is not None:
+            file = Path(realsense["file"]).resolve()
+            inside = file.is_relative_to(self.folder.resolve())
+            self._steps[-1]["realsense"] = {**realsense, "file": (file.relative_to(self.folder.resolve()).as_posix()
+                                                                  if inside else str(file))}
 
 
 class RecordingRobot:
@@ -169,5 +180,6 @@ class RecordingCamera:
 
     def capture(self) -> Capture:
         capture = self._camera.capture()
-        self._recording._capture(capture)
+        recorded = getattr(self._camera, "recording_step", lambda: None)()
+        self._recording._capture(capture, recorded)
         return capture

@@ -8,7 +8,9 @@ captures, in the order the workflow took them. The replay serves them in that or
                                       the robot then reports the recorded joints, X_BE and
                                       Execution (a recorded protective stop stops it again)
     Camera.capture()                  the next step must be a capture: the recorded depth and
-                                      colour images, intrinsics and X_WS
+                                      colour images, intrinsics and X_WS (a step that names a
+                                      librealsense recording: its frames, played back through
+                                      `realsense.RealSenseRecording`, and its intrinsics)
     Robot.joints(), X_BE()            the last move's (before any: the recording's initial ones)
 
 A workflow that asks for something else than the recording holds (another goal, a capture where
@@ -72,6 +74,7 @@ class ReplayCell:
             if kind not in ("move", "capture"):
                 raise ReplayError(f"{self._file}: steps[{index}].step: {kind!r}; expected 'move' or 'capture'")
         self._next = 0
+        self._realsense: dict = {}  # file -> RealSenseRecording, opened at the first capture that needs it
         self.robot = ReplayRobot(self)
         self.camera = ReplayCamera(self)
         _log.info("replay of %s: %d steps", self.folder, len(self._steps))
@@ -116,7 +119,8 @@ class ReplayCell:
         self._q = q
         try:
             return Execution(bool(step["completed"]), int(step["configurations"]), int(step["contacts"]),
-                             float(step["min_distance_m"]), q.copy(), str(step.get("reason", "")))
+                             float(step["min_distance_m"]), q.copy(), str(step.get("reason", "")),
+                             float(step.get("goal_error_rad", "nan")))
         except (KeyError, TypeError, ValueError) as error:
             raise ReplayError(f"{self._file}: {where}: {error}; expected completed, configurations, contacts, "
                               "min_distance_m") from None
@@ -124,6 +128,8 @@ class ReplayCell:
     def _capture(self) -> Capture:
         index, step = self._take("capture", "capture")
         where = f"steps[{index}]"
+        if step.get("realsense") is not None:
+            return self._realsense_capture(step, where)
         intrinsics = self._intrinsics(step.get("intrinsics"), f"{where}.intrinsics")
         depth = self._depth(step, where, intrinsics)
         color, color_intrinsics = None, None
@@ -135,6 +141,37 @@ class ReplayCell:
                 raise ReplayError(f"{self._file}: {where}.color: {color.shape[1]} x {color.shape[0]} pixels; the "
                                   f"intrinsics say {color_intrinsics.width} x {color_intrinsics.height}")
         return Capture(depth, intrinsics, self._pose(step, "X_WS", f"{where}.X_WS"), color, color_intrinsics)
+
+    def _realsense_capture(self, step: dict, where: str) -> Capture:
+        """The capture's images from the librealsense recording the step names."""
+        from bestview_drake.hardware.realsense import FILTERS, RealSenseError, RealSenseRecording
+
+        record = step["realsense"]
+        try:
+            name, depth_frames = str(record["file"]), [int(n) for n in record["depth_frames"]]
+            color_frame = None if record.get("color_frame") is None else int(record["color_frame"])
+            filters = [str(f) for f in record.get("filters", [])]
+        except (KeyError, TypeError, ValueError):
+            raise ReplayError(f"{self._file}: {where}.realsense: expected file, depth_frames (frame numbers), "
+                              "color_frame (a number or null) and filters") from None
+        if not depth_frames or any(f not in FILTERS for f in filters):
+            raise ReplayError(f"{self._file}: {where}.realsense: expected at least one depth frame and filters "
+                              f"among {', '.join(FILTERS)}")
+        path = self._path(name, f"{where}.realsense.file")
+        if path not in self._realsense:
+            records = [s["realsense"] for s in self._steps if s.get("step") == "capture" and s.get("realsense")]
+            try:
+                self._realsense[path] = RealSenseRecording(
+                    path, {int(n) for r in records if self.folder / str(r.get("file")) == path for n in r["depth_frames"]},
+                    {int(r["color_frame"]) for r in records
+                     if self.folder / str(r.get("file")) == path and r.get("color_frame") is not None})
+            except (RealSenseError, KeyError, TypeError, ValueError) as error:
+                raise ReplayError(f"{self._file}: {where}.realsense: {error}") from None
+        recording = self._realsense[path]
+        color = recording.color(color_frame) if color_frame is not None else None
+        return Capture(recording.depth(depth_frames, filters), recording.intrinsics,
+                       self._pose(step, "X_WS", f"{where}.X_WS"), color,
+                       recording.color_intrinsics if color is not None else None)
 
     # Parsing, each error naming the manifest and the field.
 

@@ -25,12 +25,19 @@ class FrankaConfig:
             joint torque thresholds (contact above the lower, a reflex above the upper).
         lower_force_thresholds, upper_force_thresholds: (6,) the same for the Cartesian wrench
             (N, N m).
-        goal_tolerance_rad: after a motion (the goal held up to settle_s) the reported joints
-            must be this close to its goal, per joint, or the Execution says how far they ended
-            (franka-sim's joint 7 stops 2 mrad short; the others within 0.1 mrad).
+        goal_tolerance_rad: when a motion ends the reported joints must be this close to its
+            goal, per joint, or the Execution is not completed and says how far they ended.
+        settle_tolerance_rad: after the trajectory the goal is held until every joint is within
+            this of it (a 30 ms mean) and still (30 ms spread below it), or settle_s passed; less
+            than goal_tolerance_rad, so the hold aims inside what the Execution accepts.
+        settle_gain: (1/s) during the hold the command is the goal plus the integral of the
+            remaining error times this (a servo's steady-state error: friction, a load the
+            robot's model lacks); 0 holds the goal alone.
+        settle_correction_rad: that correction's bound per joint; an arm held farther off (a
+            contact) is not pushed harder, the Execution says how far it ended.
         start_tolerance_rad: a path's first configuration must be this close to where the robot
             is (the plan started there), else nothing moves.
-        settle_s: at most this long after a motion for the arm to come to rest (|dq| < 1 mrad/s).
+        settle_s: at most this long after the trajectory for the arm to settle at the goal.
         connect_timeout_s: a host that does not answer within it is an input error.
         realtime: "enforce" (a real-time kernel, as Franka requires) or "ignore" (a simulator,
             or a test bench).
@@ -44,7 +51,10 @@ class FrankaConfig:
     upper_torque_thresholds_nm: list[float] = field(default_factory=lambda: [20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0])
     lower_force_thresholds: list[float] = field(default_factory=lambda: [20.0, 20.0, 20.0, 25.0, 25.0, 25.0])
     upper_force_thresholds: list[float] = field(default_factory=lambda: [20.0, 20.0, 20.0, 25.0, 25.0, 25.0])
-    goal_tolerance_rad: float = 0.003
+    goal_tolerance_rad: float = 0.001
+    settle_tolerance_rad: float = 0.0002
+    settle_gain: float = 20.0
+    settle_correction_rad: float = 0.005
     start_tolerance_rad: float = 0.01
     settle_s: float = 1.0
     connect_timeout_s: float = 5.0
@@ -104,10 +114,16 @@ def check_hardware(hardware: HardwareConfig, where: Where) -> None:
         if any(lo > up for lo, up in zip(lower, upper)):
             fail(at, f"upper_{name}_thresholds" + ("_nm" if name == "torque" else ""),
                  f"each upper {name} threshold >= its lower one", upper)
-    for name in ("goal_tolerance_rad", "start_tolerance_rad", "settle_s", "connect_timeout_s"):
+    for name in ("goal_tolerance_rad", "settle_tolerance_rad", "settle_correction_rad", "start_tolerance_rad",
+                 "settle_s", "connect_timeout_s"):
         value = getattr(franka, name)
         if not (finite(value) and value > 0):
             fail(at, name, "a value > 0", value)
+    if not (finite(franka.settle_gain) and franka.settle_gain >= 0):
+        fail(at, "settle_gain", "a gain >= 0 (1/s)", franka.settle_gain)
+    if franka.settle_tolerance_rad > franka.goal_tolerance_rad:
+        fail(at, "settle_tolerance_rad", f"a tolerance <= goal_tolerance_rad ({franka.goal_tolerance_rad:g})",
+             franka.settle_tolerance_rad)
     if franka.realtime not in ("enforce", "ignore"):
         fail(at, "realtime", "'enforce' or 'ignore'", franka.realtime)
     if franka.reported_frame not in ("flange", "link7"):
