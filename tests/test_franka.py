@@ -60,10 +60,16 @@ def test_each_model_s_kinematics_matches_its_reference():
         qs = rng.uniform(spec.lower, spec.upper, (20, 7))
         for q in qs:  # the DH table of Franka's documentation
             np.testing.assert_allclose(arm.X_BE(q).GetAsMatrix4(), dh_X_BE(q), atol=1e-12)
-    # The Drake FR3's limits are its URDF's: the station's plant refuses what the FR3 cannot do.
-    plant = arm._plant
-    np.testing.assert_allclose(plant.GetPositionLowerLimits(), ARMS["fr3"].lower)
-    np.testing.assert_allclose(plant.GetPositionUpperLimits(), ARMS["fr3"].upper)
+    # The Drake FR3's limits are its planning limits: the datasheet's, tightened to where the FCI's
+    # position-based velocity limits still let each joint move at a tenth of its speed towards them.
+    plant, spec = arm._plant, ARMS["fr3"]
+    np.testing.assert_allclose(plant.GetPositionLowerLimits(), spec.planning_lower, atol=1e-5)
+    np.testing.assert_allclose(plant.GetPositionUpperLimits(), spec.planning_upper, atol=1e-5)
+    assert np.all(spec.planning_lower > spec.lower) and np.all(spec.planning_upper < spec.upper)
+    low, high = spec.envelope.bounds(np.vstack([spec.planning_lower, spec.planning_upper]), spec.velocity)
+    np.testing.assert_allclose(high[1], 0.1 * spec.velocity)
+    np.testing.assert_allclose(low[0], -0.1 * spec.velocity)
+    np.testing.assert_allclose(ARMS["panda"].planning_lower, ARMS["panda"].lower)
     assert not np.allclose(ARMS["panda"].lower, ARMS["fr3"].lower)
     missing = _sim_missing()
     if missing:
@@ -114,6 +120,27 @@ def test_the_trajectory_follows_the_path_s_lines_within_the_limits():
     bad = np.array([a, b, np.r_[b[:3], 0.1, b[4:]]])
     with pytest.raises(JointLimitError, match=r"waypoint 2 of 3: joint 4 at 0.1000 rad is beyond its limits"):
         JointTrajectory(bad, spec.velocity, spec.acceleration, spec.jerk, 0.2, spec.lower, spec.upper)
+    # The FR3's position-based velocity limits: a goal at the datasheet's joint-4 limit is 6 mrad from
+    # the FCI's, where the joint may not move towards it: refused. One at the planning limit is
+    # reached, slower, and every sample stays inside the envelope's allowance.
+    from bestview_drake.hardware.trajectory import ENVELOPE_SHARE, VELOCITY_MARGIN_RAD_S
+
+    at_limit = np.r_[a[:3], spec.lower[3], a[4:]]
+    with pytest.raises(JointLimitError, match=r"segment 1 of 1 .*: joint 4 cannot move within its position-based "
+                                              r"velocity limit \(at -3.0421 rad, 6.0 mrad from its FCI limit -3.0481"):
+        JointTrajectory(np.array([a, at_limit]), spec.velocity, spec.acceleration, spec.jerk, 0.5, spec.lower,
+                        spec.upper, spec.envelope)
+    near = np.r_[a[:3], spec.planning_lower[3], a[4:]]
+    plain = JointTrajectory(np.array([a, near]), spec.velocity, spec.acceleration, spec.jerk, 0.5, spec.lower, spec.upper)
+    kept = JointTrajectory(np.array([a, near]), spec.velocity, spec.acceleration, spec.jerk, 0.5, spec.lower,
+                           spec.upper, spec.envelope)
+    assert kept.retimed[0] < 1.0 and kept.duration > plain.duration and plain.retimed == [1.0]
+    t = np.arange(0.0, kept.duration, 1e-3)
+    q, dq = np.array([kept.at(s) for s in t]), np.array([kept.velocity_at(s) for s in t])
+    low, _ = spec.envelope.bounds(q, spec.velocity)
+    assert np.all(dq[:, 3] >= np.minimum(0.0, ENVELOPE_SHARE * low[:, 3] + VELOCITY_MARGIN_RAD_S) - 1e-9)
+    q, dq = np.array([plain.at(s) for s in t if s <= plain.duration]), np.array([plain.velocity_at(s) for s in t if s <= plain.duration])
+    assert np.any(dq[:, 3] < spec.envelope.bounds(q, spec.velocity)[0][:, 3])  # untimed, it would leave the envelope
 
 
 def test_the_goal_hold_brings_a_joint_stuck_off_its_goal_in_and_stays_smooth():
@@ -254,6 +281,13 @@ def sim():
 _OPEN = []  # the robots a test connected: franka-sim serves one client at a time
 
 
+def _assert_still(q: np.ndarray, q0: np.ndarray) -> None:
+    """Nothing moved: joints 1-6 within 0.3 mrad, joint 7 within 3 mrad (with no client in control
+    franka-sim's own hold lets joint 7 wander up to about 2 mrad: its servo, hardware/settle.py)."""
+    off = np.abs(np.asarray(q) - q0)
+    assert np.max(off[:6]) < 3e-4 and off[6] < 3e-3, off
+
+
 @pytest.fixture(autouse=True)
 def _close_robots():
     yield
@@ -310,7 +344,7 @@ def test_the_first_motion_waits_for_the_operator(sim):
         with pytest.raises(NotConfirmed, match=r"the first motion of franka:127.0.0.1 .* was not confirmed .*nothing moved"):
             ConfirmedRobot(robot, f"franka:{HOST} (fr3)", ask).execute(path)
     assert len(asked) == 3 and "Move it? [y/N]" in asked[0]
-    np.testing.assert_allclose(robot.joints(), q0, atol=3e-4)
+    _assert_still(robot.joints(), q0)
     confirmed = ConfirmedRobot(robot, f"franka:{HOST} (fr3)", lambda prompt: asked.append(prompt) or "yes")
     assert confirmed.execute(path).completed and confirmed.move_to(q0).completed
     assert len(asked) == 4  # asked once, before the first motion
@@ -326,7 +360,7 @@ def test_calibrate_dry_run_reads_the_robot_and_calibrates_the_twin(sim, tmp_path
                  "--render-size", "640", "360", "--out", str(tmp_path / "calib")]) == 0
     X_ES = load_calibrated_X_ES(tmp_path / "calib" / "calibration.yaml")
     assert np.linalg.norm(X_ES.translation() - [-0.02, 0.0, 0.05285]) < 0.01  # the twin's mounting, about
-    np.testing.assert_allclose(_joints(), q0, atol=3e-4)
+    _assert_still(_joints(), q0)
 
 
 @pytest.mark.xdist_group("franka_sim")
@@ -338,7 +372,7 @@ def test_a_path_through_a_joint_limit_is_refused_before_anything_moves(sim):
     assert not execution.completed and execution.configurations == 0
     assert "refused, nothing moved: waypoint 2 of 3: joint 4 at 0.0500 rad is beyond its limits" in execution.reason
     time.sleep(0.2)
-    np.testing.assert_allclose(robot.joints(), q0, atol=3e-4)  # franka-sim's idle joint 7 creeps 0.1 mrad
+    _assert_still(robot.joints(), q0)
     far = robot.execute(np.array([q0 + 0.1, q0]))  # a path that does not start where the robot is
     assert not far.completed and re.search(r"the path starts 0\.1\d* rad from where the robot is \(tolerance 0.01\)", far.reason)
 
@@ -415,7 +449,7 @@ def _fr3_scenario(tmp_path: Path) -> Path:
         scenario = load_scenario(SCENES_DIR / "demo.yaml", [{
             "robot": {"model": "fr3", "q_home": SIM_HOME},
             "inspection": {"scan": {"waypoints": []}, "motion": {"time_limit_s": 3.0}},
-            "hardware": {"franka": {"realtime": "ignore", "reported_frame": "link7"}}}])
+            "hardware": {"franka": {"realtime": "ignore", "reported_frame": "link7", "speed_factor": 0.5}}}])
         path.write_text(dump_scenario(dataclasses.replace(scenario)))
     return path
 
@@ -444,7 +478,7 @@ def test_inspect_on_franka_sim_with_the_twin_camera_gives_the_twin_s_verdict(sim
     # --dry-run: the twin alone, started where the robot is (franka-sim's home, the scenario's
     # q_home), plans and plays the motions; the robot stays.
     assert main([*common, "--robot", f"franka:{HOST}", "--dry-run", "--out", str(tmp_path / "twin")]) == 1
-    np.testing.assert_allclose(_joints(), q0, atol=3e-4)
+    _assert_still(_joints(), q0)
     # The real (simulated) robot moves, the twin renders where it reports itself.
     status = main([*common, "--robot", f"franka:{HOST}", "--camera", "twin", "--yes",
                    "--record", str(tmp_path / "rec"), "--out", str(tmp_path / "real")])
@@ -461,4 +495,53 @@ def test_inspect_on_franka_sim_with_the_twin_camera_gives_the_twin_s_verdict(sim
     replay = load_verdict_json(tmp_path / "replay" / "verdict.json")
     assert replay.deviation.distance_mm == pytest.approx(real.deviation.distance_mm, abs=1e-9)
     # Home again for the next test.
+    assert _robot().move_to(q0).completed
+
+
+@pytest.mark.xdist_group("franka_sim")
+def test_calibrate_on_franka_sim_with_the_twin_camera_gives_the_twin_s_mounting(sim, tmp_path):
+    from bestview_drake.calibration.io import load_calibrated_X_ES
+    from bestview_drake.cli import main
+
+    scenario = str(_fr3_scenario(tmp_path))
+    common = ["calibrate", scenario, "--poses", "4", "--render-size", "640", "360", "--pixel-noise", "0"]
+    q0 = _joints()
+    # The twin alone, started where the robot is (--dry-run: only read), then franka-sim moving.
+    assert main([*common, "--robot", f"franka:{HOST}", "--dry-run", "--out", str(tmp_path / "twin")]) == 0
+    assert main([*common, "--robot", f"franka:{HOST}", "--camera", "twin", "--yes", "--out", str(tmp_path / "real")]) == 0
+    twin, real = (load_calibrated_X_ES(tmp_path / name / "calibration.yaml") for name in ("twin", "real"))
+    assert np.max(np.abs(_joints() - q0)) > 0.1  # it moved
+    # The same mounting: the arm ends within 1 mrad of each pose, the twin renders where it reports.
+    assert np.linalg.norm(real.translation() - twin.translation()) < 5e-4
+    assert np.degrees(real.rotation().InvertAndCompose(twin.rotation()).ToAngleAxis().angle()) < 0.05
+    assert _robot().move_to(q0).completed
+
+
+@pytest.mark.xdist_group("franka_sim")
+def test_reconstruct_on_franka_sim_with_the_twin_camera_gives_the_twin_s_cloud(sim, tmp_path):
+    from bestview_drake.cli import main
+
+    scenario = str(_fr3_scenario(tmp_path))
+    common = ["reconstruct", scenario, "--auto", "--scans", "2", "--no-mesh"]
+    q0 = _joints()
+    assert main([*common, "--robot", f"franka:{HOST}", "--dry-run", "--out", str(tmp_path / "twin")]) == 0
+    assert main([*common, "--robot", f"franka:{HOST}", "--camera", "twin", "--yes", "--out", str(tmp_path / "real")]) == 0
+    from scipy.spatial import cKDTree
+
+    from bestview_drake.io.pointclouds import load_ply
+
+    twin, real = (json.loads((tmp_path / name / "summary.json").read_text()) for name in ("twin", "real"))
+    assert np.max(np.abs(_joints() - q0)) > 0.1  # it moved
+    # The same scans: the flange where the twin put it (within 0.2 mm, 0.1 deg), as many points.
+    assert len(real["scans"]) == len(twin["scans"]) == 2
+    for a, b in zip(twin["scans"], real["scans"]):
+        p_a, p_b = (np.array([s["X_BE"][k] for k in "xyz"]) for s in (a, b))
+        q_a, q_b = (np.array([s["X_BE"][k] for k in ("qx", "qy", "qz", "qw")]) for s in (a, b))
+        assert np.linalg.norm(p_a - p_b) < 2e-4 and np.degrees(2 * np.arccos(min(1.0, abs(q_a @ q_b)))) < 0.1
+        assert b["points"] == pytest.approx(a["points"], rel=0.01)
+    # The same cloud: each point's nearest in the other within a fraction of the 2 mm voxel.
+    clouds = [load_ply(tmp_path / name / "scene.ply")[0] for name in ("twin", "real")]
+    for p, q in (clouds, clouds[::-1]):
+        distance = cKDTree(q).query(p)[0]
+        assert np.median(distance) < 5e-4 and np.percentile(distance, 95) < 1.5e-3
     assert _robot().move_to(q0).completed

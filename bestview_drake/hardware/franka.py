@@ -220,7 +220,7 @@ class FrankaRobot:
         arm = self._arm
         try:
             trajectory = JointTrajectory(np.vstack([q0, path[1:]]), arm.velocity, arm.acceleration, arm.jerk,
-                                         self._config.speed_factor, arm.lower, arm.upper)
+                                         self._config.speed_factor, arm.lower, arm.upper, arm.envelope)
         except JointLimitError as error:
             return Execution(False, 0, 0, math.nan, q0, f"refused, nothing moved: {error}")
         return self._stream(trajectory)
@@ -256,6 +256,10 @@ class FrankaRobot:
                 state, period = control.readOnce()
                 self._state = state  # the last state reported, should the connection drop
         except pf.ControlException as error:  # a reflex: the robot stopped itself
+            last = self._state
+            _log.error("franka:%s: reflex %.3f s into a %.3f s trajectory; last state q %s rad, dq %s rad/s; goal %s",
+                       self.host, t, trajectory.duration, np.round(last.q, 4).tolist(), np.round(last.dq, 3).tolist(),
+                       np.round(goal, 4).tolist())
             state = self._read()
             errors = errors_text(state.last_motion_errors) or errors_text(state.current_errors)
             contacts = int("reflex" in errors or "collision" in str(error).lower())

@@ -9,6 +9,13 @@ and time-optimal on that line under the arm's limits times the speed factor (Ber
 Generation with Arbitrary Target States", RSS 2021). Blending through the corners would leave the
 checked lines; stopping at them costs a fraction of a second per corner of a shortcut path.
 
+With an arm's `station.arms.VelocityEnvelope` (the FR3's position-based velocity limits) every
+segment is also sampled at 1 kHz: where its velocity leaves ENVELOPE_SHARE of the envelope less
+VELOCITY_MARGIN_RAD_S (what the arm's tracking adds), the segment is timed again under
+acceleration and jerk limits RETIME_FACTOR lower (the velocity's by its square root: the envelope
+binds in the deceleration towards a limit), up to RETIME_TRIES times; a segment that still leaves it (a waypoint where the
+joint may not move towards its limit) is refused.
+
 Units: radians, seconds. `at(t)` gives q (7,), `duration` the whole time; a path beyond the joint
 limits is refused before any profile is made (`JointLimitError`).
 """
@@ -19,6 +26,22 @@ import numpy as np
 
 #: Waypoints within this of the line through their neighbours are merged, radians.
 COLLINEAR_RAD = 1e-6
+
+#: The share of the position-based velocity envelope a trajectory may use, and the velocity kept
+#: free of it below that: what the arm's measured velocity may exceed the command by (franka-sim's
+#: joint 7 oscillates at 0.08 rad/s; a client late by a few cycles on a loaded machine makes the
+#: arm catch up: 0.49 rad/s measured where 0.9 of the envelope less 0.1 allowed 0.33 tripped a
+#: joint_velocity_violation).
+ENVELOPE_SHARE = 0.7
+VELOCITY_MARGIN_RAD_S = 0.1
+
+#: A segment outside the envelope is timed again under acceleration and jerk limits this much lower
+#: (the velocity limit by its square root), so many times at most.
+RETIME_FACTOR = 0.85
+RETIME_TRIES = 25
+
+#: The envelope's check samples the trajectory this often, seconds.
+SAMPLE_S = 1e-3
 
 
 class JointLimitError(ValueError):
@@ -56,6 +79,41 @@ def merge_collinear(path: np.ndarray, tolerance: float = COLLINEAR_RAD) -> np.nd
     return np.array(kept)
 
 
+def _profile(a: np.ndarray, b: np.ndarray, limits: list[np.ndarray]):
+    """One ruckig profile of s in [0, 1] from rest to rest for the segment a -> b: joint i moves
+    |b_i - a_i| per unit of s, so s's limits are the joints' divided by that."""
+    from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+    step = np.maximum(np.abs(b - a), 1e-12)
+    inp = InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [1.0]
+    inp.current_velocity, inp.current_acceleration = [0.0], [0.0]
+    inp.target_velocity, inp.target_acceleration = [0.0], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = ([float(np.min(x / step))] for x in limits)
+    trajectory = Trajectory(1)
+    result = Ruckig(1).calculate(inp, trajectory)
+    if result not in (Result.Working, Result.Finished):
+        raise JointLimitError(f"ruckig could not time the segment to {np.round(b, 4).tolist()}: {result}")
+    return trajectory
+
+
+def _outside(envelope, velocity: np.ndarray, a: np.ndarray, direction: np.ndarray, trajectory):
+    """The worst sample of the segment outside the envelope's allowance (ENVELOPE_SHARE less
+    VELOCITY_MARGIN_RAD_S): (joint index, q, dq), or None if every sample is inside."""
+    t = np.append(np.arange(0.0, trajectory.duration, SAMPLE_S), trajectory.duration)
+    s, ds = np.array([[v[0] for v in trajectory.at_time(x)[:2]] for x in t]).T
+    q, dq = a + s[:, None] * direction, ds[:, None] * direction
+    low, high = envelope.bounds(q, velocity)
+    allowed_low = np.minimum(0.0, ENVELOPE_SHARE * low + VELOCITY_MARGIN_RAD_S)
+    allowed_high = np.maximum(0.0, ENVELOPE_SHARE * high - VELOCITY_MARGIN_RAD_S)
+    excess = np.maximum(dq - allowed_high, allowed_low - dq)
+    excess[np.abs(dq) < 1e-9] = 0.0  # at rest: always allowed
+    if np.max(excess) <= 0.0:
+        return None
+    i, j = np.unravel_index(np.argmax(excess), excess.shape)
+    return int(j), float(q[i, j]), float(dq[i, j])
+
+
 class JointTrajectory:
     """Rest-to-rest Ruckig segments through a path's corners (module docstring).
 
@@ -64,31 +122,49 @@ class JointTrajectory:
         velocity, acceleration, jerk: (7,) the arm's limits (`station.arms.ArmSpec`).
         speed_factor: (0, 1], scales the three limits.
         lower, upper: (7,) position limits; the path is checked against them first.
+        envelope: the arm's position-based velocity limits (`station.arms.VelocityEnvelope`), or None.
 
     Raises:
-        JointLimitError: a waypoint beyond the limits.
+        JointLimitError: a waypoint beyond the limits, or a segment that cannot stay inside the envelope.
     """
 
     def __init__(self, path: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, jerk: np.ndarray,
-                 speed_factor: float, lower: np.ndarray, upper: np.ndarray):
-        from ruckig import InputParameter, Result, Ruckig, Trajectory
-
+                 speed_factor: float, lower: np.ndarray, upper: np.ndarray, envelope=None):
         check_limits(path, lower, upper)
         self.corners = merge_collinear(path)
-        otg, self._segments, self._starts = Ruckig(1), [], [0.0]
+        self._segments, self._starts = [], [0.0]
+        #: Per segment, the factor its limits were lowered by to stay inside the envelope (1: none).
+        self.retimed: list[float] = []
         limits = [np.asarray(x, dtype=float) * speed_factor for x in (velocity, acceleration, jerk)]
-        for a, b in zip(self.corners[:-1], self.corners[1:]):
-            # The segment's parameter s in [0, 1]: joint i moves |b_i - a_i| per unit of s.
-            step = np.maximum(np.abs(b - a), 1e-12)
-            inp = InputParameter(1)
-            inp.current_position, inp.target_position = [0.0], [1.0]
-            inp.current_velocity, inp.current_acceleration = [0.0], [0.0]
-            inp.target_velocity, inp.target_acceleration = [0.0], [0.0]
-            inp.max_velocity, inp.max_acceleration, inp.max_jerk = ([float(np.min(x / step))] for x in limits)
-            trajectory = Trajectory(1)
-            result = otg.calculate(inp, trajectory)
-            if result not in (Result.Working, Result.Finished):
-                raise JointLimitError(f"ruckig could not time the segment to {np.round(b, 4).tolist()}: {result}")
+        for k, (a, b) in enumerate(zip(self.corners[:-1], self.corners[1:]), start=1):
+            def refuse(j: int, q: float, towards: float, how: str):
+                limit = envelope.upper[j] if towards > 0 else envelope.lower[j]
+                raise JointLimitError(
+                    f"segment {k} of {len(self.corners) - 1} (to {np.round(b, 4).tolist()}): joint {j + 1} cannot move "
+                    f"within its position-based velocity limit (at {q:.4f} rad, {abs(limit - q) * 1e3:.1f} mrad from "
+                    f"its FCI limit {limit:.4f}, {how}): plan further inside")
+
+            if envelope is not None:  # an end where the joint may not move towards its limit: unreachable
+                low, high = envelope.bounds(b, velocity)
+                direction = b - a
+                blocked = (((direction > 1e-9) & (ENVELOPE_SHARE * high - VELOCITY_MARGIN_RAD_S <= 0))
+                           | ((direction < -1e-9) & (ENVELOPE_SHARE * low + VELOCITY_MARGIN_RAD_S >= 0)))
+                if blocked.any():
+                    j = int(np.argmax(blocked))
+                    refuse(j, float(b[j]), float(direction[j]), "where it ends: no speed gets it there")
+            scale = 1.0
+            for _ in range(RETIME_TRIES):
+                # The envelope binds where the joint nears its limit, at the segment's end: the
+                # deceleration, so acceleration and jerk come down faster than the velocity.
+                trajectory = _profile(a, b, [limits[0] * np.sqrt(scale), limits[1] * scale, limits[2] * scale])
+                worst = None if envelope is None else _outside(envelope, velocity, a, b - a, trajectory)
+                if worst is None:
+                    break
+                scale *= RETIME_FACTOR
+            else:
+                j, q, dq = worst
+                refuse(j, q, dq, f"even at {scale / RETIME_FACTOR:.3g} of the speed")
+            self.retimed.append(scale)
             self._segments.append((a, b - a, trajectory))
             self._starts.append(self._starts[-1] + trajectory.duration)
 
