@@ -87,7 +87,7 @@ def main() -> int:
                 for path in (np.vstack([robot.joints(), waypoints]), np.vstack([waypoints[-1], HOME])):
                     path[0] = robot.joints()
                     planned = JointTrajectory(path, spec.velocity, spec.acceleration, spec.jerk, speed, spec.lower,
-                                              spec.upper).duration
+                                              spec.upper, spec.envelope).duration  # as the driver times it
                     t0 = time.monotonic()
                     execution = robot.execute(path)
                     wall = time.monotonic() - t0
