@@ -36,17 +36,20 @@ def _stream(kind, fmt, bpp, intrinsics, index):
 
 
 class SoftwareD415:
-    """A librealsense software device that streams one depth and one colour image at 30 Hz."""
+    """A librealsense software device that streams one depth and one colour image at 30 Hz
+    (depth alone with_color=False)."""
 
-    def __init__(self, depth_m, color, intrinsics):
+    def __init__(self, depth_m, color, intrinsics, with_color=True):
         self.device = rs.software_device()
         self.device.register_info(rs.camera_info.name, "Intel RealSense D415 (software)")
         self.device.register_info(rs.camera_info.serial_number, "000000000415")
         self.depth_sensor = self.device.add_sensor("Stereo Module")
         self.depth_profile = self.depth_sensor.add_video_stream(_stream(rs.stream.depth, rs.format.z16, 2, intrinsics, 0))
         self.depth_sensor.add_read_only_option(rs.option.depth_units, DEPTH_UNITS_M)
-        self.color_sensor = self.device.add_sensor("RGB Camera")
-        self.color_profile = self.color_sensor.add_video_stream(_stream(rs.stream.color, rs.format.rgb8, 3, intrinsics, 1))
+        self.color_sensor = self.color_profile = None
+        if with_color:
+            self.color_sensor = self.device.add_sensor("RGB Camera")
+            self.color_profile = self.color_sensor.add_video_stream(_stream(rs.stream.color, rs.format.rgb8, 3, intrinsics, 1))
         self._images = self._pixels(depth_m, color)
         self._shown = threading.Condition()
         self._generation = self._sent = 0
@@ -56,7 +59,7 @@ class SoftwareD415:
     @staticmethod
     def _pixels(depth_m, color):
         units = np.round(np.nan_to_num(depth_m, posinf=0.0) / DEPTH_UNITS_M).astype(np.uint16)
-        return units, np.ascontiguousarray(color)
+        return units, None if color is None else np.ascontiguousarray(color)
 
     def show(self, depth_m, color):
         """From now on the device streams these images: returns once a frame of them was sent
@@ -77,6 +80,8 @@ class SoftwareD415:
                 (units, color), generation = self._images, self._generation
             for sensor, profile, pixels, bpp in ((self.depth_sensor, self.depth_profile, units, 2),
                                                  (self.color_sensor, self.color_profile, color, 3)):
+                if sensor is None:
+                    continue
                 frame = rs.software_video_frame()
                 frame.pixels, frame.stride, frame.bpp = pixels, pixels.shape[1] * bpp, bpp
                 frame.timestamp, frame.frame_number = number * 1000 / 30, number
@@ -189,7 +194,7 @@ class TwinFedCamera:
 
     def capture(self):
         rendered = self._twin.capture()
-        self._device.show(rendered.depth, np.zeros(rendered.depth.shape + (3,), np.uint8))
+        self._device.show(rendered.depth, None)
         return self.realsense.capture()
 
     def recording_step(self):
@@ -226,7 +231,7 @@ def test_an_inspection_replayed_from_a_realsense_recording_gives_the_twin_s_verd
     motion = inspection_config(scenario).motion
     cell = SimCell(real_cell(scenario, load_truth(truth)), motion.resolution_rad, motion.speed_rad_s)
     first = cell.camera.capture()
-    device = SoftwareD415(first.depth, np.zeros(first.depth.shape + (3,), np.uint8), first.intrinsics)
+    device = SoftwareD415(first.depth, None, first.intrinsics, with_color=False)
     folder = tmp_path / "rec"
     camera = _camera(device.device, scenario, cell.robot, record_to=folder / REALSENSE_RECORDING, color=False)
     device.start()
