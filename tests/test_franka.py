@@ -500,7 +500,7 @@ def test_inspect_on_franka_sim_with_the_twin_camera_gives_the_twin_s_verdict(sim
 
 @pytest.mark.xdist_group("franka_sim")
 def test_calibrate_on_franka_sim_with_the_twin_camera_gives_the_twin_s_mounting(sim, tmp_path):
-    from bestview_drake.calibration.io import load_calibrated_X_ES
+    from bestview_drake.io.calibration_file import load_calibrated_X_ES
     from bestview_drake.cli import main
 
     scenario = str(_fr3_scenario(tmp_path))

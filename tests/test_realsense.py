@@ -209,7 +209,7 @@ def test_an_inspection_replayed_from_a_realsense_recording_gives_the_twin_s_verd
     from bestview_drake.hardware.record import MANIFEST, Recording
     from bestview_drake.online.manual_plan import write_manual_plan
     from bestview_drake.online.run import inspect_cell, inspection_config
-    from bestview_drake.online.verdict import load_verdict_json
+    from bestview_drake.online.verdict_file import load_verdict_json
     from bestview_drake.scenario import dump_scenario
     from bestview_drake.twin.cell import real_cell
     from bestview_drake.twin.sim import SimCell
