@@ -25,8 +25,9 @@ from bestview_drake.online.manual_plan import write_manual_plan
 from bestview_drake.online.measure import fixture_support, nominal_evidence
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
-from bestview_drake.online.sequence import inspect, part_model
+from bestview_drake.online.sequence import inspect
 from bestview_drake.online.verdict import (
+from bestview_drake.perception.model import part_model
     ABSENT,
     BASE,
     FAIL,

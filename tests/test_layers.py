@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1] / PACKAGE
 #: - gui/: `bestview gui`, which runs the workflows' own functions.
 #: - cli/: one module per command.
 LAYERS: list[tuple[str, ...]] = [
-    ("errors", "paths", "lifetimes"),
+    ("errors", "paths", "lifetimes", "timing"),
     ("io", "geometry", "demo_scene"),
     ("scenario", "config", "views", "sensing", "perception", "optimization"),
     ("systems",),

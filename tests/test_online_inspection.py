@@ -19,10 +19,11 @@ from bestview_drake.online.manual_plan import write_manual_plan
 from bestview_drake.online.motion import interpolate_path, segment_valid
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
-from bestview_drake.online.sequence import inspect, part_model
+from bestview_drake.online.sequence import inspect
 from bestview_drake.online.verdict import ABSENT, BLOCKED, FAIL, MATCHED, MISSING, PASS, load_verdict_json
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception.metrics import rotation_error_deg
+from bestview_drake.perception.model import part_model
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import dump_scenario, load_scenario, pose
 from bestview_drake.twin.cell import real_cell, twin_scenario

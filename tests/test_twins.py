@@ -20,9 +20,10 @@ from bestview_drake.offline.twins import twin_report, warning_line
 from bestview_drake.online.manual_plan import write_manual_plan
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
-from bestview_drake.online.sequence import inspect, part_model
+from bestview_drake.online.sequence import inspect
 from bestview_drake.online.verdict import FAIL, PASS, TWIN, UNDETERMINED
 from bestview_drake.paths import SCENES_DIR
+from bestview_drake.perception.model import part_model
 from bestview_drake.perception.twins import part_twins, tell_margin, told_apart
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import load_scenario, pose

@@ -38,7 +38,7 @@ def test_a_plate_between_camera_and_part_hides_it_and_range_and_fov_count():
 
 
 def test_the_demo_forecast_peaks_where_the_grid_finds_the_best_views(demo_yaml):
-    from bestview_drake.offline.evaluator import part_model
+    from bestview_drake.perception.model import part_model
     from bestview_drake.offline.proxy import candidate_forecast
     from bestview_drake.scenario import load_scenario
     from bestview_drake.views import view_sphere

@@ -125,7 +125,7 @@ class _Scene:
         from bestview_drake.online.manual_plan import write_manual_plan
         from bestview_drake.online.planning_scene import PlanningScene
         from bestview_drake.online.reader import load_plan
-        from bestview_drake.online.sequence import part_model
+        from bestview_drake.perception.model import part_model
         from bestview_drake.planning.reachability import reachability_checker
         from bestview_drake.scenario import load_scenario
 

@@ -49,7 +49,7 @@ def run_plan(args: argparse.Namespace) -> int:
     from bestview_drake.offline.run import plan
     from bestview_drake.offline.workers import RayPool, connect_ray
     from bestview_drake.scenario import load_scenario, overlay_of
-    from bestview_drake.station.builder import check_meshes
+    from bestview_drake.station.assets import prepare_assets
 
     check_output_dir(args.out)
     if args.surface_from is not None and not (args.surface_from / "views.csv").is_file():
@@ -63,13 +63,13 @@ def run_plan(args: argparse.Namespace) -> int:
     count = workers(args)
     meshcat = _meshcat(args.port) if args.meshcat else None
     with output_lock(args.out):  # a second plan into --out is refused while this one runs
-        pool = None
+        pool = assets = None
         if args.ray:
-            check_meshes(scenario)  # here, before the actors build their stations
+            assets = prepare_assets(scenario)  # here, before the actors build their stations
             pool = RayPool(scenario, count, connect_ray(args.ray))
         try:
             result = plan(scenario, planner.method, args.out, surface_from=args.surface_from, workers=count or 1,
-                          pool=pool, reachability_cache=args.reach_cache, meshcat=meshcat)
+                          pool=pool, reachability_cache=args.reach_cache, meshcat=meshcat, assets=assets)
         finally:
             if pool is not None:
                 pool.close()

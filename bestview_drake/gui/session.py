@@ -20,7 +20,7 @@ from pydrake.math import RigidTransform
 
 from bestview_drake.lifetimes import owned
 from bestview_drake.offline.evaluation import Outcome, judge
-from bestview_drake.offline.evaluator import part_model
+from bestview_drake.perception.model import part_model
 from bestview_drake.perception.backends import make_backend
 from bestview_drake.perception.matcher import Match, match_surface, nominal_roi
 from bestview_drake.planning.reachability import Reachability, reachability_checker

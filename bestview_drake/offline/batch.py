@@ -49,12 +49,12 @@ def jobs_for(scenarios: list[Path], out_dir: Path, method: str | None, seed: int
     (a repeated name gets a suffix: demo, demo_2)."""
     if not scenarios:
         raise BestviewError("plan-batch: expected at least one scenario file")
-    from bestview_drake.station.builder import check_meshes
+    from bestview_drake.station.assets import prepare_assets
 
     jobs, names = [], set()
     for path in scenarios:
         scenario = load_scenario(path, [_overlay(method, seed)], "the command line")  # ScenarioError naming the field
-        check_meshes(scenario)  # MeshError naming the file, the field and what it is
+        prepare_assets(scenario)  # MeshError naming the file, the field and what it is
         name, k = path.stem, 2
         while name in names:
             name, k = f"{path.stem}_{k}", k + 1

@@ -13,12 +13,17 @@ J = [(p - c) x n, n] (`perception.fixture.information_matrix`), the pose's covar
 the fixture correction's (the fixture's seen points alike) when the inspection is
 fixture-referenced, propagated to the part frame (`fixture.deviation_covariances`); the smallest
 mounting error the view detects along or about an axis is `sigmas` (3) standard deviations.
+
+`RunLog` is a run's record keeping (the `systems.view_controller.RunLog` its controller keeps in
+the Context): the rows of the views, the evaluations counted, the best correct score, the time
+of each stage and the workers' peak memory.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
+from typing import Callable
 
 import numpy as np
 
@@ -194,3 +199,48 @@ def view_record(view: View, outcome: Outcome | None, iteration: int, method: str
         **({} if detectable is None else {name: float(v) for name, v in zip(DETECTABLE_COLUMNS, detectable)}),
     )
     return record, value
+
+
+@dataclass(frozen=True)
+class RunLog:
+    """A run's record keeping (module docstring); immutable: each method gives a new log.
+
+    Fields:
+        record: `record(view, outcome, iteration) -> (ViewRecord, cost)`: the row and cost of a
+            view (`view_record` with the run's judge); outcome is the matcher's Match, None for a
+            view not rendered (unreachable); iteration is the number of views evaluated before it.
+        records: the rows so far, in the order the views came.
+        evaluations: the views evaluated (rendered, or observed unrendered by the policy).
+        best_score: the best score of a correct match so far.
+        stage_time_s: the wall time of each stage so far, s (summed over views and workers).
+        worker_peak_rss_mb: the workers' peak resident memory, MB.
+    """
+
+    record: Callable
+    records: tuple = ()
+    evaluations: int = 0
+    best_score: float = 0.0
+    stage_time_s: dict = field(default_factory=dict)
+    worker_peak_rss_mb: float = 0.0
+
+    def evaluated(self, view, outcome, stages: dict, rss_mb: float, observed: bool) -> tuple["RunLog", float]:
+        """(the log with the view's row, stage times and memory, the view's cost); `observed`: it
+        counts as an evaluation (and its correct score towards the best)."""
+        stage_time_s = dict(self.stage_time_s)
+        for name, seconds in stages.items():
+            stage_time_s[name] = stage_time_s.get(name, 0.0) + seconds
+        row, cost = self.record(view, outcome, self.evaluations)
+        evaluations, best = self.evaluations, self.best_score
+        if observed:
+            evaluations += 1
+            if row.correct:
+                best = max(best, row.score)
+        return replace(self, records=self.records + (row,), evaluations=evaluations, best_score=best,
+                       stage_time_s=stage_time_s, worker_peak_rss_mb=max(self.worker_peak_rss_mb, rss_mb)), cost
+
+    def skipped(self, views) -> "RunLog":
+        """The log with the rows of unreachable views that were neither rendered nor observed."""
+        if not views:
+            return self
+        rows = tuple(self.record(view, None, self.evaluations)[0] for view in views)
+        return replace(self, records=self.records + rows)

@@ -1,10 +1,11 @@
 """The evaluation of a view at the cost of its parts: render, D400 effects, world cloud, match.
 
 `add_view_pipeline` adds the station (commanded through `panda.position`) and the SurfaceMatcher
-to a diagram builder; the offline run's diagram and every worker's diagram are built with it, so
-both evaluate a view the same way. `evaluate_stages` pulls the pipeline's ports one after the
-other, so each stage's time is measured on its own (Drake caches each output, so the later
-stages reuse the earlier ones' results):
+to a diagram builder, from the station's prepared files (`station.assets`); the offline run's
+diagram and every worker's diagram are built with it, so both evaluate a view the same way.
+`evaluate_stages` pulls the pipeline's ports one after the other, so each stage's time is measured
+on its own (`timing.timed_stages`; Drake caches each output, so the later stages reuse the
+earlier ones' results):
 
     render   camera.depth_image_ideal (RgbdSensor)
     effects  camera.depth_image (D400 effects)
@@ -17,10 +18,10 @@ part, voxelized as the inspection's fixture registration does (`inspection.fixtu
 split into the points on the part's surface at the matched pose (its nominal one when nothing was
 found) and those on the fixture's CAD (the scene sampled near the part, its region cut out:
 `perception.fixture.scene_fixture`; only when the inspection is fixture-referenced), each with
-the surface's normal, weighted by the sensor's depth noise (`depth_sigma_1m`).
+the surface's normal, weighted by the sensor's depth noise (`perception.twins.depth_sigma_1m`).
 
 `ViewWorker` is what one worker process holds: a render-free station for reachability and the
-pipeline's diagram; `run(task)` checks (if the task's reachability is not known), renders and
+pipeline's diagram, both from the files the calling process prepared; `run(task)` checks (if the task's reachability is not known), renders and
 matches one view, and gives its detectable errors.
 """
 
@@ -29,21 +30,22 @@ from __future__ import annotations
 import resource
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
-from bestview_drake.io.meshes import load_mesh
 from bestview_drake.lifetimes import owned
 from bestview_drake.offline.evaluation import detectable_errors, seen_surface
 from bestview_drake.perception.matcher import Match
-from bestview_drake.perception.model import SurfaceModel, load_model
+from bestview_drake.perception.model import SurfaceModel, part_model
+from bestview_drake.perception.twins import depth_sigma_1m
 from bestview_drake.planning.reachability import Reachability, reachability_checker
 from bestview_drake.scenario import Scenario, pose
-from bestview_drake.station.builder import make_station
+from bestview_drake.station.assets import StationAssets, prepare_assets
+from bestview_drake.station.builder import camera_model, make_station
 from bestview_drake.systems.surface_matcher import SurfaceMatcher
+from bestview_drake.timing import timed_stages
 
 #: The stages of a rendered view, in the order they are pulled, and the port of each.
 STAGES = (("render", "camera.depth_image_ideal"), ("effects", "camera.depth_image"), ("cloud", "camera.point_cloud"))
@@ -59,20 +61,15 @@ def stage_models() -> tuple:
     return tuple((stage, AbstractValue.Make(models[stage])) for stage, _ in STAGES)
 
 
-def part_model(scenario: Scenario) -> SurfaceModel:
-    """The part's surface model (trained PPF table, cached on disk by content)."""
-    source = Path(scenario.source) if scenario.source else None
-    mesh = load_mesh(Path(scenario.part.file), units=scenario.part.units, field="part.file", source=source)
-    return load_model(mesh, scenario.matching)
-
-
-def add_view_pipeline(builder: DiagramBuilder, scenario: Scenario, model: SurfaceModel, meshcat=None):
-    """Adds the station (input `panda.position`) and the matcher, connected; returns both.
+def add_view_pipeline(builder: DiagramBuilder, scenario: Scenario, model: SurfaceModel, meshcat=None, *,
+                      assets: StationAssets | None = None):
+    """Adds the station (input `panda.position`, built from `assets`; None: prepared here) and the
+    matcher, connected; returns both.
 
     The matcher crops each scan to the region of interest around the part's nominal pose when
     `planner.use_roi` is set (offline the nominal pose is known).
     """
-    station = builder.AddNamedSystem("station", make_station(scenario, meshcat, position_input=True))
+    station = builder.AddNamedSystem("station", make_station(scenario, meshcat, assets=assets, position_input=True))
     nominal = pose(scenario.part.X_WP).GetAsMatrix4() if scenario.planner.use_roi else None
     matcher = builder.AddNamedSystem("matcher", SurfaceMatcher(model, scenario.matching, X_CP_nominal=nominal))
     builder.Connect(station.GetOutputPort("camera.point_cloud"), matcher.GetInputPort("point_cloud"))
@@ -82,22 +79,14 @@ def add_view_pipeline(builder: DiagramBuilder, scenario: Scenario, model: Surfac
 
 def evaluate_stages(context, station, matcher) -> tuple[Match, dict[str, float]]:
     """Pulls the pipeline's stages in order; returns the match and each stage's wall time (s)."""
-    times = {}
     station_context = station.GetMyContextFromRoot(context)
-    for stage, port in STAGES:
-        start = time.perf_counter()
-        station.GetOutputPort(port).Eval(station_context)
-        times[stage] = time.perf_counter() - start
-    start = time.perf_counter()
-    match = matcher.GetOutputPort("match").Eval(matcher.GetMyContextFromRoot(context))
-    times["match"] = time.perf_counter() - start
-    return match, times
+    stages = [(stage, lambda port=port: station.GetOutputPort(port).Eval(station_context)) for stage, port in STAGES]
+    match = matcher.GetOutputPort("match")
+    return timed_stages([*stages, ("match", lambda: match.Eval(matcher.GetMyContextFromRoot(context)))])
 
 
-#: The detectability's voxels, x the fixture registration's (`Detectability.of`).
+#: The detectability's voxels, x the fixture registration's (`Detectability.errors`).
 COARSEN = 2
-#: The depth noise at 1 m where a scan has none to measure: the D415's (perception/noise.py).
-FALLBACK_SIGMA_1M_M = 0.0016
 
 
 class Detectability:
@@ -122,13 +111,13 @@ class Detectability:
         self._part_tree = cKDTree(model.p_PD)
         self._distance_m = scenario.matching.score_distance_rel * model.diameter_m
         self._sigma_1m_m = depth_sigma_1m(scenario)
-        self._fx_px = focal_px(scenario)
+        self._fx_px = float(camera_model(scenario).K[0, 0])
         self._fixture = None
         if self._config.enabled:
             fixture = scene_fixture(scenario, model, self.X_WP, self._config)
             self._fixture = (fixture, cKDTree(fixture.p_WF)) if len(fixture.p_WF) else None
 
-    def of(self, p_WQ: np.ndarray, X_WS: np.ndarray, X_WP_match: np.ndarray | None = None) -> np.ndarray:
+    def errors(self, p_WQ: np.ndarray, X_WS: np.ndarray, X_WP_match: np.ndarray | None = None) -> np.ndarray:
         """(6,) the view's detectable errors (`evaluation.detectable_errors`) from its scan p_WQ
         (N, 3), a depth image's cloud in the image's row-major order (non-finite rows: no return),
         taken at X_WS (4, 4), the part seen at X_WP_match (4, 4; None: its nominal pose)."""
@@ -162,28 +151,6 @@ class Detectability:
         return detectable_errors(p_WM, n_WM, p_WS, self.X_WP, self._sigma_1m_m / COARSEN, p_WF, n_WF)
 
 
-def depth_sigma_1m(scenario: Scenario) -> float:
-    """The depth noise at 1 m, metres: the matcher's preset (`matching.depth_sigma_1m_m`), else the
-    D400's stereo noise of the scenario's sensor (`sensing.d400.depth_sigma_m`), else (a sensor
-    simulated without noise) FALLBACK_SIGMA_1M_M."""
-    from bestview_drake.sensing.d400 import depth_sigma_m
-
-    if scenario.matching.depth_sigma_1m_m > 0:
-        return float(scenario.matching.depth_sigma_1m_m)
-    sensor = scenario.sensor
-    if not sensor.noise.enabled or sensor.noise.sigma_disparity_px <= 0:
-        return FALLBACK_SIGMA_1M_M
-    return float(depth_sigma_m(1.0, focal_px(scenario), sensor.resolved("baseline_m"), sensor.noise.sigma_disparity_px))
-
-
-def focal_px(scenario: Scenario) -> float:
-    """The depth camera's horizontal focal length, pixels."""
-    import math
-
-    sensor = scenario.sensor
-    return sensor.resolved("width") / 2 / math.tan(math.radians(sensor.resolved("hfov_deg")) / 2)
-
-
 def scan_of(station, station_context) -> tuple[np.ndarray, np.ndarray]:
     """The station's world-frame scan (N, 3) and the sensor pose X_WS (4, 4) in a context."""
     cloud = station.GetOutputPort("camera.point_cloud").Eval(station_context)
@@ -195,7 +162,7 @@ def view_detectable(detectability: Detectability, station, station_context, matc
     """The detectable errors of the view the station holds (its scan, the match's pose when found)."""
     p_WQ, X_WS = scan_of(station, station_context)
     found = match is not None and match.found
-    return detectability.of(p_WQ, X_WS, match.X_CP if found else None)
+    return detectability.errors(p_WQ, X_WS, match.X_CP if found else None)
 
 
 @dataclass(frozen=True)
@@ -227,13 +194,16 @@ class ViewWorker:
 
     Args:
         scenario: the loaded scenario (mesh paths absolute).
+        assets: the station's files the calling process prepared (`station.assets.prepare_assets`);
+            None: prepared here.
     """
 
-    def __init__(self, scenario: Scenario):
-        self._checker = reachability_checker(scenario)
+    def __init__(self, scenario: Scenario, assets: StationAssets | None = None):
+        assets = prepare_assets(scenario) if assets is None else assets
+        self._checker = reachability_checker(scenario, assets=assets)
         builder = DiagramBuilder()
         model = part_model(scenario)
-        self._station, self._matcher = add_view_pipeline(builder, scenario, model)
+        self._station, self._matcher = add_view_pipeline(builder, scenario, model, assets=assets)
         self._detectability = Detectability(scenario, model)
         builder.ExportInput(self._station.GetInputPort("panda.position"), "panda.position")
         self._diagram = owned(builder.Build())

@@ -23,6 +23,7 @@ from bestview_drake.io.views_csv import ViewRecord, objective, ranked
 from bestview_drake.offline.static_meshcat import StaticMeshcat, legend
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import Scenario
+from bestview_drake.station.assets import StationAssets, prepare_assets
 from bestview_drake.station.builder import PART_COLOR, SCENE_COLOR, camera_model, make_station
 from bestview_drake.views import view_sphere
 
@@ -32,10 +33,11 @@ _log = logging.getLogger(__name__)
 def show_candidates(meshcat: Meshcat, scenario: Scenario, n_phi: int, n_theta: int) -> tuple[int, int]:
     """The cell with the robot at home and the n_phi x n_theta candidate views of the sphere, green
     where the robot can put the sensor and red where not (`bestview view`); (reachable, total)."""
-    diagram = make_station(scenario, meshcat, render=False)
+    assets = prepare_assets(scenario)
+    diagram = make_station(scenario, meshcat, assets=assets, render=False)
     diagram.ForcedPublish(diagram.CreateDefaultContext())
     sphere = view_sphere(scenario)
-    checker = reachability_checker(scenario)
+    checker = reachability_checker(scenario, assets=assets)
     grid = sphere_grid(sphere.limits, n_phi, n_theta)
     reachable, unreachable = [], []
     for index, (phi, theta) in enumerate(grid):
@@ -53,10 +55,12 @@ def show_candidates(meshcat: Meshcat, scenario: Scenario, n_phi: int, n_theta: i
     return len(reachable), len(grid)
 
 
-def show_plan(meshcat: Meshcat, scenario: Scenario, records: list[ViewRecord], q_best: np.ndarray | None) -> None:
-    """Draws the plan into `meshcat`, a Drake Meshcat or a StaticMeshcat (see the module docstring)."""
+def show_plan(meshcat: Meshcat, scenario: Scenario, records: list[ViewRecord], q_best: np.ndarray | None,
+              assets: StationAssets | None = None) -> None:
+    """Draws the plan into `meshcat`, a Drake Meshcat or a StaticMeshcat (see the module docstring),
+    the cell from the station's files (`assets`; None: prepared here)."""
     static = isinstance(meshcat, StaticMeshcat)
-    diagram = make_station(scenario, None if static else meshcat, render=False)
+    diagram = make_station(scenario, None if static else meshcat, assets=assets, render=False)
     context = diagram.CreateDefaultContext()
     if q_best is not None:
         plant = diagram.GetSubsystemByName("plant")

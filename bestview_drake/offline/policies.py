@@ -147,6 +147,10 @@ class ListPolicy:
     def observe(self, state: ListState, view: View, cost: float) -> ListState:
         return replace(state, evaluations=state.evaluations + 1)
 
+    def takes_unreachable(self, view: View) -> bool:
+        """Never: an unreachable view of the list is recorded, not evaluated."""
+        return False
+
 
 def grid_policy(sphere: ViewSphere, check, n_phi: int = 20, n_theta: int = 20, cache=None) -> ListPolicy:
     """The sphere grid of table 6.1 (20 x 20 over the phi/theta limits, limits included)."""
@@ -219,3 +223,7 @@ class BoPolicy:
 
     def observe(self, state: bo.BoState, view: View, cost: float) -> bo.BoState:
         return bo.observe(state, view.index, cost)
+
+    def takes_unreachable(self, view: View) -> bool:
+        """In thesis mode: an unreachable view enters the GP with the cost of reach = -1, score = 0."""
+        return bool(self.config.thesis_mode)

@@ -1,7 +1,7 @@
 """The seen-fraction forecast (sensing/view_proxy.py) of every candidate view of a scenario.
 
-The cell's surfaces come from the files the station renders (the scene's render mesh, or the
-Poisson mesh of a point-cloud scene, via `drake_obj`; the part; the extra models given as mesh
+The cell's surfaces come from the files the station renders (`station.assets`: the scene's render
+mesh, or the Poisson mesh of a point-cloud scene; the part; the extra models given as mesh
 files), posed in the world; an extra model given as SDF/URDF is left out (logged). The part's
 samples are the matcher model's (`SurfaceModel.p_PM, n_PM`), posed at the nominal X_WP.
 """
@@ -9,7 +9,6 @@ samples are the matcher model's (`SurfaceModel.p_PM, n_PM`), posed at the nomina
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -18,30 +17,24 @@ from bestview_drake.perception.model import SurfaceModel, symmetry_distance_m
 from bestview_drake.perception.symmetry import telling_samples
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.sensing.view_proxy import seen_mask
+from bestview_drake.station.assets import StationAssets, prepare_assets
 from bestview_drake.station.builder import camera_model
-from bestview_drake.station.drake_meshes import drake_obj
-from bestview_drake.station.panda import default_cache_dir
 
 _log = logging.getLogger(__name__)
 
-_MESH_SUFFIXES = {".obj", ".stl", ".ply", ".glb", ".gltf", ".dae", ".off"}
 
-
-def cell_triangles(scenario: Scenario, cache_dir: Path | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+def cell_triangles(scenario: Scenario, assets: StationAssets | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """(vertices (K, 3), faces (F, 3)) in the world frame of the scene, the part and the extra
-    models that are mesh files."""
-    cache_dir = Path(cache_dir or default_cache_dir())
-    source = Path(scenario.source) if scenario.source else None
-    bodies = [(scenario.scene.file, scenario.scene.units, scenario.scene.X_WA, "scene.file"),
-              (scenario.part.file, scenario.part.units, scenario.part.X_WP, "part.file")]
-    for i, extra in enumerate(scenario.extra_models):
-        if Path(extra.file).suffix.lower() in _MESH_SUFFIXES:
-            bodies.append((extra.file, extra.units, extra.X_WM, f"extra_models[{i}].file"))
+    models that are mesh files, from the station's files (`assets`; None: prepared here)."""
+    assets = prepare_assets(scenario) if assets is None else assets.check(scenario)
+    bodies = [(assets.scene.visual, scenario.scene.X_WA), (assets.part.visual, scenario.part.X_WP)]
+    for extra, files in zip(scenario.extra_models, assets.extras):
+        if files is not None:
+            bodies.append((files.visual, extra.X_WM))
         else:
             _log.debug("view forecast: extra model %s is not a mesh file; left out", extra.file)
     triangles = []
-    for file, units, X, field in bodies:
-        obj = drake_obj(file, units=units, field=field, source=source, cache_dir=cache_dir)
+    for obj, X in bodies:
         mesh = trimesh.load(obj, force="mesh", process=False)
         vertices = pose(X).multiply(np.asarray(mesh.vertices, dtype=float).T).T
         triangles.append((vertices, np.asarray(mesh.faces)))
@@ -54,20 +47,21 @@ MAX_SAMPLES = 256
 
 
 def candidate_forecast(scenario: Scenario, model: SurfaceModel, p_WC: np.ndarray, p_WT: np.ndarray,
-                       min_margin: float = 0.0) -> np.ndarray:
+                       min_margin: float = 0.0, assets: StationAssets | None = None) -> np.ndarray:
     """The forecast (V,) in [0, 1] of the objective from camera positions p_WC (V, 3) looking at p_WT.
 
     It is the part's seen fraction; for a near-symmetric part (`model.symmetries`) and a positive
     `min_margin` it is scaled as the objective is (offline/evaluation.py) by a forecast of the
     margin: for each near-symmetry S, the seen share of the model's samples that tell the part
     from its twin under S (`symmetry.telling_samples`), the smallest over S. A view that sees
-    much of the part but not its keyway is forecast low, as it will score.
+    much of the part but not its keyway is forecast low, as it will score. The cell's surfaces
+    are the station's files (`assets`; None: prepared here).
     """
     X_WP = pose(scenario.part.X_WP)
     camera = camera_model(scenario)
     half_fov = min(np.arctan2(camera.width / 2, camera.K[0, 0]), np.arctan2(camera.height / 2, camera.K[1, 1]))
     grazing = scenario.sensor.noise.grazing_start_deg if scenario.sensor.noise.enabled else 89.0
-    triangles = cell_triangles(scenario)
+    triangles = cell_triangles(scenario, assets)
 
     def seen(p_PM, n_PM):
         step = max(1, int(np.ceil(len(p_PM) / MAX_SAMPLES)))

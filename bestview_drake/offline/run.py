@@ -31,12 +31,11 @@ from bestview_drake.io.atomic import atomic_dir, check_output_dir, output_lock, 
 from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective, ranked, save_views_csv
 from bestview_drake.lifetimes import owned
 from bestview_drake.offline.compare import cell_key
-from bestview_drake.offline.evaluation import judge, view_record
+from bestview_drake.offline.evaluation import RunLog, judge, view_record
 from bestview_drake.offline.evaluator import (
     STAGES,
     Detectability,
     add_view_pipeline,
-    part_model,
     peak_rss_mb,
     stage_models,
     view_detectable,
@@ -46,11 +45,12 @@ from bestview_drake.offline.proxy import candidate_forecast
 from bestview_drake.offline.report import write_report
 from bestview_drake.offline.twins import twin_report
 from bestview_drake.offline.workers import LocalPool, check_workers
+from bestview_drake.perception.model import part_model
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.planning.reachability_cache import cache_for
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.scenario.planner import METHODS
-from bestview_drake.station.builder import check_meshes
+from bestview_drake.station.assets import StationAssets, prepare_assets
 from bestview_drake.systems.view_controller import ViewController
 from bestview_drake.views import view_sphere
 
@@ -68,10 +68,11 @@ class PlanResult:
     report: Path
 
 
-def make_policy(scenario: Scenario, method: str, check, seed: int, cache=None, model=None):
+def make_policy(scenario: Scenario, method: str, check, seed: int, cache=None, model=None, assets=None):
     """The policy of a method ("bo", "grid", "random") for the scenario's sphere.
 
-    BO with `planner.bo.forecast` gets each candidate's seen-fraction forecast (needs `model`).
+    BO with `planner.bo.forecast` gets each candidate's seen-fraction forecast (needs `model`; the
+    cell's surfaces from the station's files `assets`, None: prepared there).
     """
     sphere = view_sphere(scenario)
     planner = scenario.planner
@@ -79,7 +80,7 @@ def make_policy(scenario: Scenario, method: str, check, seed: int, cache=None, m
         def forecast(candidates):
             p_WC = np.array([sphere.sensor_pose(a, b, r, rho).translation() for a, b, r, rho
                              in zip(candidates.phi, candidates.theta, candidates.roll, candidates.rho)])
-            return candidate_forecast(scenario, model, p_WC, sphere.p_WC, planner.min_margin)
+            return candidate_forecast(scenario, model, p_WC, sphere.p_WC, planner.min_margin, assets)
 
         use_forecast = planner.bo.forecast and model is not None
         return BoPolicy(sphere, check, planner.bo, seed, cache, forecast if use_forecast else None)
@@ -109,7 +110,7 @@ def batch_size(scenario: Scenario, method: str, workers: int) -> int:
 
 def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path | None = None,
          progress: bool = True, meshcat=None, workers: int = 1, pool=None,
-         reachability_cache: bool | Path = False) -> PlanResult:
+         reachability_cache: bool | Path = False, assets: StationAssets | None = None) -> PlanResult:
     """Runs the offline planner and writes views.csv, summary.json and report.html into out_dir.
 
     Args:
@@ -129,33 +130,36 @@ def plan(scenario: Scenario, method: str, out_dir: Path, *, surface_from: Path |
         pool: a started worker pool to use instead (e.g. a `RayPool`); `workers` is then ignored.
         reachability_cache: True keeps the reachability answers in the station's cache folder
             across runs (planning/reachability_cache.py), a Path in that folder; False: none.
+        assets: the station's files (`station.assets.prepare_assets`); None: prepared here, once,
+            for every station of the run (the workers' too).
     """
     start = time.perf_counter()
     check_workers(workers)
     out_dir = check_output_dir(out_dir, "output folder")
     with output_lock(out_dir, "output folder"):  # held from the start: a second run into out_dir is refused
         return _plan(scenario, method, out_dir, surface_from, progress, meshcat, workers, pool, reachability_cache,
-                     start)
+                     start, assets)
 
 
 def _plan(scenario: Scenario, method: str, out_dir: Path, surface_from, progress: bool, meshcat, workers: int, pool,
-          reachability_cache, start: float) -> PlanResult:
+          reachability_cache, start: float, assets: StationAssets | None) -> PlanResult:
     surface = load_views_csv(Path(surface_from) / "views.csv") if surface_from else None
     timings: dict[str, float] = {}
     planner = scenario.planner
     owned_pool = None
-    check_meshes(scenario)  # a broken mesh is one line from here, not a traceback from each worker
+    # Once for every station of the run: a broken mesh is one line from here, not a traceback from each worker.
+    assets = prepare_assets(scenario) if assets is None else assets
     if pool is None and workers > 1:
-        owned_pool = pool = LocalPool(scenario, workers)  # the workers build their stations meanwhile
+        owned_pool = pool = LocalPool(scenario, workers, assets)  # the workers build their stations meanwhile
     try:
         tic = time.perf_counter()
-        checker = reachability_checker(scenario)
+        checker = reachability_checker(scenario, assets=assets)
         cache = None
         if reachability_cache:
             cache = cache_for(scenario, None if reachability_cache is True else Path(reachability_cache))
         model = part_model(scenario)
         tic_forecast = time.perf_counter()
-        policy = make_policy(scenario, method, checker.check, scenario.seed, cache, model)
+        policy = make_policy(scenario, method, checker.check, scenario.seed, cache, model, assets)
         timings["forecast"] = time.perf_counter() - tic_forecast
         budget = budget_of(scenario, method)
         X_WP_true = pose(scenario.part.X_WP).GetAsMatrix4()
@@ -181,11 +185,11 @@ def _plan(scenario: Scenario, method: str, out_dir: Path, surface_from, progress
         builder = DiagramBuilder()
         bar = _ProgressBar(budget, method) if progress else None
         if pool is None:
-            station, matcher = add_view_pipeline(builder, scenario, model)
+            station, matcher = add_view_pipeline(builder, scenario, model, assets=assets)
             here.update(station=station, detectability=Detectability(scenario, model))
             stages = stage_models()
             controller = builder.AddNamedSystem("view_controller", ViewController(
-                policy, scenario.robot.q_home, record, budget, bar, stages=stages))
+                policy, scenario.robot.q_home, RunLog(record), budget, bar, stages=stages))
             builder.Connect(controller.GetOutputPort("q"), station.GetInputPort("panda.position"))
             builder.Connect(matcher.GetOutputPort("match"), controller.GetInputPort("outcome"))
             for name, port in STAGES:
@@ -193,7 +197,7 @@ def _plan(scenario: Scenario, method: str, out_dir: Path, surface_from, progress
         else:
             pool = _KeepsDetectable(pool)
             controller = builder.AddNamedSystem("view_controller", ViewController(
-                policy, scenario.robot.q_home, record, budget, bar, pool=pool,
+                policy, scenario.robot.q_home, RunLog(record), budget, bar, pool=pool,
                 batch=batch_size(scenario, method, pool.workers)))
         diagram = owned(builder.Build())
         timings["setup"] = time.perf_counter() - tic
@@ -204,7 +208,7 @@ def _plan(scenario: Scenario, method: str, out_dir: Path, surface_from, progress
         tic = time.perf_counter()
         simulator.AdvanceTo(float(budget + len(policy.space) + 2))
         timings["loop"] = time.perf_counter() - tic
-        run = controller.run_state(controller.GetMyContextFromRoot(simulator.get_context()))
+        run = controller.run_state(controller.GetMyContextFromRoot(simulator.get_context())).log
     finally:
         if owned_pool is not None:
             owned_pool.close()
@@ -227,9 +231,9 @@ def _plan(scenario: Scenario, method: str, out_dir: Path, surface_from, progress
         save_views_csv(tmp / "views.csv", records)
         tic = time.perf_counter()
         summary = _summary(scenario, method, records, run.evaluations, policy.space, time.perf_counter() - start)
-        summary["twin"] = twin_report(scenario, records)
+        summary["twin"] = twin_report(scenario, records, model)
         write_report(tmp, records, summary, view_sphere(scenario).p_WC, surface)
-        _write_scene_html(tmp / "scene.html", scenario, records, checker, meshcat)
+        _write_scene_html(tmp / "scene.html", scenario, records, checker, meshcat, assets)
         stage_times["report"] = time.perf_counter() - tic
         summary.update(_timing_summary(stage_times, timings, run, pool, time.perf_counter() - start))
         write_text_atomic(tmp / "summary.json", json.dumps(summary, indent=2) + "\n")
@@ -266,7 +270,8 @@ def _timing_summary(stage_times: dict, timings: dict, run, pool, wall_s: float) 
     }
 
 
-def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord], checker, meshcat=None) -> None:
+def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord], checker, meshcat=None,
+                      assets: StationAssets | None = None) -> None:
     """The Meshcat scene of the plan (views by score, best frustum, a legend) as a page that opens
     offline, drawn with no server (`StaticMeshcat`); also into `meshcat`, a live Drake Meshcat, if given."""
     from bestview_drake.geometry.transforms import xyz_quat_transform
@@ -279,10 +284,10 @@ def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord],
         X_WS = xyz_quat_transform([best.x, best.y, best.z], [best.qx, best.qy, best.qz, best.qw])
         q_best = checker.check(X_WS).q
     static = StaticMeshcat()
-    show_plan(static, scenario, records, q_best)
+    show_plan(static, scenario, records, q_best, assets)
     write_text_atomic(path, static.StaticHtml(plan_legend(records)))
     if meshcat is not None:
-        show_plan(meshcat, scenario, records, q_best)
+        show_plan(meshcat, scenario, records, q_best, assets)
 
 
 def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluations: int, space, wall_s: float) -> dict:

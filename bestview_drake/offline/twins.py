@@ -9,25 +9,15 @@ from __future__ import annotations
 
 import logging
 import math
-from pathlib import Path
 
 from bestview_drake.io.views_csv import ViewRecord
+from bestview_drake.perception.model import part_model
 from bestview_drake.perception.twins import part_twins, tell_margin, told_apart
 
 _log = logging.getLogger(__name__)
 
 #: The telling views listed in the summary (best margin first).
 LISTED = 5
-
-
-def part_model(scenario):
-    """The surface model of the scenario's part (trained once, then cached)."""
-    from bestview_drake.io.meshes import load_mesh
-    from bestview_drake.perception.model import load_model
-
-    source = Path(scenario.source) if scenario.source else None
-    mesh = load_mesh(Path(scenario.part.file), units=scenario.part.units, field="part.file", source=source)
-    return load_model(mesh, scenario.matching)
 
 
 def twin_report(scenario, records: list[ViewRecord], model=None) -> dict:

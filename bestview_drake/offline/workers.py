@@ -1,8 +1,9 @@
 """Worker pools that evaluate views in parallel, each worker with its own station.
 
 Drake diagrams do not pickle, nor do the scenario's Drake schema types: a worker gets the
-scenario as YAML text (`dump_scenario`, sent once when the worker starts) and builds its own
-`ViewWorker` (offline/evaluator.py) from it. Tasks and results are small picklable values
+scenario as YAML text (`dump_scenario`, sent once when the worker starts) and the station's files
+the calling process prepared (`station.assets.StationAssets`: paths), and builds its own
+`ViewWorker` (offline/evaluator.py) from them. Tasks and results are small picklable values
 (a pose, a Reachability, a Match).
 
 - `LocalPool`: N workers on this machine: this process and N - 1 worker processes
@@ -12,7 +13,8 @@ scenario as YAML text (`dump_scenario`, sent once when the worker starts) and bu
   imports and the station. BLAS and OpenMP are limited to one thread per worker process.
 - `RayPool`: Ray actors on a cluster (`pip install bestview_drake[ray]`); the scenario text is
   put in the object store once and passed to the actors by reference. The mesh files must be at
-  the same paths on every node (a shared file system), as on a local cluster.
+  the same paths on every node (a shared file system), as on a local cluster; each actor
+  prepares the station's files in its own node's cache.
 
 `evaluate(views)` (the policies' Views) returns the results in the views' order. A worker that dies mid-run raises
 `WorkerLost`, naming the views whose results were lost: a run never goes on with a silently
@@ -33,6 +35,7 @@ from dataclasses import replace
 from bestview_drake.errors import BestviewError
 from bestview_drake.offline.evaluator import ViewResult, ViewTask, ViewWorker
 from bestview_drake.scenario import Scenario, dump_scenario, scenario_from_text
+from bestview_drake.station.assets import StationAssets, prepare_assets
 
 _log = logging.getLogger(__name__)
 
@@ -105,10 +108,10 @@ def _one_thread_here(limit: bool):
         yield
 
 
-def _start_worker(text: str, source: str) -> None:
+def _start_worker(text: str, source: str, assets: StationAssets) -> None:
     global _worker
     limit_threads()
-    _worker = ViewWorker(scenario_from_text(text, source))
+    _worker = ViewWorker(scenario_from_text(text, source), assets)
 
 
 def _run_task(task: ViewTask) -> ViewResult:
@@ -122,11 +125,14 @@ class LocalPool:
     Args:
         scenario: the loaded scenario.
         workers: the number of workers (>= 1).
+        assets: the station's files (`station.assets.prepare_assets`), given to every worker;
+            None: prepared here.
     """
 
-    def __init__(self, scenario: Scenario, workers: int):
+    def __init__(self, scenario: Scenario, workers: int, assets: StationAssets | None = None):
         self.workers = check_workers(workers)
-        self._scenario = scenario
+        assets = prepare_assets(scenario) if assets is None else assets
+        self._scenario, self._assets = scenario, assets
         self._local: ViewWorker | None = None  # built at the first batch, while the processes start
         self._executor = None
         self._started = []
@@ -134,7 +140,7 @@ class LocalPool:
             with single_thread_env():  # inherited by the workers, spawned by the submits below
                 self._executor = ProcessPoolExecutor(
                     max_workers=self.workers - 1, mp_context=multiprocessing.get_context("spawn"),
-                    initializer=_start_worker, initargs=(dump_scenario(scenario), scenario.source))
+                    initializer=_start_worker, initargs=(dump_scenario(scenario), scenario.source, assets))
                 # Start every worker now, so that they build their stations while the caller works.
                 self._started = [self._executor.submit(os.getpid) for _ in range(self.workers - 1)]
 
@@ -157,7 +163,7 @@ class LocalPool:
         remote = [task for i, task in enumerate(tasks) if i % self.workers != 0]
         futures = [self._executor.submit(_run_task, task) for task in remote] if remote else []
         if self._local is None:
-            self._local = ViewWorker(self._scenario)
+            self._local = ViewWorker(self._scenario, self._assets)
         with _one_thread_here(self.workers > 1):
             # This process's memory is summary.json's peak_rss_mb; worker_peak_rss_mb is the processes'.
             local = [replace(self._local.run(task), peak_rss_mb=0.0) for i, task in enumerate(tasks)

@@ -46,12 +46,13 @@ class PlanningScene:
         scenario: the scenario (the cell as designed; never the truth).
         margin_m: the clearance a valid configuration keeps, metres.
         cache_dir: the station's cache folder (default: the station's).
+        assets: the station's files (`station.assets.prepare_assets`); None: prepared here.
     """
 
-    def __init__(self, scenario, margin_m: float, cache_dir=None):
+    def __init__(self, scenario, margin_m: float, cache_dir=None, *, assets=None):
         from bestview_drake.station.builder import make_station
 
-        self._diagram = make_station(scenario, cache_dir=cache_dir, render=False)
+        self._diagram = make_station(scenario, assets=assets, cache_dir=cache_dir, render=False)
         self._plant = self._diagram.GetSubsystemByName("plant")
         self._scene_graph = self._diagram.GetSubsystemByName("scene_graph")
         self._context = owned(self._diagram.CreateDefaultContext())

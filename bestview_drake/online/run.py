@@ -21,8 +21,9 @@ from pathlib import Path
 from bestview_drake.hardware.interfaces import Camera, Robot
 from bestview_drake.io.atomic import write_text_atomic
 from bestview_drake.online.reader import load_plan, plan_seed
-from bestview_drake.online.sequence import Inspection, inspect, part_model
+from bestview_drake.online.sequence import Inspection, inspect
 from bestview_drake.online.verdict import save_verdict_json
+from bestview_drake.perception.model import part_model
 from bestview_drake.scenario import Scenario
 from bestview_drake.scenario.inspection import InspectionConfig, check_inspection_config
 from bestview_drake.twin.cell import real_cell

@@ -30,7 +30,6 @@ import logging
 import math
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -83,16 +82,6 @@ class Inspection:
     executions: list[Execution]
 
 
-def part_model(scenario: Scenario):
-    """The surface model of the scenario's part (trained once, then cached)."""
-    from bestview_drake.io.meshes import load_mesh
-    from bestview_drake.perception.model import load_model
-
-    source = Path(scenario.source) if scenario.source else None
-    mesh = load_mesh(Path(scenario.part.file), units=scenario.part.units, field="part.file", source=source)
-    return load_model(mesh, scenario.matching)
-
-
 def _guesses(scenario: Scenario, q: np.ndarray, scene: PlanningScene, rank: int) -> list[np.ndarray]:
     """Initial guesses of the IK that clears the OctoMap: q, then seeded random configurations."""
     rng = np.random.default_rng([scenario.seed, rank])
@@ -112,7 +101,7 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
         config: the inspection settings.
         scene: the planning scene of the scenario (obstacles are added by the mapping).
         reach_check: X_WS -> Reachability (`ReachabilityChecker.check`, on the known cell).
-        model: the part's surface model (`part_model`).
+        model: the part's surface model (`perception.model.part_model`).
         on_map, on_scan: called with the map once it is built, and with each scan and its match.
     """
     from bestview_drake.online.measure import Measurer

@@ -141,6 +141,16 @@ def load_model(mesh: trimesh.Trimesh, config: MatcherConfig, cache_dir: Path | N
     return cached_model(model_key(mesh, config), lambda: build_model(mesh, config), config, cache_dir)
 
 
+def part_model(scenario) -> SurfaceModel:
+    """The surface model of a scenario's part (`scenario.part`: file, units; `scenario.matching`),
+    trained once, then read from the cache (`load_model`)."""
+    from bestview_drake.io.meshes import load_mesh
+
+    source = Path(scenario.source) if scenario.source else None
+    mesh = load_mesh(Path(scenario.part.file), units=scenario.part.units, field="part.file", source=source)
+    return load_model(mesh, scenario.matching)
+
+
 def cached_model(key: str, build, config: MatcherConfig, cache_dir: Path | None = None) -> SurfaceModel:
     """The model of cache key `key` from the cache, or `build()` and written to it (any source:
     a mesh here, a point cloud in `perception.cloud_model`); its near-symmetries found."""

@@ -18,16 +18,18 @@ FALLBACK_SIGMA_1M_M = 0.0016
 
 def depth_sigma_1m(scenario) -> float:
     """The depth noise at 1 m, metres: the matcher's preset (`matching.depth_sigma_1m_m`), else the
-    D400's stereo noise of the scenario's sensor, else FALLBACK_SIGMA_1M_M (as the offline
-    evaluator's `depth_sigma_1m`)."""
+    D400's stereo noise of the scenario's sensor (`sensing.d400.depth_sigma_m`, its focal length
+    `sensing.realsense.intrinsics`), else (a sensor simulated without noise) FALLBACK_SIGMA_1M_M."""
     from bestview_drake.sensing.d400 import depth_sigma_m
+    from bestview_drake.sensing.realsense import intrinsics
 
     if scenario.matching.depth_sigma_1m_m > 0:
         return float(scenario.matching.depth_sigma_1m_m)
     sensor = scenario.sensor
     if not sensor.noise.enabled or sensor.noise.sigma_disparity_px <= 0:
         return FALLBACK_SIGMA_1M_M
-    fx = sensor.resolved("width") / 2 / math.tan(math.radians(sensor.resolved("hfov_deg")) / 2)
+    fx = intrinsics(sensor.resolved("width"), sensor.resolved("height"), sensor.resolved("hfov_deg"),
+                    sensor.resolved("vfov_deg"))[0, 0]
     return float(depth_sigma_m(1.0, fx, sensor.resolved("baseline_m"), sensor.noise.sigma_disparity_px))
 
 

@@ -192,14 +192,15 @@ class ReachabilityChecker:
         return p_W_shoulder, bound + self._config.position_tolerance_m
 
 
-def reachability_checker(scenario, cache_dir=None) -> ReachabilityChecker:
-    """A checker on its own station without renderer or camera.
+def reachability_checker(scenario, cache_dir=None, *, assets=None) -> ReachabilityChecker:
+    """A checker on its own station without renderer or camera, built from `assets` (the
+    station's files, `station.assets.prepare_assets`; None: prepared here).
 
     A renderer makes every pose update of the scene graph dearer (the render engine's poses are
     updated with the proximity ones), so IK on a render-free station is about 3x faster.
     """
     from bestview_drake.station.builder import make_station
 
-    diagram = make_station(scenario, cache_dir=cache_dir, render=False)
+    diagram = make_station(scenario, assets=assets, cache_dir=cache_dir, render=False)
     return ReachabilityChecker(diagram, scenario.reachability, scenario.robot.q_home, scenario.seed)
 

@@ -7,7 +7,8 @@ station):
 2. the Panda arm welded at its base pose X_WB, the flange welded to panda_link8 (the end-effector
    frame E) and the RealSense housing welded so that its depth frame S sits at X_ES; the scene
    welded at X_WA (full mesh for rendering, convex pieces for collision), the part at X_WP
-   (its convex hull for collision) and the scenario's extra models at their poses;
+   (its convex hull for collision) and the scenario's extra models at their poses, all from the
+   files `station.assets.prepare_assets` prepared (once per command: the builder reads no mesh);
 3. Finalize, then the SRDF's disabled collision pairs as collision filters;
 4. an RgbdSensor on the camera's depth frame (intrinsics, clipping and depth range from the
    sensor preset), the D400 effects on its depth image, and a DepthImageToPointCloud that gives
@@ -58,20 +59,14 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraInfo, PixelType, RgbdSensor
 
-from bestview_drake.io.meshes import describe_mesh_file
 from bestview_drake.lifetimes import STATION_BATCH, collect_here, owned
 from bestview_drake.paths import MODELS_DIR
 from bestview_drake.scenario import Scenario, pose
 from bestview_drake.sensing.d400 import D400Effects
 from bestview_drake.sensing.realsense import PRESETS, intrinsics
 from bestview_drake.station.arms import arm_urdf
-from bestview_drake.station.convex_pieces import convex_pieces
-from bestview_drake.station.drake_meshes import drake_obj
-from bestview_drake.station.panda import (
-    END_EFFECTOR_LINK,
-    default_cache_dir,
-    srdf_disabled_pairs,
-)
+from bestview_drake.station.assets import BodyAssets, StationAssets, prepare_assets
+from bestview_drake.station.panda import END_EFFECTOR_LINK, srdf_disabled_pairs
 from bestview_drake.systems.d400_system import D400DepthEffects
 
 _log = logging.getLogger(__name__)
@@ -144,6 +139,7 @@ def make_station(
     scenario: Scenario,
     meshcat=None,
     *,
+    assets: StationAssets | None = None,
     cache_dir: Path | None = None,
     render: bool = True,
     position_input: bool = False,
@@ -154,7 +150,10 @@ def make_station(
     Args:
         scenario: a loaded scenario (`load_scenario`), mesh paths absolute.
         meshcat: optional pydrake.geometry.Meshcat to visualize in.
-        cache_dir: where converted meshes and convex pieces are kept (default: ~/.cache).
+        assets: the scenario's mesh files (`station.assets.prepare_assets`, once per command);
+            None prepares them here (from the cache when they were before).
+        cache_dir: where converted meshes and convex pieces are kept, with assets None (default:
+            ~/.cache); the arm's converted meshes are kept in the assets' folder.
         render: add the renderer and camera systems (False gives a lighter diagram for
             pure collision and kinematics work).
         position_input: drive the geometry from an input port `panda.position` (7 joint
@@ -172,8 +171,7 @@ def make_station(
         thread's dead stations are freed here first, once it holds STATION_BATCH objects).
     """
     collect_here(STATION_BATCH)
-    cache_dir = cache_dir or default_cache_dir()
-    source = Path(scenario.source) if scenario.source else None
+    assets = prepare_assets(scenario, cache_dir) if assets is None else assets.check(scenario)
     builder = DiagramBuilder()
     if position_input:
         plant = builder.AddNamedSystem("plant", MultibodyPlant(time_step=0.0))
@@ -185,19 +183,12 @@ def make_station(
         plant.set_name("plant")
         scene_graph.set_name("scene_graph")
 
-    panda = _add_panda(plant, scenario, cache_dir, robot_urdf)
+    panda = _add_panda(plant, scenario, assets.cache_dir, robot_urdf)
     camera_frame = _add_flange_and_camera(plant, scenario)
-    _add_fixed_mesh_body(
-        plant, "scene", scenario.scene.file, scenario.scene.units, pose(scenario.scene.X_WA),
-        SCENE_COLOR, source, cache_dir, field="scene.file", collision="pieces",
-        collision_file=scenario.scene.collision_file,
-    )
-    _add_fixed_mesh_body(
-        plant, "part", scenario.part.file, scenario.part.units, pose(scenario.part.X_WP),
-        PART_COLOR, source, cache_dir, field="part.file", collision="hull",
-    )
-    for index, extra in enumerate(scenario.extra_models):
-        _add_extra_model(plant, index, extra, source, cache_dir)
+    _add_fixed_body(plant, "scene", assets.scene, pose(scenario.scene.X_WA), SCENE_COLOR)
+    _add_fixed_body(plant, "part", assets.part, pose(scenario.part.X_WP), PART_COLOR)
+    for extra, files in zip(scenario.extra_models, assets.extras):
+        _add_extra_model(plant, extra, files)
     if position_input:
         # The arm moves kinematically (the input drives the geometry); its unused continuous state
         # stays at rest without gravity, so a Simulator takes a few large steps between events
@@ -225,22 +216,6 @@ def make_station(
     return diagram
 
 
-def check_meshes(scenario: Scenario, cache_dir: Path | None = None) -> None:
-    """Reads, checks and converts (`drake_obj`, cached by content) every mesh the station of
-    `scenario` loads, so that a broken file is one MeshError naming its field here, in the
-    calling process, before worker processes build stations of their own."""
-    cache_dir = cache_dir or default_cache_dir()
-    source = Path(scenario.source) if scenario.source else None
-    meshes = [(scenario.scene.file, scenario.scene.units, "scene.file", False),
-              (scenario.scene.collision_file, scenario.scene.units, "scene.collision_file", False),
-              (scenario.part.file, scenario.part.units, "part.file", True)]
-    meshes += [(extra.file, extra.units, f"extra_models[{i}].file", False) for i, extra in enumerate(scenario.extra_models)
-               if Path(extra.file).suffix.lower() not in (".sdf", ".urdf", ".xml")]
-    for file, units, field, solid in meshes:
-        if file:
-            drake_obj(file, units=units, field=field, source=source, cache_dir=cache_dir, solid=solid)
-
-
 def _add_panda(plant: MultibodyPlant, scenario: Scenario, cache_dir: Path, robot_urdf: Path | None = None):
     (panda,) = Parser(plant).AddModels(str(robot_urdf or arm_urdf(scenario.robot.model, cache_dir)))
     plant.WeldFrames(
@@ -262,64 +237,30 @@ def _add_flange_and_camera(plant: MultibodyPlant, scenario: Scenario):
     return depth_frame
 
 
-def _add_fixed_mesh_body(
-    plant: MultibodyPlant,
-    name: str,
-    mesh_file: str,
-    units: str,
-    X_WB: RigidTransform,
-    color: np.ndarray,
-    source: Path | None,
-    cache_dir: Path,
-    *,
-    field: str,
-    collision: str,
-    collision_file: str = "",
-) -> None:
-    """A body welded to the world at X_WB: the full mesh to see, convex shapes to collide with.
-
-    Args:
-        field: the scenario field of mesh_file, for error messages (e.g. "scene.file").
-        collision: "hull" (the mesh's convex hull), "pieces" (collision_file's connected
-            components if given, else a cached CoACD decomposition of the mesh) or "none".
-    """
+def _add_fixed_body(plant: MultibodyPlant, name: str, files: BodyAssets, X_WB: RigidTransform,
+                    color: np.ndarray) -> None:
+    """A body welded to the world at X_WB: its OBJ to see, its convex pieces to collide with."""
     instance = plant.AddModelInstance(name)
     body = plant.AddRigidBody(name, instance, SpatialInertia.SolidBoxWithMass(1.0, 0.1, 0.1, 0.1))
-    obj = drake_obj(mesh_file, units=units, field=field, source=source, cache_dir=cache_dir, solid=collision == "hull")
-    plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(str(obj)), f"{name}_visual", color)
-    if collision == "hull":
-        pieces = [obj]
-    elif collision == "pieces" and collision_file:
-        collision_field = field.replace(".file", ".collision_file")
-        collision_obj = drake_obj(collision_file, units=units, field=collision_field, source=source, cache_dir=cache_dir)
-        what = describe_mesh_file(Path(collision_file), field=collision_field, source=source)
-        pieces = convex_pieces(collision_obj, cache_dir / "convex", decompose=False, name=what)
-    elif collision == "pieces":
-        _log.info("Decomposing %s into convex pieces for collision (cached)", mesh_file)
-        what = describe_mesh_file(Path(mesh_file), field=field, source=source)
-        pieces = convex_pieces(obj, cache_dir / "convex", name=what)
-    else:
-        pieces = []
+    plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(str(files.visual)), f"{name}_visual", color)
     friction = CoulombFriction(0.5, 0.5)
-    for index, piece in enumerate(pieces):
+    for index, piece in enumerate(files.collision):
         plant.RegisterCollisionGeometry(body, RigidTransform(), Convex(str(piece)), f"{name}_collision_{index}", friction)
     plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WB)
 
 
-def _add_extra_model(plant: MultibodyPlant, index: int, extra, source: Path | None, cache_dir: Path) -> None:
-    """An extra model of the scenario (FixedModelConfig) welded to the world."""
+def _add_extra_model(plant: MultibodyPlant, extra, files: BodyAssets | None) -> None:
+    """An extra model of the scenario (FixedModelConfig) welded to the world: an SDF/URDF parsed
+    (files None), else its prepared files."""
     X_WM = pose(extra.X_WM)
-    if Path(extra.file).suffix.lower() in (".sdf", ".urdf", ".xml"):
+    if files is None:
         parser = Parser(plant, extra.name)
         parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
         (instance,) = parser.AddModels(extra.file)
         body = plant.get_body(plant.GetBodyIndices(instance)[0])
         plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WM)
     else:
-        _add_fixed_mesh_body(
-            plant, extra.name, extra.file, extra.units, X_WM, np.asarray(extra.color), source, cache_dir,
-            field=f"extra_models[{index}].file", collision="pieces" if extra.collision else "none",
-        )
+        _add_fixed_body(plant, extra.name, files, X_WM, np.asarray(extra.color))
 
 
 def _apply_srdf_filters(plant: MultibodyPlant, scene_graph) -> None:

@@ -1,4 +1,4 @@
-"""The offline run's controller: picks views, commands the arm, scores the matches, stops.
+"""The offline run's controller: picks views, commands the arm, has the matches recorded, stops.
 
     bo.q (7 joint angles) ──► station panda.position ──► camera.point_cloud ──► matcher
         ▲                                                                         │
@@ -6,30 +6,32 @@
 
 Every second of simulated time a periodic unrestricted update
 1. evaluates the view chosen by the previous update: it pulls the `outcome` input (which renders
-   the scan and matches the part, lazily: an unreachable view is never rendered) and turns it
-   into the cost (J1/J2) of the score that counts (only a correct match counts);
+   the scan and matches the part, lazily: an unreachable view is never rendered), each stage
+   timed (`timing.timed_stages`), and has the run's log record it and give its cost (J1/J2);
 2. feeds the cost to the policy and asks it for the next view;
-3. records every view, the unreachable ones the policy skipped included;
+3. has every view recorded, the unreachable ones the policy skipped included;
 4. ends the simulation (EventStatus.ReachedTermination) when the policy has nothing left.
 
 With a worker pool behind it, an update instead asks the policy for a batch of views and has
 the pool's workers (each with its own station and matcher) check, render and match them in
 parallel; the `q` output then shows the batch's last view.
 
-The run's state (the policy's state, the current view, the records, the time spent per stage)
-lives in the Context. It is an immutable value shared, not copied, between updates.
+The run's state (the policy's state, the current view, the log: `RunLog`, the offline run's
+`offline.evaluation.RunLog`) lives in the Context. It is an immutable value shared, not copied,
+between updates.
 """
 
 from __future__ import annotations
 
 import logging
-import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Callable, Protocol
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from bestview_drake.timing import timed_stages
 
 _log = logging.getLogger(__name__)
 
@@ -61,23 +63,37 @@ class ViewPolicy(Protocol):
     def observe(self, state, view, cost: float) -> object:
         """The state after the view's cost (J1/J2)."""
 
+    def takes_unreachable(self, view) -> bool:
+        """Whether an unreachable view it proposed is observed too (with its cost, unrendered:
+        the thesis's penalty mode) rather than only recorded."""
+
+
+class RunLog(Protocol):
+    """The run's record keeping (`offline.evaluation.RunLog`): an immutable value, each method
+    giving a new one."""
+
+    evaluations: int
+    best_score: float
+
+    def evaluated(self, view, outcome, stages: dict, rss_mb: float, observed: bool) -> tuple["RunLog", float]:
+        """(the log with the view's row, its stage times and memory, the view's cost); `outcome`
+        is the Match, None for a view not rendered; `observed`: the view counts as an evaluation."""
+
+    def skipped(self, views) -> "RunLog":
+        """The log with the rows of unreachable views the policy skipped (not rendered, not observed)."""
+
 
 @dataclass(frozen=True)
 class RunState:
-    """The controller's state: the policy's, the view under evaluation, the records so far."""
+    """The controller's state: the policy's, the view under evaluation, the run's log."""
 
     policy_state: object
     current: object  # the policy's View under evaluation, or None
-    records: tuple = ()
-    evaluations: int = 0
-    best_score: float = 0.0
-    stage_time_s: dict = field(default_factory=dict)
-    worker_peak_rss_mb: float = 0.0
+    log: RunLog
 
     def __deepcopy__(self, memo) -> "RunState":
         # Drake copies an abstract state value on every update; this value is immutable (frozen,
-        # tuples of frozen records), so sharing it is safe and keeps the copy O(1) instead of
-        # O(records).
+        # its log too), so sharing it is safe and keeps the copy O(1) instead of O(records).
         return self
 
 
@@ -85,12 +101,9 @@ class ViewController(LeafSystem):
     """Drives an offline run.
 
     Args:
-        policy: the `ViewPolicy` that picks the views (a policy with a `config` whose
-            `thesis_mode` is set also observes the unreachable views it proposes).
+        policy: the `ViewPolicy` that picks the views.
         q_home: the arm's joint angles (7,) while no view is commanded.
-        record: `record(view, outcome, iteration) -> (ViewRecord, cost)`: the row and
-            cost of a view; outcome is the matcher's Match, None for a view that was not
-            rendered (unreachable); iteration is the number of views evaluated before it.
+        log: the run's `RunLog` before any view (it records the views and gives their costs).
         budget: the most views to render (the policy may stop earlier).
         progress: called with (evaluations, budget, best score) after each evaluation.
         pool: None: each view is evaluated through the diagram (q -> station -> matcher ->
@@ -102,24 +115,23 @@ class ViewController(LeafSystem):
             timed.
     """
 
-    def __init__(self, policy: ViewPolicy, q_home, record: Callable, budget: int, progress: Callable | None = None,
+    def __init__(self, policy: ViewPolicy, q_home, log: RunLog, budget: int, progress: Callable | None = None,
                  pool=None, batch: int = 1, stages: tuple = ()):
         super().__init__()
         self._policy = policy
         self._q_home = np.asarray(q_home, dtype=float)
-        self._record = record
         self._budget = budget
         self._progress = progress
         self._pool = pool
         self._batch = max(1, batch) if pool is not None else 1
         self._outcome = self.DeclareAbstractInputPort("outcome", AbstractValue.Make(object()))
         self._stages = [(name, self.DeclareAbstractInputPort(name, model)) for name, model in stages]
-        self._state_index = self.DeclareAbstractState(AbstractValue.Make(RunState(policy.initial(), None)))
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(RunState(policy.initial(), None, log)))
         self.DeclareVectorOutputPort("q", BasicVector(len(self._q_home)), self._calc_q, {self.abstract_state_ticket(self._state_index)})
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0, 0.0, self._update)
 
     def run_state(self, context) -> RunState:
-        """The run's state in `context` (records, evaluations, stage times)."""
+        """The run's state in `context` (the policy's, the current view, the log)."""
         return context.get_abstract_state(self._state_index).get_value()
 
     def _calc_q(self, context, output) -> None:
@@ -129,86 +141,48 @@ class ViewController(LeafSystem):
 
     def _update(self, context, state) -> EventStatus:
         run = self.run_state(context)
-        step = _Step(run, self)
+        policy_state, log = run.policy_state, run.log
         if self._pool is None:
             if run.current is not None:
                 view = run.current
                 outcome, stages = self._evaluate_here(context) if view.reach.reachable else (None, {})
-                step.evaluated(view, outcome, stages)
-            views = step.next_views(1, unchecked=False)
+                policy_state, log = self._evaluated(policy_state, log, view, outcome, stages)
+            views, policy_state, log = self._next_views(policy_state, log, 1, unchecked=False)
             current = views[0] if views else None
         else:
-            views = step.next_views(self._batch, unchecked=True)
+            views, policy_state, log = self._next_views(policy_state, log, self._batch, unchecked=True)
             results = self._pool.evaluate(views)
             for view, result in zip(views, results):
                 if view.reach is None:  # checked by the worker
                     view = replace(view, reach=result.reach)
                     self._policy.space.learn(view)
-                step.evaluated(view, result.match, result.stages, result.peak_rss_mb)
+                policy_state, log = self._evaluated(policy_state, log, view, result.match, result.stages,
+                                                    result.peak_rss_mb)
             current = views[-1] if views else None
-        new = step.state(current)
-        state.get_mutable_abstract_state(self._state_index).set_value(new)
+        state.get_mutable_abstract_state(self._state_index).set_value(RunState(policy_state, current, log))
         if not views:
-            return EventStatus.ReachedTermination(self, f"run finished after {new.evaluations} evaluations")
+            return EventStatus.ReachedTermination(self, f"run finished after {log.evaluations} evaluations")
         return EventStatus.Succeeded()
 
     def _evaluate_here(self, context):
         """The outcome of the commanded view through the diagram, each stage timed."""
-        stages = {}
-        for name, port in self._stages:
-            start = time.perf_counter()
-            port.Eval(context)
-            stages[name] = time.perf_counter() - start
-        start = time.perf_counter()
-        outcome = self._outcome.Eval(context)
-        stages["match"] = time.perf_counter() - start
-        return outcome, stages
+        stages = [(name, lambda port=port: port.Eval(context)) for name, port in self._stages]
+        return timed_stages([*stages, ("match", lambda: self._outcome.Eval(context))])
 
+    def _evaluated(self, policy_state, log: RunLog, view, outcome, stages: dict, rss_mb: float = 0.0):
+        """(policy state, log) after an evaluated view: recorded, and observed when it is reachable
+        or the policy takes it in unreachable."""
+        observed = view.reach.reachable or self._policy.takes_unreachable(view)
+        log, cost = log.evaluated(view, outcome if view.reach.reachable else None, stages, rss_mb, observed)
+        if observed:
+            policy_state = self._policy.observe(policy_state, view, cost)
+            if self._progress is not None:
+                self._progress(log.evaluations, self._budget, log.best_score)
+        return policy_state, log
 
-class _Step:
-    """One update's bookkeeping: records, policy state, counts and stage times (new values only:
-    the RunState it started from is never changed)."""
-
-    def __init__(self, run: RunState, controller: ViewController):
-        self._c = controller
-        self.records = list(run.records)
-        self.policy_state = run.policy_state
-        self.evaluations, self.best = run.evaluations, run.best_score
-        self.stage_time_s = dict(run.stage_time_s)
-        self.peak_rss_mb = run.worker_peak_rss_mb
-
-    def evaluated(self, view, outcome, stages: dict, rss_mb: float = 0.0) -> None:
-        c = self._c
-        for name, seconds in stages.items():
-            self.stage_time_s[name] = self.stage_time_s.get(name, 0.0) + seconds
-        self.peak_rss_mb = max(self.peak_rss_mb, rss_mb)
-        if not view.reach.reachable and not _enters_policy(c._policy, view):
-            self.records.append(c._record(view, None, self.evaluations)[0])
-            return
-        record, cost = c._record(view, outcome if view.reach.reachable else None, self.evaluations)
-        self.records.append(record)
-        self.policy_state = c._policy.observe(self.policy_state, view, cost)
-        self.evaluations += 1
-        if record.correct:
-            self.best = max(self.best, record.score)
-        if c._progress is not None:
-            c._progress(self.evaluations, c._budget, self.best)
-
-    def next_views(self, size: int, unchecked: bool) -> list:
-        c = self._c
-        if self.evaluations >= c._budget:
-            return []
-        views, self.policy_state, skipped = c._policy.next_batch(self.policy_state, size, unchecked=unchecked)
-        for unreachable in skipped:
-            self.records.append(c._record(unreachable, None, self.evaluations)[0])
-        return views
-
-    def state(self, current) -> RunState:
-        return RunState(self.policy_state, current, tuple(self.records), self.evaluations, self.best,
-                        dict(self.stage_time_s), self.peak_rss_mb)
-
-
-def _enters_policy(policy, view) -> bool:
-    """Whether an unreachable view proposed by the policy is evaluated (the thesis's penalty mode)."""
-    config = getattr(policy, "config", None)
-    return bool(config is not None and config.thesis_mode)
+    def _next_views(self, policy_state, log: RunLog, size: int, unchecked: bool):
+        """(the policy's next views, policy state, log with the unreachable views it skipped)."""
+        if log.evaluations >= self._budget:
+            return [], policy_state, log
+        views, policy_state, skipped = self._policy.next_batch(policy_state, size, unchecked=unchecked)
+        return views, policy_state, log.skipped(skipped)
