@@ -45,6 +45,7 @@ def run_sense(args: argparse.Namespace) -> int:
     from bestview_drake.planning.reachability import reachability_checker
     from bestview_drake.scenario import load_scenario, overlay_of
     from bestview_drake.sensing.scan import take_scan
+    from bestview_drake.station.assets import prepare_assets
     from bestview_drake.station.builder import make_station
     from bestview_drake.station.hpr_scene import hpr_scan
     from bestview_drake.views import view_sphere
@@ -55,8 +56,9 @@ def run_sense(args: argparse.Namespace) -> int:
         sphere = view_sphere(scenario)
         phi, theta = math.radians(args.phi), wrap_angle(math.radians(args.theta))
         X_WS = sphere.sensor_pose(phi, theta)
-        diagram = make_station(scenario)
-        checker = reachability_checker(scenario)
+        assets = prepare_assets(scenario)  # once for both stations
+        diagram = make_station(scenario, assets=assets)
+        checker = reachability_checker(scenario, assets=assets)
         reach = checker.check(X_WS)
         xyzq = xyz_quat(X_WS)
         print(

@@ -29,7 +29,6 @@ on the plant's context inside the diagram's context, then evaluate the ports.
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -68,8 +67,6 @@ from bestview_drake.station.arms import arm_urdf
 from bestview_drake.station.assets import BodyAssets, StationAssets, prepare_assets
 from bestview_drake.station.panda import END_EFFECTOR_LINK, srdf_disabled_pairs
 from bestview_drake.systems.d400_system import D400DepthEffects
-
-_log = logging.getLogger(__name__)
 
 RENDERER = "vtk"
 SCENE_COLOR = np.array([0.55, 0.62, 0.70, 1.0])
