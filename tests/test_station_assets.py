@@ -34,7 +34,8 @@ def u_cell(tmp_path, monkeypatch):
         sensor: {noise: {enabled: false}, width: 64, height: 48}
         planner: {grid_n_phi: 2, grid_n_theta: 2}
         """))
-    monkeypatch.setattr(cp, "_coacd_pieces", lambda component, threshold, settings: [component.convex_hull])
+    # CoACD stands aside: the U becomes two pieces (its hull twice), fast.
+    monkeypatch.setattr(cp, "_coacd_pieces", lambda component, threshold, settings: [component.convex_hull] * 2)
     return path
 
 
@@ -76,14 +77,15 @@ def test_a_plan_converts_and_decomposes_each_mesh_once(u_cell, tmp_path, monkeyp
 def test_stations_and_workers_build_from_the_prepared_files_alone(u_cell, monkeypatch):
     scenario = load_scenario(u_cell)
     assets = prepare_assets(scenario)
-    assert len(assets.scene.collision) == 3 and assets.part.collision == (assets.part.visual,)
+    assert len(assets.scene.collision) == 2 and assets.part.collision == (assets.part.visual,)
     assert pickle.loads(pickle.dumps(assets)) == assets  # what a worker process gets
     _refuse_mesh_entries(monkeypatch)
     station = make_station(scenario, assets=assets, render=False)
     inspector = station.GetSubsystemByName("scene_graph").model_inspector()
     names = {inspector.GetName(g) for g in inspector.GetAllGeometryIds()}
-    assert {"scene::scene_collision_0", "scene::scene_collision_2", "part::part_collision_0"} <= names
-    assert "scene::scene_collision_3" not in names
+    assert {"scene::scene_visual", "scene::scene_collision_0", "scene::scene_collision_1", "part::part_visual",
+            "part::part_collision_0"} <= names
+    assert "scene::scene_collision_2" not in names and "part::part_collision_1" not in names
     ViewWorker(scenario, assets)  # its reachability station and its rendering one
 
 
