@@ -21,8 +21,8 @@ found) and those on the fixture's CAD (the scene sampled near the part, its regi
 the surface's normal, weighted by the sensor's depth noise (`perception.twins.depth_sigma_1m`).
 
 `ViewWorker` is what one worker process holds: a render-free station for reachability and the
-pipeline's diagram, both from the files the calling process prepared; `run(task)` checks (if the task's reachability is not known), renders and
-matches one view, and gives its detectable errors.
+pipeline's diagram, both from the files the calling process prepared; `run(task)` checks (if the
+task's reachability is not known), renders and matches one view, and gives its detectable errors.
 """
 
 from __future__ import annotations
