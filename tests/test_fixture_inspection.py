@@ -27,7 +27,6 @@ from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.sequence import inspect
 from bestview_drake.online.verdict import (
-from bestview_drake.perception.model import part_model
     ABSENT,
     BASE,
     FAIL,
@@ -46,6 +45,7 @@ from bestview_drake.perception.model import part_model
     nearest_equivalent,
     save_verdict_json,
 )
+from bestview_drake.perception.model import part_model
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception.fixture import RegistrationSettings, fixture_model, register_fixture
 from bestview_drake.planning.reachability import reachability_checker
