@@ -45,9 +45,9 @@ from bestview_drake.online.verdict import (
     nearest_equivalent,
     save_verdict_json,
 )
-from bestview_drake.perception.model import part_model
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.perception.fixture import RegistrationSettings, fixture_model, register_fixture
+from bestview_drake.perception.model import part_model
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.scenario.inspection import FixtureConfig
