@@ -1,7 +1,7 @@
 """Stage timing: steps run in order, each one's wall time measured on its own.
 
 The offline run pulls a view's stages (render, D400 effects, cloud, match) one after the other,
-in its own diagram (`systems.view_controller`) and in a worker's (`offline.evaluator`), so that
+in its own diagram (`systems.view_controller`) and in a worker's (`offline.view_pipeline`), so that
 each stage's time is its own: Drake caches each output, and a later stage reuses the earlier
 ones' results.
 """

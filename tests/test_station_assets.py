@@ -9,7 +9,7 @@ import trimesh
 
 from bestview_drake import demo_scene
 from bestview_drake.cli import main
-from bestview_drake.offline.evaluator import ViewWorker
+from bestview_drake.offline.view_pipeline import ViewWorker
 from bestview_drake.scenario import load_scenario
 from bestview_drake.station import convex_pieces as cp
 from bestview_drake.station import drake_meshes

@@ -4,7 +4,7 @@
 
 Rows (all on scenes/demo.yaml unless said otherwise):
 1. per reachable view, one core: render + D400 effects + world cloud + match + score, timed
-   stage by stage by a ViewWorker (offline/evaluator.py) on the reachable views of a 10 x 10
+   stage by stage by a ViewWorker (offline/view_pipeline.py) on the reachable views of a 10 x 10
    grid; median, p10, p90;
 2. `bestview plan scenes/demo.yaml --method bo` as a user runs it (a fresh process, report and
    scene.html included, default workers = cores), for `--seeds` seeds: cold (reachability not
@@ -59,7 +59,7 @@ def _bestview(args: list[str], tree: Path | None = None, env: dict | None = None
 def per_view(views: int) -> dict:
     """Stage times of single views on one core (this process limited to one thread)."""
     from bestview_drake.geometry.viewpoints import sphere_grid
-    from bestview_drake.offline.evaluator import ViewTask, ViewWorker
+    from bestview_drake.offline.view_pipeline import ViewTask, ViewWorker
     from bestview_drake.offline.workers import limit_threads
     from bestview_drake.scenario import load_scenario
     from bestview_drake.views import view_sphere

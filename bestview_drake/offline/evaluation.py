@@ -104,7 +104,7 @@ def detectable_errors(p_WM: np.ndarray, n_WM: np.ndarray, p_WS: np.ndarray, X_WP
 
     Args:
         p_WM, n_WM: (M, 3) the part's surface points the view sees (the scan's points on it:
-            `evaluator.Detectability`) and their unit normals, world frame, metres.
+            `view_pipeline.Detectability`) and their unit normals, world frame, metres.
         p_WS: (3,) the sensor's position.
         X_WP: (4, 4) the part's nominal pose (the twists are taken about its origin).
         sigma_1m_m: the depth noise at 1 m, metres (> 0).

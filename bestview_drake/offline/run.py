@@ -32,7 +32,7 @@ from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective, r
 from bestview_drake.lifetimes import owned
 from bestview_drake.offline.compare import cell_key
 from bestview_drake.offline.evaluation import RunLog, judge, view_record
-from bestview_drake.offline.evaluator import (
+from bestview_drake.offline.view_pipeline import (
     STAGES,
     Detectability,
     add_view_pipeline,

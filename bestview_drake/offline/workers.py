@@ -3,7 +3,7 @@
 Drake diagrams do not pickle, nor do the scenario's Drake schema types: a worker gets the
 scenario as YAML text (`dump_scenario`, sent once when the worker starts) and the station's files
 the calling process prepared (`station.assets.StationAssets`: paths), and builds its own
-`ViewWorker` (offline/evaluator.py) from them. Tasks and results are small picklable values
+`ViewWorker` (offline/view_pipeline.py) from them. Tasks and results are small picklable values
 (a pose, a Reachability, a Match).
 
 - `LocalPool`: N workers on this machine: this process and N - 1 worker processes
@@ -33,7 +33,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 
 from bestview_drake.errors import BestviewError
-from bestview_drake.offline.evaluator import ViewResult, ViewTask, ViewWorker
+from bestview_drake.offline.view_pipeline import ViewResult, ViewTask, ViewWorker
 from bestview_drake.scenario import Scenario, dump_scenario, scenario_from_text
 from bestview_drake.station.assets import StationAssets, prepare_assets
 

@@ -11,7 +11,7 @@ is mounted in, as a metrologist would, and those errors cancel.
     fixture_model   points sampled on the scene's CAD (p_WF, n_WF), less those within a margin of
                     the part's nominal surface (the part's region cut out)
     scene_fixture   the fixture model of a scenario (its scene's CAD sampled near the part; the
-                    inspection's and the planner's `offline.evaluator.Detectability`)
+                    inspection's and the planner's `offline.view_pipeline.Detectability`)
     register_fixture  point-to-plane ICP (Chen and Medioni 1992) of the scan, the part's region
                     cut out likewise, onto the model's faces that face the sensor, from X_RS:
                     Gauss-Newton with Tukey biweights (iteratively reweighted least squares),

@@ -1,4 +1,4 @@
-"""The evaluation of a view at the cost of its parts: render, D400 effects, world cloud, match.
+"""One view's pipeline, at the cost of its parts: render, D400 effects, world cloud, match.
 
 `add_view_pipeline` adds the station (commanded through `panda.position`) and the SurfaceMatcher
 to a diagram builder, from the station's prepared files (`station.assets`); the offline run's
