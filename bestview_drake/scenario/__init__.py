@@ -9,6 +9,7 @@ are degrees, lengths metres.
                        check_scenario (every section), pose
     checks.py          Where and fail: every check's message "FILE: dotted.field: expected ..., got ..."
     cell.py            scene, part, extra_models, robot, reachability
+    assembly.py        parts (an assembly; `part` is the one-part shorthand), assembly (set cover, cycle time)
     sensor.py          sensor (D415/D435 presets, noise), view_sphere
     planner.py         planner (METHODS, COST_FUNCTIONS, ACQUISITIONS)
     matching.py        matching (BACKENDS)
@@ -28,6 +29,7 @@ merged onto it before it is checked, so a bad option reads like a bad file:
     scenario = load_scenario(args.scenario, [overlay], "the command line")
 """
 
+from bestview_drake.scenario.assembly import AssemblyConfig, AssemblyPartConfig, part_tolerance
 from bestview_drake.scenario.cell import FixedModelConfig, PartConfig, ReachabilityConfig, RobotConfig, SceneConfig
 from bestview_drake.scenario.checks import Where, fail
 from bestview_drake.scenario.inspection import InspectionConfig
@@ -36,10 +38,12 @@ from bestview_drake.scenario.loading import (
     apply_overlay,
     check_scenario,
     dump_scenario,
+    is_one_part,
     load_scenario,
     overlay_of,
     pose,
     scenario_from_text,
+    with_parts,
 )
 from bestview_drake.scenario.matching import BACKENDS, MatcherConfig
 from bestview_drake.scenario.planner import ACQUISITIONS, COST_FUNCTIONS, METHODS, PlannerConfig
@@ -47,8 +51,9 @@ from bestview_drake.scenario.reconstruction import ReconstructionConfig
 from bestview_drake.scenario.sensor import NoiseConfig, SensorConfig, ViewSphereConfig
 
 __all__ = [
-    "ACQUISITIONS", "BACKENDS", "COST_FUNCTIONS", "METHODS", "FixedModelConfig", "InspectionConfig", "MatcherConfig",
-    "NoiseConfig", "PartConfig", "PlannerConfig", "ReachabilityConfig", "ReconstructionConfig", "RobotConfig",
-    "Scenario", "SceneConfig", "SensorConfig", "ViewSphereConfig", "Where", "apply_overlay", "check_scenario",
-    "dump_scenario", "fail", "load_scenario", "overlay_of", "pose", "scenario_from_text",
+    "ACQUISITIONS", "BACKENDS", "COST_FUNCTIONS", "METHODS", "AssemblyConfig", "AssemblyPartConfig", "FixedModelConfig",
+    "InspectionConfig", "MatcherConfig", "NoiseConfig", "PartConfig", "PlannerConfig", "ReachabilityConfig",
+    "ReconstructionConfig", "RobotConfig", "Scenario", "SceneConfig", "SensorConfig", "ViewSphereConfig", "Where",
+    "apply_overlay", "check_scenario", "dump_scenario", "fail", "is_one_part", "load_scenario", "overlay_of",
+    "part_tolerance", "pose", "scenario_from_text", "with_parts",
 ]

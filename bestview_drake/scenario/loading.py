@@ -9,7 +9,9 @@ Loading goes in a fixed order, the same for a file and for a file with overlays:
 3. check the keys and the scalar types, then build the dataclasses (`yaml_load_typed`);
 4. make the mesh and calibration paths absolute (relative to the file) and read X_ES from the
    calibration file when the sensor names one;
-5. run every section's check.
+5. run every section's check;
+6. normalise the parts (`scenario.assembly`): `part:` alone becomes the one-element `parts`,
+   `parts:` alone sets `part` to its first element (`with_parts`).
 
 Any failure is a ScenarioError whose one line names the file (and its overlays) and the dotted
 field.
@@ -29,6 +31,13 @@ from pydrake.math import RigidTransform
 from bestview_drake.errors import BestviewError, ScenarioError
 from bestview_drake.io.calibration_file import load_calibrated_X_ES
 from bestview_drake.io.typed_yaml import TaggedMapping, load_typed_data, merge_yaml, parse_yaml, read_yaml_file
+from bestview_drake.scenario.assembly import (
+    SHORTHAND_NAME,
+    AssemblyConfig,
+    AssemblyPartConfig,
+    check_assembly,
+    check_parts,
+)
 from bestview_drake.scenario.cell import (
     FixedModelConfig,
     PartConfig,
@@ -56,6 +65,8 @@ class Scenario:
 
     scene: SceneConfig = field(default_factory=SceneConfig)
     part: PartConfig = field(default_factory=PartConfig)
+    parts: list[AssemblyPartConfig] = field(default_factory=list)
+    assembly: AssemblyConfig = field(default_factory=AssemblyConfig)
     view_sphere: ViewSphereConfig = field(default_factory=ViewSphereConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -73,9 +84,14 @@ class Scenario:
 
 def check_scenario(scenario: Scenario, where: Where) -> None:
     """Runs every section's check (the sensor before the view sphere, whose radius range lies in
-    the sensor's depth range). Raises where.error naming the dotted field."""
+    the sensor's depth range; `parts` when given, else the shorthand `part`). Raises where.error
+    naming the dotted field."""
     check_scene(scenario.scene, where.at("scene"))
-    check_part(scenario.part, where.at("part"))
+    if scenario.parts:
+        check_parts(scenario.parts, where, taken=[model.name for model in scenario.extra_models])
+    else:
+        check_part(scenario.part, where.at("part"))
+    check_assembly(scenario.assembly, where.at("assembly"))
     check_sensor(scenario.sensor, where.at("sensor"))
     check_view_sphere(scenario.view_sphere, where.at("view_sphere"), scenario.sensor)
     check_robot(scenario.robot, where.at("robot"))
@@ -167,13 +183,40 @@ def _yaml_value(value: object) -> object:
 
 def _load(data: dict, path: Path, label: str) -> Scenario:
     scenario = load_typed_data(data, Scenario, label, error=ScenarioError, reserved=("source",))
+    if scenario.parts and yaml_dump_typed(scenario.part) != yaml_dump_typed(PartConfig()):
+        raise ScenarioError(f"{label}: part: expected either part: (one part) or parts: (an assembly), got both")
     scenario = _resolve_paths(scenario, path, label)
     check_scenario(scenario, Where(label))
-    return scenario
+    return with_parts(scenario)
+
+
+def with_parts(scenario: Scenario) -> Scenario:
+    """The scenario with both forms of its parts set (`scenario.assembly`): the shorthand `part`
+    as the one-element `parts` named SHORTHAND_NAME (its tolerance the inspection's), or `part`
+    as the first of `parts`."""
+    if not scenario.parts:
+        part = scenario.part
+        shorthand = AssemblyPartConfig(name=SHORTHAND_NAME, file=part.file, units=part.units, X_WP=part.X_WP)
+        return dataclasses.replace(scenario, parts=[shorthand])
+    first = scenario.parts[0]
+    return dataclasses.replace(scenario, part=PartConfig(file=first.file, units=first.units, X_WP=first.X_WP))
+
+
+def is_one_part(scenario: Scenario) -> bool:
+    """Whether the scenario is the one-part shorthand: one part, named SHORTHAND_NAME, with the
+    inspection's tolerance (its `part` is then the one that counts: code that moves the part
+    changes `part`)."""
+    parts = scenario.parts
+    return not parts or (len(parts) == 1 and parts[0].name == SHORTHAND_NAME and parts[0].tolerance is None)
 
 
 def dump_scenario(scenario: Scenario) -> str:
-    """The scenario as YAML text (round-trips through load_scenario; `source` is left out)."""
+    """The scenario as YAML text (round-trips through load_scenario; `source` is left out). A one-part
+    scenario is written as `part:`, an assembly as `parts:` (`is_one_part`)."""
+    if is_one_part(scenario):
+        scenario = dataclasses.replace(scenario, parts=[])
+    else:
+        scenario = dataclasses.replace(scenario, part=PartConfig())
     text = yaml_dump_typed(scenario)
     return re.sub(r"^source: .*\n", "", text, flags=re.MULTILINE)
 
@@ -182,7 +225,7 @@ def scenario_from_text(text: str, source: str) -> Scenario:
     """A scenario from `dump_scenario`'s text (paths already absolute, values already checked),
     e.g. in a worker process: Drake's schema types do not pickle, so a scenario travels as text."""
     scenario = yaml_load_typed(schema=Scenario, data=text, retain_map_defaults=True)
-    return dataclasses.replace(scenario, source=source)
+    return with_parts(dataclasses.replace(scenario, source=source))
 
 
 def pose(transform: Transform) -> RigidTransform:
@@ -210,7 +253,11 @@ def _resolve_paths(scenario: Scenario, path: Path, label: str) -> Scenario:
         scenario.scene, file=resolve(scenario.scene.file, "scene.file", required=True),
         collision_file=resolve(scenario.scene.collision_file, "scene.collision_file"),
     )
-    part = dataclasses.replace(scenario.part, file=resolve(scenario.part.file, "part.file", required=True))
+    part = scenario.part
+    if not scenario.parts:
+        part = dataclasses.replace(part, file=resolve(part.file, "part.file", required=True))
+    parts = [dataclasses.replace(p, file=resolve(p.file, f"parts[{i}].file", required=True))
+             for i, p in enumerate(scenario.parts)]
     extras = [
         dataclasses.replace(extra, file=resolve(extra.file, f"extra_models[{i}].file", required=True))
         for i, extra in enumerate(scenario.extra_models)
@@ -223,4 +270,5 @@ def _resolve_paths(scenario: Scenario, path: Path, label: str) -> Scenario:
         except BestviewError as e:
             raise ScenarioError(f"{label}: sensor.calibration_file: {e}") from None
         sensor = dataclasses.replace(sensor, calibration_file=file, X_ES=Transform(X_ES))
-    return dataclasses.replace(scenario, scene=scene, part=part, sensor=sensor, extra_models=extras, source=str(path))
+    return dataclasses.replace(scenario, scene=scene, part=part, parts=parts, sensor=sensor, extra_models=extras,
+                               source=str(path))

@@ -15,6 +15,16 @@ part differ from their models (`errors`):
       joints: {offsets_rad: [0.0005, 0, 0, 0, 0, 0, 0]}
     seed: 7
 
+An assembly's truth (a scenario with `parts:`) gives each part by its name instead; a part it
+does not name sits at its nominal pose:
+
+    parts:
+      - {name: bolt_2, present: false}
+      - {name: bolt_3, X_WP: {translation: [0.452, 0.05, 0.021]}}
+
+`part_present` and `part_X_WP` are the one-part shorthand (the scenario's first part); a truth
+gives one form or the other (`part_poses`).
+
 Lengths in metres, angles in degrees unless a field's name says `_rad`. The errors' magnitudes are
 drawn into one cell's errors from the seed (`cell_errors`, see twin/error_model.py): each error
 has exactly its magnitude, the seed picks its direction or sign. A box obstacle is written as an
@@ -36,7 +46,7 @@ from pydrake.math import RigidTransform
 from bestview_drake.errors import BestviewError
 from bestview_drake.geometry.transforms import rpy_transform as _transform
 from bestview_drake.io.typed_yaml import load_typed_yaml
-from bestview_drake.scenario import Scenario
+from bestview_drake.scenario import Scenario, with_parts
 from bestview_drake.scenario.checks import Where, fail
 from bestview_drake.twin.error_model import LEVELS, NUM_JOINTS, CellErrors, Magnitudes, draw_cell_errors
 
@@ -165,12 +175,29 @@ class ErrorsConfig:
 
 
 @dataclass
+class PartTruthConfig:
+    """One part of the real assembly.
+
+    Fields:
+        name: the scenario's name of the part (`parts[i].name`).
+        present: whether it is mounted at all.
+        X_WP: its actual pose in the world; null: the nominal pose.
+    """
+
+    name: str = ""
+    present: bool = True
+    X_WP: typing.Optional[Transform] = None
+
+
+@dataclass
 class TruthConfig:
     """The real cell.
 
     Fields:
         part_present: whether the part is mounted at all.
         part_X_WP: the actual pose of the part frame P in the world; null = the nominal pose.
+        parts: an assembly's parts by name (PartTruthConfig), instead of part_present and
+            part_X_WP; a part not named is present at its nominal pose.
         obstacles: what stands in the cell beside the scenario's scene and extra models.
         errors: how the real robot, sensor and part differ from their models.
         seed: seeds the twin's sensor noise and its errors; null = the scenario's seed.
@@ -178,6 +205,7 @@ class TruthConfig:
 
     part_present: bool = True
     part_X_WP: typing.Optional[Transform] = None
+    parts: list[PartTruthConfig] = field(default_factory=list)
     obstacles: list[ObstacleConfig] = field(default_factory=list)
     errors: ErrorsConfig = field(default_factory=ErrorsConfig)
     seed: typing.Optional[int] = None
@@ -236,6 +264,18 @@ def check_truth(truth: TruthConfig) -> None:
         fail(at, "part_X_WP", "a fixed pose", got="a random one")
     if truth.seed is not None and truth.seed < 0:
         fail(at, "seed", "an integer >= 0", truth.seed)
+    if truth.parts and (not truth.part_present or truth.part_X_WP is not None):
+        fail(at, "parts", "either parts: (by name) or part_present / part_X_WP (one part)", got="both")
+    part_names: dict[str, int] = {}
+    for index, part in enumerate(truth.parts):
+        if not part.name or part.name in part_names:
+            fail(at, f"parts[{index}].name", "a part's name, given once", part.name)
+        part_names[part.name] = index
+        if part.X_WP is not None and not _deterministic(part.X_WP):
+            fail(at, f"parts[{index}].X_WP", "a fixed pose", got="a random one")
+        if not part.present and part.X_WP is not None:
+            fail(at, f"parts[{index}].X_WP", "no pose for a part that is not present (present: false)",
+                 got="a pose")
     names = set()
     for index, obstacle in enumerate(truth.obstacles):
         field_name = f"obstacles[{index}]"
@@ -309,11 +349,39 @@ def calibrated_X_ES(truth: TruthConfig) -> RigidTransform | None:
 
 
 def actual_part_pose(scenario: Scenario, truth: TruthConfig) -> RigidTransform | None:
-    """X_WP of the real part: the truth's pose, the nominal one if it gives none, None if absent."""
-    if not truth.part_present:
-        return None
-    transform = truth.part_X_WP if truth.part_X_WP is not None else scenario.part.X_WP
-    return transform.GetDeterministicValue()
+    """X_WP of the real part (the scenario's first): the truth's pose, the nominal one if it gives
+    none, None if absent."""
+    if not truth.parts:
+        if not truth.part_present:
+            return None
+        transform = truth.part_X_WP if truth.part_X_WP is not None else scenario.part.X_WP
+        return transform.GetDeterministicValue()
+    return next(iter(part_poses(scenario, truth).values()))
+
+
+def part_poses(scenario: Scenario, truth: TruthConfig) -> dict[str, RigidTransform | None]:
+    """X_WP of each real part by the scenario's name (in the scenario's order): the truth's pose,
+    the nominal one where it gives none, None where the part is absent.
+
+    Raises:
+        TruthError: the truth names a part the scenario does not have (naming `parts[i].name`).
+    """
+    parts = scenario.parts or with_parts(scenario).parts  # a scenario built in code may have no parts yet
+    poses = {part.name: part.X_WP.GetDeterministicValue() for part in parts}
+    if not truth.parts:
+        first = parts[0].name
+        poses[first] = None if not truth.part_present else (
+            truth.part_X_WP.GetDeterministicValue() if truth.part_X_WP is not None else poses[first])
+        return poses
+    for index, part in enumerate(truth.parts):
+        if part.name not in poses:
+            fail(Where(truth.source, error=TruthError), f"parts[{index}].name",
+                 f"one of the scenario's parts ({', '.join(poses)})", part.name)
+        if not part.present:
+            poses[part.name] = None
+        elif part.X_WP is not None:
+            poses[part.name] = part.X_WP.GetDeterministicValue()
+    return poses
 
 
 def _section_value(errors: ErrorsConfig, dotted: str):
