@@ -7,4 +7,5 @@
     viewpoints.py  the view sphere: (phi, theta) -> direction e_r and sensor pose X_WS (eq. 4.3-4.6)
     voxels.py      a voxel set covered by few axis-aligned boxes
     normals.py     PCA normals of a cloud, turned towards the sensors
+    overlap.py     parts of an assembly that share volume in the CAD (touching ones do not)
 """

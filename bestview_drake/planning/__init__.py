@@ -6,5 +6,6 @@
     reachability_cache.py  reachability answers kept across runs
     motion_time.py         the time between views: joint paths timed under the arm's limits (ruckig)
     cycle_time.py          a route's cycle: each view's motion, settle, capture, match, and the total
-    assembly_plan.py       an assembly's plan: the set cover of verdict-grade views, their route, the cycle; the naive baseline
+    assembly_plan.py       an assembly's plan: the set cover of verdict-grade views, their route and
+                           cycle; the naive baseline
 """

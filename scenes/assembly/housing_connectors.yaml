@@ -1,0 +1,29 @@
+# Assembly housing_connectors: a housing with two connectors on top and one on its front face (3 parts).
+# Made by `python -m bestview_drake.suite.assemblies scenes/assembly`: regenerate, do not edit.
+# Lengths in metres, angles in degrees.
+scene:
+  file: meshes/housing_connectors_fixture.obj
+  collision_file: meshes/housing_connectors_fixture_collision.obj   # 1 convex pieces
+  units: m
+  X_WA: {translation: [0.5000, 0.0000, 0.0000]}
+parts:
+  - {name: conn_top_a, file: meshes/pin_connector.obj, X_WP: {translation: [0.4550, 0.0000, 0.0600], rotation: !Rpy {deg: [0.00, 0.00, 0.00]}}}
+  - {name: conn_top_b, file: meshes/pin_connector.obj, X_WP: {translation: [0.5450, 0.0100, 0.0600], rotation: !Rpy {deg: [0.00, 0.00, 90.00]}}}
+  - {name: conn_front, file: meshes/pin_connector.obj, X_WP: {translation: [0.5000, -0.0500, 0.0300], rotation: !Rpy {deg: [90.00, 0.00, 0.00]}}}
+view_sphere:
+  radius: 0.5
+  phi_deg: [5.0, 90.0]
+  theta_deg: [-150.0, 150.0]
+sensor:
+  preset: D415
+  X_ES: {translation: [-0.02, 0.0, 0.05285]}
+  noise: {enabled: true, sigma_disparity_px: 0.08}
+robot:
+  X_WB: {translation: [0.0, 0.0, 0.0]}
+  q_home: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]
+reachability:
+  position_tolerance_m: 0.001
+  orientation_tolerance_deg: 0.5
+  min_distance_m: 0.01
+  restarts: 3
+seed: 0
