@@ -40,7 +40,7 @@ def test_the_committed_assembly_is_what_the_generator_writes(tmp_path, assembly)
     assert wrong[second] is None
     turn = correct[third].rotation().inverse() @ wrong[third].rotation()
     axis_angle = turn.ToAngleAxis()
-    assert np.degrees(axis_angle.angle()) == pytest.approx(8.0, abs=0.02)
+    assert np.degrees(axis_angle.angle()) == pytest.approx(20.0, abs=0.02)
     assert abs(axis_angle.axis()[2]) == pytest.approx(1.0, abs=1e-3)  # about the part's own z
 
 

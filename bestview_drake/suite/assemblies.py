@@ -10,7 +10,8 @@ writes, for each assembly of `ASSEMBLIES`,
 - <assembly>.yaml: the scenario with `parts:` (the demo's sensor, robot and reachability);
 - <assembly>_truth.yaml: every part where it should be (the correct mounting);
 - <assembly>_wrong_truth.yaml: the first part shifted 4 mm, the second missing, the third turned
-  8 degrees about its axis (the wrong mountings), the rest correct.
+  20 degrees about its axis (the wrong mountings), the rest correct; the tolerances
+  (`TOLERANCES`) lie below both.
 
 The assemblies:
 
@@ -71,6 +72,13 @@ class PlacedPart:
     pose_A: tuple[float, float, float, float, float, float]
 
 
+#: The parts' tolerances by mesh (translation mm, rotation deg): a small part's turn is seen less
+#: well than its shift (a 24 mm bolt's detectable turn is 1.5-7 degrees where its shift is 0.5-1 mm).
+TOLERANCES = {"tab_bolt": (2.0, 8.0), "pin_connector": (2.0, 6.0)}
+#: The wrong mounting's shift (mm) and turn (degrees), beyond every tolerance.
+WRONG_SHIFT_MM, WRONG_TURN_DEG = 4.0, 20.0
+
+
 @dataclass(frozen=True)
 class Assembly:
     """An assembly: its fixture's boxes in A (min corner, max corner, m) and its parts."""
@@ -116,14 +124,15 @@ def world_pose(pose_A: tuple[float, ...]) -> tuple[float, ...]:
 
 
 def _wrong(assembly: Assembly) -> dict[str, tuple[bool, tuple[float, ...] | None, str]]:
-    """The wrong mounting: the first part shifted 4 mm along x of A, the second missing, the third
-    turned 8 degrees about its own z; by name: (present, pose in W or None, what)."""
+    """The wrong mounting: the first part shifted WRONG_SHIFT_MM along x of A, the second missing, the
+    third turned WRONG_TURN_DEG about its own z; by name: (present, pose in W or None, what)."""
     first, second, third = assembly.parts[:3]
     x, y, z, r, p, yaw = world_pose(first.pose_A)
-    R = _rpy_matrix(third.pose_A[3:]) @ _rpy_matrix((0.0, 0.0, 8.0))  # about the part's own z
-    return {first.name: (True, (x + 0.004, y, z, r, p, yaw), "shifted 4 mm along x"),
+    R = _rpy_matrix(third.pose_A[3:]) @ _rpy_matrix((0.0, 0.0, WRONG_TURN_DEG))  # about the part's own z
+    return {first.name: (True, (x + WRONG_SHIFT_MM / 1000, y, z, r, p, yaw), f"shifted {WRONG_SHIFT_MM:g} mm along x"),
             second.name: (False, None, "missing"),
-            third.name: (True, (*world_pose(third.pose_A)[:3], *_matrix_rpy(R)), "turned 8 deg about its axis")}
+            third.name: (True, (*world_pose(third.pose_A)[:3], *_matrix_rpy(R)),
+                         f"turned {WRONG_TURN_DEG:g} deg about its axis")}
 
 
 def _rpy_matrix(rpy_deg) -> np.ndarray:
@@ -142,8 +151,9 @@ def _matrix_rpy(R: np.ndarray) -> tuple[float, float, float]:
 
 
 def scenario_text(assembly: Assembly) -> str:
-    parts = "\n".join(f"  - {{name: {p.name}, file: meshes/{p.mesh}.obj, X_WP: {_pose_yaml(world_pose(p.pose_A))}}}"
-                      for p in assembly.parts)
+    parts = "\n".join(f"  - {{name: {p.name}, file: meshes/{p.mesh}.obj, X_WP: {_pose_yaml(world_pose(p.pose_A))},\n"
+                      f"     tolerance: {{translation_mm: {TOLERANCES[p.mesh][0]:.1f}, "
+                      f"rotation_deg: {TOLERANCES[p.mesh][1]:.1f}}}}}" for p in assembly.parts)
     ax, ay, az = X_WA_TRANSLATION
     return f"""\
 # Assembly {assembly.name}: {assembly.description} ({len(assembly.parts)} parts).

@@ -7,10 +7,14 @@ scene:
   units: m
   X_WA: {translation: [0.5000, 0.0000, 0.0000]}
 parts:
-  - {name: bolt_1, file: meshes/tab_bolt.obj, X_WP: {translation: [0.4350, -0.0350, 0.0100], rotation: !Rpy {deg: [0.00, 0.00, 20.00]}}}
-  - {name: bolt_2, file: meshes/tab_bolt.obj, X_WP: {translation: [0.5650, -0.0350, 0.0100], rotation: !Rpy {deg: [0.00, 0.00, 110.00]}}}
-  - {name: bolt_3, file: meshes/tab_bolt.obj, X_WP: {translation: [0.5650, 0.0350, 0.0100], rotation: !Rpy {deg: [0.00, 0.00, 200.00]}}}
-  - {name: bolt_4, file: meshes/tab_bolt.obj, X_WP: {translation: [0.4350, 0.0350, 0.0100], rotation: !Rpy {deg: [0.00, 0.00, 290.00]}}}
+  - {name: bolt_1, file: meshes/tab_bolt.obj, X_WP: {translation: [0.4350, -0.0350, 0.0100], rotation: !Rpy {deg: [0.00, 0.00, 20.00]}},
+     tolerance: {translation_mm: 2.0, rotation_deg: 8.0}}
+  - {name: bolt_2, file: meshes/tab_bolt.obj, X_WP: {translation: [0.5650, -0.0350, 0.0100], rotation: !Rpy {deg: [0.00, 0.00, 110.00]}},
+     tolerance: {translation_mm: 2.0, rotation_deg: 8.0}}
+  - {name: bolt_3, file: meshes/tab_bolt.obj, X_WP: {translation: [0.5650, 0.0350, 0.0100], rotation: !Rpy {deg: [0.00, 0.00, 200.00]}},
+     tolerance: {translation_mm: 2.0, rotation_deg: 8.0}}
+  - {name: bolt_4, file: meshes/tab_bolt.obj, X_WP: {translation: [0.4350, 0.0350, 0.0100], rotation: !Rpy {deg: [0.00, 0.00, 290.00]}},
+     tolerance: {translation_mm: 2.0, rotation_deg: 8.0}}
 view_sphere:
   radius: 0.5
   phi_deg: [5.0, 90.0]

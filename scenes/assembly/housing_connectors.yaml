@@ -7,9 +7,12 @@ scene:
   units: m
   X_WA: {translation: [0.5000, 0.0000, 0.0000]}
 parts:
-  - {name: conn_top_a, file: meshes/pin_connector.obj, X_WP: {translation: [0.4550, 0.0000, 0.0600], rotation: !Rpy {deg: [0.00, 0.00, 0.00]}}}
-  - {name: conn_top_b, file: meshes/pin_connector.obj, X_WP: {translation: [0.5450, 0.0100, 0.0600], rotation: !Rpy {deg: [0.00, 0.00, 90.00]}}}
-  - {name: conn_front, file: meshes/pin_connector.obj, X_WP: {translation: [0.5000, -0.0500, 0.0300], rotation: !Rpy {deg: [90.00, 0.00, 0.00]}}}
+  - {name: conn_top_a, file: meshes/pin_connector.obj, X_WP: {translation: [0.4550, 0.0000, 0.0600], rotation: !Rpy {deg: [0.00, 0.00, 0.00]}},
+     tolerance: {translation_mm: 2.0, rotation_deg: 6.0}}
+  - {name: conn_top_b, file: meshes/pin_connector.obj, X_WP: {translation: [0.5450, 0.0100, 0.0600], rotation: !Rpy {deg: [0.00, 0.00, 90.00]}},
+     tolerance: {translation_mm: 2.0, rotation_deg: 6.0}}
+  - {name: conn_front, file: meshes/pin_connector.obj, X_WP: {translation: [0.5000, -0.0500, 0.0300], rotation: !Rpy {deg: [90.00, 0.00, 0.00]}},
+     tolerance: {translation_mm: 2.0, rotation_deg: 6.0}}
 view_sphere:
   radius: 0.5
   phi_deg: [5.0, 90.0]
