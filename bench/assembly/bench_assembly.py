@@ -13,8 +13,10 @@ For each assembly:
    route from home, its cycle; the naive plan (each part's best view in the listed order, straight
    joint lines, the same limits);
 4. the route executed on the rendered truth (`<name>_truth.yaml`, `<name>_wrong_truth.yaml`): at
-   each stop, each part assigned to it is matched and its deviation from the nominal pose compared
-   with its tolerance: pass, fail, or missing (not seen / not found). This is the benchmark's own
+   each stop every part is matched; a part's verdict comes from its first verdict-grade stop that
+   finds it (its deviation from the nominal pose against its tolerance: pass or fail), "missing"
+   after `inspection.absent_views` stops that should see it find nothing, else "undetermined".
+   This is the benchmark's own
    verdict, not `bestview inspect`'s (no fixture referencing, no interval; issue 27 point 5 is
    not integrated yet), and the truth's cell errors are not applied.
 
@@ -40,7 +42,7 @@ from bestview_drake.twin.truth import load_truth, part_poses
 _log = logging.getLogger("bench_assembly")
 
 
-def _verdicts(scenario, truth_path: Path, plan, candidates) -> list[dict]:
+def _verdicts(scenario, truth_path: Path, plan, candidates, seen: np.ndarray) -> list[dict]:
     """Each part's verdict from the route on the rendered truth (module docstring, step 4)."""
     truth = load_truth(truth_path)
     poses = part_poses(scenario, truth)
@@ -54,17 +56,25 @@ def _verdicts(scenario, truth_path: Path, plan, candidates) -> list[dict]:
     for k, part in enumerate(scenario.parts):
         expected = "missing" if poses[part.name] is None else (
             "pass" if poses[part.name].IsNearlyEqualTo(_nominal(part), 1e-9) else "fail")
-        verdict, error_mm, error_deg, view = "undetermined", np.nan, np.nan, None
-        for view in plan.judged_by[k]:  # the first judging stop; the next ones are its rescans
+        verdict, error_mm, error_deg, at = "undetermined", np.nan, np.nan, None
+        # its judging stops first (the next ones are its rescans), then the route's other stops
+        # that see it at its nominal pose; "missing" after inspection.absent_views stops find nothing
+        stops = [*plan.judged_by[k], *(v for v in plan.views if v not in plan.judged_by[k] and seen[v, k])]
+        empty = 0
+        for view in stops:
             result = results[view]
-            if result is None or not np.isfinite(result["score"][k]) or not result["found"][k] \
-                    or result["score"][k] < scenario.inspection.min_score:
-                verdict = "missing"
+            if result is None or not result["found"][k] or result["score"][k] < scenario.inspection.min_score:
+                empty += 1
+                if empty >= scenario.inspection.absent_views:
+                    verdict, at = "missing", view
+                    break
                 continue
-            error_mm, error_deg = result["error_mm"][k], result["error_deg"][k]
+            if not plan.covers[view, k]:
+                continue  # seen, but not verdict-grade: no verdict from here
+            error_mm, error_deg, at = result["error_mm"][k], result["error_deg"][k], view
             verdict = "pass" if error_mm <= tol_mm[k] and error_deg <= tol_deg[k] else "fail"
             break
-        rows.append({"part": part.name, "expected": expected, "verdict": verdict, "view": view,
+        rows.append({"part": part.name, "expected": expected, "verdict": verdict, "view": at,
                      "deviation_mm": error_mm, "deviation_deg": error_deg})
     return rows
 
@@ -95,8 +105,8 @@ def run(path: Path, phi: int, theta: int) -> dict:
                          **settings)
     plan_s = time.perf_counter() - start
     naive_views, naive_cycle = naive_plan(figures, q, q_home, arm, **settings)
-    verdicts = {"correct": _verdicts(scenario, path.with_name(path.stem + "_truth.yaml"), plan, poses),
-                "wrong": _verdicts(scenario, path.with_name(path.stem + "_wrong_truth.yaml"), plan, poses)}
+    verdicts = {"correct": _verdicts(scenario, path.with_name(path.stem + "_truth.yaml"), plan, poses, np.isfinite(figures.objective)),
+                "wrong": _verdicts(scenario, path.with_name(path.stem + "_wrong_truth.yaml"), plan, poses, np.isfinite(figures.objective))}
     names = [p.name for p in scenario.parts]
     return {
         "assembly": path.stem, "parts": names, "grid": [phi, theta], "candidates": len(poses),

@@ -49,13 +49,15 @@ _SEGMENTS = 48
 
 
 def tab_bolt() -> trimesh.Trimesh:
-    """A bolt as it stands on a plate: a 24 mm washer 2 mm thick with a 10 x 6 mm lock tab along +x
-    (its tip 22 mm from the axis), a hexagonal head 16 mm across corners and 8 mm high, and a 10 mm
-    stud end 6 mm above the head. Frame P: the axis is z, the washer's bottom at z = 0."""
-    washer = manifold3d.Manifold.cylinder(0.002, 0.012, circular_segments=_SEGMENTS)
-    tab = manifold3d.Manifold.cube((0.012, 0.006, 0.002)).translate((0.010, -0.003, 0.0))
-    head = manifold3d.Manifold.cylinder(0.008, 0.008, circular_segments=6).translate((0.0, 0.0, 0.002))
-    stud = manifold3d.Manifold.cylinder(0.006, 0.005, circular_segments=_SEGMENTS).translate((0.0, 0.0, 0.010))
+    """A bolt as it stands on a plate (an M20): a 36 mm washer 3 mm thick with a 14 x 8 mm lock tab
+    along +x (its tip 30 mm from the axis), a hexagonal head 30 mm across corners and 12 mm high,
+    and a 20 mm stud end 8 mm above the head. Frame P: the axis is z, the washer's bottom at z = 0.
+    (A 24 mm bolt at 0.5 m gives the matcher too few points to pin its pose down: its score's
+    constraint test flips with the noise.)"""
+    washer = manifold3d.Manifold.cylinder(0.003, 0.018, circular_segments=_SEGMENTS)
+    tab = manifold3d.Manifold.cube((0.014, 0.008, 0.003)).translate((0.016, -0.004, 0.0))
+    head = manifold3d.Manifold.cylinder(0.012, 0.015, circular_segments=6).translate((0.0, 0.0, 0.003))
+    stud = manifold3d.Manifold.cylinder(0.008, 0.010, circular_segments=_SEGMENTS).translate((0.0, 0.0, 0.015))
     return to_trimesh(washer + tab + head + stud)
 
 
@@ -73,7 +75,7 @@ class PlacedPart:
 
 
 #: The parts' tolerances by mesh (translation mm, rotation deg): a small part's turn is seen less
-#: well than its shift (a 24 mm bolt's detectable turn is 1.5-7 degrees where its shift is 0.5-1 mm).
+#: well than its shift (a 24 mm bolt's detectable turn was 1.5-7 degrees where its shift was 0.5-1 mm).
 TOLERANCES = {"tab_bolt": (2.0, 8.0), "pin_connector": (2.0, 6.0)}
 #: The wrong mounting's shift (mm) and turn (degrees), beyond every tolerance.
 WRONG_SHIFT_MM, WRONG_TURN_DEG = 4.0, 20.0
@@ -166,8 +168,8 @@ scene:
   X_WA: {{translation: [{ax:.4f}, {ay:.4f}, {az:.4f}]}}
 parts:
 {parts}
-view_sphere:
-  radius: 0.5
+view_sphere:          # closer than the demo's 0.5 m: the parts are small
+  radius: 0.4
   phi_deg: [5.0, 90.0]
   theta_deg: [-150.0, 150.0]
 sensor:

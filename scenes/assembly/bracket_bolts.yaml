@@ -15,8 +15,8 @@ parts:
      tolerance: {translation_mm: 2.0, rotation_deg: 8.0}}
   - {name: bolt_4, file: meshes/tab_bolt.obj, X_WP: {translation: [0.4350, 0.0350, 0.0100], rotation: !Rpy {deg: [0.00, 0.00, 290.00]}},
      tolerance: {translation_mm: 2.0, rotation_deg: 8.0}}
-view_sphere:
-  radius: 0.5
+view_sphere:          # closer than the demo's 0.5 m: the parts are small
+  radius: 0.4
   phi_deg: [5.0, 90.0]
   theta_deg: [-150.0, 150.0]
 sensor:

@@ -13,8 +13,8 @@ parts:
      tolerance: {translation_mm: 2.0, rotation_deg: 6.0}}
   - {name: conn_front, file: meshes/pin_connector.obj, X_WP: {translation: [0.5000, -0.0500, 0.0300], rotation: !Rpy {deg: [90.00, 0.00, 0.00]}},
      tolerance: {translation_mm: 2.0, rotation_deg: 6.0}}
-view_sphere:
-  radius: 0.5
+view_sphere:          # closer than the demo's 0.5 m: the parts are small
+  radius: 0.4
   phi_deg: [5.0, 90.0]
   theta_deg: [-150.0, 150.0]
 sensor:
