@@ -12,6 +12,7 @@ from bestview_drake.offline.assembly import (
     part_candidates,
     part_scenario,
 )
+from bestview_drake.errors import ScenarioError
 from bestview_drake.paths import SCENES_DIR
 from bestview_drake.scenario import load_scenario, pose
 
@@ -52,3 +53,16 @@ def test_one_render_judges_every_part_it_sees():
     assert np.all(result["error_mm"] < 30.0), result["error_mm"]
     assert np.nansum(result["correct"]) >= 1
     assert result["correct"][1] == 1.0 and result["error_mm"][1] < 2.0  # conn_top_b, face-on
+
+
+def test_parts_that_overlap_in_the_cad_are_refused_with_one_line(tmp_path):
+    text = HOUSING.read_text().replace("meshes/", f"{HOUSING.parent}/meshes/")
+    # conn_top_b put 10 mm into conn_top_a's place: they share volume
+    text = text.replace("translation: [0.5450, 0.0100, 0.0600]", "translation: [0.4650, 0.0000, 0.0600]")
+    path = tmp_path / "overlap.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as caught:
+        AssemblyEvaluator(load_scenario(path))
+    line = str(caught.value)
+    assert line.startswith(f"{path}: parts[1].X_WP: expected parts that do not overlap in the CAD, got conn_top_b ")
+    assert "mm deep in conn_top_a" in line and "\n" not in line

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -77,6 +78,28 @@ def part_scenario(scenario: Scenario, index: int, poses: dict | None = None) -> 
                                extra_models=[*scenario.extra_models, *others])
 
 
+def check_overlaps(scenario: Scenario) -> None:
+    """Refuses parts that share volume in the CAD (`geometry.overlap`): a part placed inside
+    another is a mistake in the scenario. Raises ScenarioError naming the later part's X_WP."""
+    from bestview_drake.errors import ScenarioError
+    from bestview_drake.geometry.overlap import overlapping_parts
+    from bestview_drake.io.meshes import load_mesh
+
+    if len(scenario.parts) < 2:
+        return
+    source = Path(scenario.source) if scenario.source else None
+    meshes = []
+    for index, part in enumerate(scenario.parts):
+        mesh = load_mesh(Path(part.file), units=part.units, field=f"parts[{index}].file", source=source).copy()
+        mesh.apply_transform(pose(part.X_WP).GetAsMatrix4())
+        meshes.append(mesh)
+    names = [part.name for part in scenario.parts]
+    for a, b, depth in overlapping_parts(meshes, names):
+        index = names.index(b)
+        raise ScenarioError(f"{scenario.source}: parts[{index}].X_WP: expected parts that do not overlap in the CAD, "
+                            f"got {b} {1000 * depth:.1f} mm deep in {a}")
+
+
 def part_candidates(scenario: Scenario, phi_count: int, theta_count: int) -> tuple[list[RigidTransform], list[int]]:
     """Sensor poses X_WS on each part's view sphere, a phi x theta grid each; and the part each
     pose was made for."""
@@ -113,6 +136,7 @@ class AssemblyEvaluator:
     """
 
     def __init__(self, scenario: Scenario, poses: dict | None = None):
+        check_overlaps(scenario)
         self.scenario = scenario
         whole = part_scenario(scenario, 0, poses)
         self.checker = reachability_checker(part_scenario(scenario, 0))
