@@ -2,7 +2,7 @@
 cycle time against the naive plan, and per-part verdicts on the correct and the wrong mounting.
 
     PYTHONPATH=. python bench/assembly/bench_assembly.py scenes/assembly/bracket_bolts.yaml \
-        scenes/assembly/housing_connectors.yaml --phi 3 --theta 6 --out bench/assembly
+        scenes/assembly/housing_connectors.yaml --phi 3 --theta 5 --seeds 0 1 2
 
 For each assembly:
 
@@ -20,7 +20,7 @@ For each assembly:
    verdict, not `bestview inspect`'s (no fixture referencing, no interval; issue 27 point 5 is
    not integrated yet), and the truth's cell errors are not applied.
 
-Writes results.md (appends a section per assembly) and <name>.json.
+Writes results.md (a summary table, then a section per assembly and seed) and <name>_seed<seed>.json.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ import numpy as np
 
 from bestview_drake.offline.assembly import AssemblyEvaluator, EvaluationStats, evaluate_candidates, part_candidates
 from bestview_drake.planning.assembly_plan import naive_plan, plan_assembly
-from bestview_drake.scenario import load_scenario
+from bestview_drake.scenario import apply_overlay, load_scenario, overlay_of
 from bestview_drake.station.arms import ARMS
 from bestview_drake.twin.truth import load_truth, part_poses
 
@@ -83,8 +83,8 @@ def _nominal(part):
     return part.X_WP.GetDeterministicValue()
 
 
-def run(path: Path, phi: int, theta: int) -> dict:
-    scenario = load_scenario(path)
+def run(path: Path, phi: int, theta: int, seed: int) -> dict:
+    scenario = apply_overlay(load_scenario(path), overlay_of({"seed": seed}), "the bench's --seeds")
     cycle = scenario.assembly.cycle
     cover = scenario.assembly.cover
     start = time.perf_counter()
@@ -109,7 +109,7 @@ def run(path: Path, phi: int, theta: int) -> dict:
                 "wrong": _verdicts(scenario, path.with_name(path.stem + "_wrong_truth.yaml"), plan, poses, np.isfinite(figures.objective))}
     names = [p.name for p in scenario.parts]
     return {
-        "assembly": path.stem, "parts": names, "grid": [phi, theta], "candidates": len(poses),
+        "assembly": path.stem, "seed": seed, "parts": names, "grid": [phi, theta], "candidates": len(poses),
         "reachable": stats.reachable, "renders": stats.renders, "matches": stats.matches,
         "evaluation_s": evaluation_s, "stage_s": stats.time_s, "plan_s": plan_s,
         "cover_method": plan.cover.method, "route_method": plan.route.method,
@@ -122,9 +122,9 @@ def run(path: Path, phi: int, theta: int) -> dict:
     }
 
 
-def _markdown(result: dict, command: str) -> str:
+def _markdown(result: dict, command: str = "") -> str:
     r = result
-    lines = [f"## {r['assembly']} ({len(r['parts'])} parts)", "", f"`{command}`", "",
+    lines = [f"## {r['assembly']} ({len(r['parts'])} parts), seed {r['seed']}", "",
              f"- candidates: {r['candidates']} ({r['grid'][0]} x {r['grid'][1]} per part), reachable "
              f"{r['reachable']}, renders {r['renders']}, matches {r['matches']} "
              f"({r['matches'] / max(r['renders'], 1):.2f} per render); evaluation {r['evaluation_s']:.1f} s "
@@ -152,23 +152,48 @@ def _markdown(result: dict, command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _summary(results: list[dict], command: str) -> str:
+    lines = ["# The assembly benchmark (issue 27)", "", f"`{command}`", "",
+             "Candidates: a phi x theta grid on each part's view sphere; every reachable one rendered once and "
+             "matched for each part it sees. Views: the exact set cover of the verdict-grade views (the optimum "
+             "over these candidates); cycle: the route's motion (ruckig, speed factor 0.5) + settle 0.3 s + "
+             "capture 0.1 s + the measured match times per stop; naive: each part's best view in the listed order. "
+             "Verdicts: the bench's own, on the rendered truth (module docstring of bench_assembly.py).", "",
+             "| assembly | seed | parts | judged | candidates | renders | matches | views | cycle s | naive s | "
+             "plan / naive | correct mounting: as expected | wrong mounting: as expected |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        expected = {m: sum(v["verdict"] == v["expected"] for v in rows) for m, rows in r["verdicts"].items()}
+        n = len(r["parts"])
+        lines.append(f"| {r['assembly']} | {r['seed']} | {n} | {n - len(r['unjudged'])} | {r['candidates']} | "
+                     f"{r['renders']} | {r['matches']} | {len(r['views'])} | {r['cycle_s']:.2f} | "
+                     f"{r['naive_cycle_s']:.2f} | {r['cycle_s'] / r['naive_cycle_s']:.2f} | "
+                     f"{expected['correct']} / {n} | {expected['wrong']} / {n} |")
+    return "\n".join(lines) + "\n\n"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenarios", nargs="+", type=Path)
     parser.add_argument("--phi", type=int, default=3)
     parser.add_argument("--theta", type=int, default=6)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="the scenario's seed (the sensor noise)")
     parser.add_argument("--out", type=Path, default=Path("bench/assembly"))
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     args.out.mkdir(parents=True, exist_ok=True)
+    command = (f"PYTHONPATH=. python bench/assembly/bench_assembly.py {' '.join(map(str, args.scenarios))} "
+               f"--phi {args.phi} --theta {args.theta} --seeds {' '.join(map(str, args.seeds))}")
+    results = []
     for path in args.scenarios:
-        command = f"PYTHONPATH=. python bench/assembly/bench_assembly.py {path} --phi {args.phi} --theta {args.theta}"
-        result = run(path, args.phi, args.theta)
-        (args.out / f"{path.stem}.json").write_text(json.dumps(result, indent=1, default=float))
-        with open(args.out / "results.md", "a") as f:
-            f.write(_markdown(result, command) + "\n")
-        _log.info("%s: %d views, cycle %.2f s (naive %.2f s)", path.stem, len(result["views"]), result["cycle_s"],
-                  result["naive_cycle_s"])
+        for seed in args.seeds:
+            result = run(path, args.phi, args.theta, seed)
+            results.append(result)
+            (args.out / f"{path.stem}_seed{seed}.json").write_text(json.dumps(result, indent=1, default=float))
+            _log.info("%s seed %d: %d views, cycle %.2f s (naive %.2f s)", path.stem, seed, len(result["views"]),
+                      result["cycle_s"], result["naive_cycle_s"])
+            (args.out / "results.md").write_text(_summary(results, command)
+                                                 + "\n".join(_markdown(r, command) for r in results))
     return 0
 
 
