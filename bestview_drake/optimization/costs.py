@@ -12,32 +12,8 @@ The penalty term is non-zero only below S_p (it is -(K_p (S - S_p))^2), the boos
 (K_b (S - S_b)).
 """
 
-from dataclasses import dataclass
 
-import numpy as np
-
-
-@dataclass
-class CostConfig:
-    """Cost function and its multipliers (tables 6.2 and 6.4).
-
-    Fields:
-        function: "J1" or "J2".
-        K_r: reachability multiplier.
-        K_s: score multiplier.
-        K_p: penalty multiplier (J2).
-        K_b: boost multiplier (J2).
-        score_p: penalty threshold S_p (J2).
-        score_b: boost threshold S_b (J2).
-    """
-
-    function: str = "J2"
-    K_r: float = 3000.0
-    K_s: float = 5000.0
-    K_p: float = 1000.0
-    K_b: float = 2500.0
-    score_p: float = 0.2
-    score_b: float = 0.4
+from bestview_drake.scenario.planner import CostConfig
 
 
 def reach_code(reachable: bool) -> float:
@@ -64,8 +40,3 @@ def cost(reach: float, score: float, config: CostConfig) -> float:
     if config.function == "J2":
         return j2(reach, score, config)
     raise ValueError(f"cost function must be 'J1' or 'J2', got {config.function!r}")
-
-
-def cost_array(reach: np.ndarray, score: np.ndarray, config: CostConfig) -> np.ndarray:
-    """`cost` over arrays of the same shape."""
-    return np.array([cost(r, s, config) for r, s in zip(np.ravel(reach), np.ravel(score))]).reshape(np.shape(score))

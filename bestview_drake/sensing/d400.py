@@ -28,13 +28,13 @@ librealsense does.
 """
 
 import dataclasses
-import zlib
 
 import numba
 import numpy as np
 
 from bestview_drake.errors import BestviewError
-from bestview_drake.sensing.realsense import PRESETS, RealSensePreset
+from bestview_drake.seeds import check_seed, rng_for_image  # noqa: F401 (the effects' seed, for their callers)
+from bestview_drake.scenario.sensor import PRESETS, RealSensePreset
 
 
 @dataclasses.dataclass(frozen=True)
@@ -393,15 +393,9 @@ def apply_d400_effects(depth_m: np.ndarray, K: np.ndarray, effects: D400Effects,
     4. mixed pixels at the disparity jumps of the depth after step 0 (`mix_edge_disparities`: two
        float32 uniforms per candidate), which replace what steps 2-3 left there;
     5. disparity quantisation (`quantise_disparity`, no random numbers).
-    So the output is a function of the image, the effects and the generator's state. The grazing
-    dropout also thins the pixels along depth steps, whose estimated normals are nearly
-    perpendicular to the ray, much as a D400 loses data on object edges.
-
-    The arithmetic is float32, except the range and band tests, which compare the input depth with
-    the float64 limits exactly. The per-pixel work is two compiled passes (`_range_band_and_
-    candidates`, `_add_depth_noise`); numpy does the per-candidate angles and the random numbers. A
-    1280x720 view takes ~4 ms on one core; the shadow, mixing and quantisation stages (three more
-    compiled passes) add ~10 ms (measured on a loaded 2-core machine, where the rest took 18 ms).
+    So the output is a function of the image, the effects and the generator's state. The
+    arithmetic is float32, except the range and band tests (the input depth against the float64
+    limits, exactly).
 
     Args:
         depth_m: (H, W) ideal depth image, metres, in Drake's convention (0 = too close or no
@@ -594,24 +588,3 @@ def _quantise(out, fb, step_px):
         if z > 0:
             k = np.round(fb / (z * step_px))
             out[i] = fb / (k * step_px) if k > 0 else 0.0
-
-
-def rng_for_image(seed: int, depth_m: np.ndarray) -> np.random.Generator:
-    """A generator seeded by `seed` and the image's bytes (dtype included).
-
-    One seed gives different, reproducible noise for different views.
-
-    Args:
-        seed: non-negative integer.
-        depth_m: the depth image the noise is for.
-    """
-    # The buffer of a C-contiguous array holds the bytes of tobytes(), without the copy.
-    return np.random.default_rng(
-        [check_seed(seed), zlib.crc32(np.ascontiguousarray(depth_m))])
-
-
-def check_seed(seed: int) -> int:
-    """Returns seed as an int; raises BestviewError unless it is a non-negative integer."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise BestviewError(f"seed: expected a non-negative integer, got {seed!r}")
-    return int(seed)
