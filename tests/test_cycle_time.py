@@ -77,3 +77,18 @@ def test_the_cycle_adds_motion_settle_capture_and_match():
     assert rows[1]["start_s"] == pytest.approx(2.55) and rows[2]["start_s"] == pytest.approx(2.55 + 0.5 + 0.35 + 0.3)
     with pytest.raises(ValueError, match="one match time per stop"):
         cycle_time([1], times, [0.1, 0.2], 0.2, 0.1)
+
+
+def test_the_fr3_is_timed_as_its_driver_times_it():
+    from bestview_drake.hardware.trajectory import JointTrajectory
+
+    fr3 = ARMS["fr3"]
+    q_a = np.clip(HOME, fr3.lower + 0.1, fr3.upper - 0.1)
+    q_b = q_a.copy()
+    q_b[0] = fr3.upper[0] - 0.05  # towards joint 1's limit, where the envelope slows it
+    driver = JointTrajectory(straight_path(q_a, q_b), fr3.velocity, fr3.acceleration, fr3.jerk, 0.5, fr3.lower,
+                             fr3.upper, fr3.envelope)
+    assert path_time(straight_path(q_a, q_b), fr3, 0.5) == pytest.approx(driver.duration, rel=1e-9)
+    unlimited = JointTrajectory(straight_path(q_a, q_b), fr3.velocity, fr3.acceleration, fr3.jerk, 0.5, fr3.lower,
+                                fr3.upper)
+    assert driver.duration > 1.3 * unlimited.duration  # the envelope counts here (3.78 s against 2.32 s)

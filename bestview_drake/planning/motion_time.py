@@ -5,7 +5,7 @@ A transition is a joint path (K, 7) from one view's configuration to the next, c
 its caller planned it (`path_between`: the straight line when it is clear, else a planned path).
 Its time is that of `hardware.trajectory.JointTrajectory`, the trajectory a real Franka executes
 (rest-to-rest Ruckig profiles along the path's straight segments, every joint limit scaled by
-`speed_factor`), so the plan's motion times are the ones the cell will see.
+`speed_factor`, the FR3's velocity envelope applied), so the plan's motion times are the ones the cell will see.
 
     motion_times(q (V + 1, 7), arm, speed_factor, path_between)  -> (V + 1, V + 1) seconds, inf: no path
     path_time(path (K, 7), arm, speed_factor)                      -> seconds
@@ -37,7 +37,8 @@ def path_time(path: np.ndarray, arm: ArmSpec, speed_factor: float) -> float:
     Raises:
         JointLimitError: a waypoint beyond the arm's position limits.
     """
-    trajectory = JointTrajectory(path, arm.velocity, arm.acceleration, arm.jerk, speed_factor, arm.lower, arm.upper)
+    trajectory = JointTrajectory(path, arm.velocity, arm.acceleration, arm.jerk, speed_factor, arm.lower, arm.upper,
+                                 arm.envelope)  # the FR3's position-based velocity limits, as its driver
     return trajectory.duration
 
 
