@@ -11,7 +11,7 @@ reachable view is rendered once (the render, the D400 effects and the world clou
 Drake caches them); each part with at least `MIN_POINTS_SEEN` scan points within its bounding
 sphere at its nominal pose is matched by its own matcher (cropped to its own region of interest),
 judged against its nominal pose (`offline.evaluation.judge`: correct, margin, objective) and its
-detectable errors computed (`offline.evaluator.Detectability` of that part). A part a view does
+detectable errors computed (`offline.view_pipeline.Detectability` of that part). A part a view does
 not see costs no match: the cost of a view is about one render plus one match per part seen.
 
 Candidates (`part_candidates`): for each part, a (phi, theta) grid on that part's view sphere
@@ -35,7 +35,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from bestview_drake.lifetimes import owned
 from bestview_drake.offline.evaluation import judge
-from bestview_drake.offline.evaluator import STAGES, Detectability, part_model
+from bestview_drake.offline.view_pipeline import STAGES, Detectability
+from bestview_drake.perception.model import part_model
 from bestview_drake.planning.assembly_plan import PartFigures
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import FixedModelConfig, PartConfig, Scenario, part_tolerance, pose
@@ -199,7 +200,7 @@ class AssemblyEvaluator:
                             planner.correct_add_rel, found=match.found, margin=match.margin,
                             min_margin=planner.min_margin)
             start = time.perf_counter()
-            detectable = self._detectability[k].of(p_WQ, X_WS, match.X_CP if match.found else None)
+            detectable = self._detectability[k].errors(p_WQ, X_WS, match.X_CP if match.found else None)
             stats.time_s["detectable"] += time.perf_counter() - start
             out["objective"][k] = outcome.objective_score
             out["detectable_mm"][k] = float(np.max(detectable[:3]))
