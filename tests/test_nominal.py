@@ -49,7 +49,7 @@ def test_the_nominal_search_finds_a_displaced_part(model, scan):
     match = match_near(model, scan, nominal)
     te_mm, re_deg = _errors(match.X_CP, X_CP)
     assert match.found and te_mm < 1.0 and re_deg < 0.5, (te_mm, re_deg)
-    assert match.score > 0.2 and match.time_s < 5.0
+    assert match.score > 0.2  # its speed is bench/matching's, not a unit test's
 
 
 def test_the_nominal_search_says_not_found_without_the_part(model, empty_scan):
