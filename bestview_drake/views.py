@@ -31,7 +31,8 @@ class ViewSphere:
         """2 (direction), 3 or 4 (with roll and/or radius)."""
         return 2 + (self.roll_range is not None) + (self.rho_range is not None)
 
-    def sensor_pose(self, phi: float, theta: float, roll: float | None = None, rho: float | None = None) -> RigidTransform:
+    def sensor_pose(self, phi: float, theta: float, roll: float | None = None,
+                    rho: float | None = None) -> RigidTransform:
         """X_WS of the view (phi, theta[, roll, rho]), radians and metres (default: the fixed ones)."""
         return sensor_pose(phi, theta, self.p_WC, self.rho if rho is None else rho,
                            self.roll if roll is None else roll)

@@ -135,7 +135,8 @@ def refine_corners(gray: np.ndarray, corners_px: np.ndarray, samples: int = 40) 
     return c if np.max(np.linalg.norm(refined - c, axis=1)) > 3.0 else refined
 
 
-def estimate_tag_pose(corners_px: np.ndarray, intrinsics: CameraIntrinsics, size_m: float) -> tuple[RigidTransform, float]:
+def estimate_tag_pose(corners_px: np.ndarray, intrinsics: CameraIntrinsics,
+                      size_m: float) -> tuple[RigidTransform, float]:
     """X_CT and the reprojection RMS (pixels) from the (4, 2) corners of a tag of side size_m (m).
 
     solvePnP with SOLVEPNP_IPPE_SQUARE; the corners in cv2.aruco's order (see target.tag_corners).
@@ -186,7 +187,8 @@ def project(p_CQ: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     """(N, 2) pixels of (N, 3) points in the camera frame (metres), with distortion."""
     import cv2
 
-    uv, _ = cv2.projectPoints(np.asarray(p_CQ, dtype=np.float64), np.zeros(3), np.zeros(3), intrinsics.K, intrinsics.distortion)
+    uv, _ = cv2.projectPoints(np.asarray(p_CQ, dtype=np.float64), np.zeros(3), np.zeros(3), intrinsics.K,
+                              intrinsics.distortion)
     return uv.reshape(-1, 2)
 
 

@@ -123,7 +123,8 @@ def load_intrinsics(path: str | Path) -> tuple[CameraIntrinsics, RigidTransform]
         if not getattr(record, name) > 0:
             raise CalibrationError(f"{path}: {name}: expected a value > 0, got {getattr(record, name)}")
     if len(record.distortion) not in (4, 5, 8, 12, 14):
-        raise CalibrationError(f"{path}: distortion: expected OpenCV's 4, 5, 8, 12 or 14 coefficients, got {len(record.distortion)}")
+        raise CalibrationError(f"{path}: distortion: expected OpenCV's 4, 5, 8, 12 or 14 coefficients, "
+                               f"got {len(record.distortion)}")
     K = np.array([[record.fx, 0.0, record.cx], [0.0, record.fy, record.cy], [0.0, 0.0, 1.0]])
     camera = CameraIntrinsics(record.width, record.height, K, np.array(record.distortion, dtype=float))
     return camera, record.X_SC.GetDeterministicValue()

@@ -52,7 +52,8 @@ def planning_scenario(scenario: Scenario, config: CalibrationConfig, cache_dir: 
     """The scenario with the tag board added (and, if set, the render size); the mounting as it is."""
     board = FixedModelConfig(
         name=BOARD_NAME,
-        file=str(board_sdf(TagSpec(tag_id=config.target.tag_id, size_m=config.target.size_m), cache_dir or default_cache_dir())),
+        file=str(board_sdf(TagSpec(tag_id=config.target.tag_id, size_m=config.target.size_m),
+                           cache_dir or default_cache_dir())),
         X_WM=config.target.X_WT,
     )
     sensor = scenario.sensor
@@ -86,7 +87,8 @@ def twin(scenario: Scenario, config: CalibrationConfig, cache_dir: Path | None =
     return SimCell(twin_cell(scenario, config, cache_dir, truth), PLACE_RESOLUTION_RAD, PLACE_SPEED_RAD_S, color=True)
 
 
-def observe(robot: Robot, camera: Camera, poses: list[PlannedPose]) -> tuple[list[Observation], CameraIntrinsics | None]:
+def observe(robot: Robot, camera: Camera,
+            poses: list[PlannedPose]) -> tuple[list[Observation], CameraIntrinsics | None]:
     """Moves to each pose's joint angles, captures the colour image and reads the X_BE the robot
     reports: (the observations, the colour camera's intrinsics, None without any).
 

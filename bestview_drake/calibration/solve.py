@@ -211,8 +211,10 @@ def refine(
     R_EC0, R_BT0 = X_EC0.rotation().matrix(), X_BT0.rotation().matrix()
 
     def unpack(x):
-        X_EC = RigidTransform(RotationMatrix(R_EC0 @ Rotation.from_rotvec(x[0:3]).as_matrix()), X_EC0.translation() + x[3:6])
-        X_BT = RigidTransform(RotationMatrix(R_BT0 @ Rotation.from_rotvec(x[6:9]).as_matrix()), X_BT0.translation() + x[9:12])
+        X_EC = RigidTransform(RotationMatrix(R_EC0 @ Rotation.from_rotvec(x[0:3]).as_matrix()),
+                              X_EC0.translation() + x[3:6])
+        X_BT = RigidTransform(RotationMatrix(R_BT0 @ Rotation.from_rotvec(x[6:9]).as_matrix()),
+                              X_BT0.translation() + x[9:12])
         return X_EC, X_BT
 
     def residuals(x):

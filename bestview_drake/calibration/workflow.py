@@ -158,7 +158,8 @@ def acquire(scenario: Scenario, config: CalibrationConfig, robot: Robot, camera:
     if (intrinsics.width, intrinsics.height) != (planned_intrinsics.width, planned_intrinsics.height):
         raise CalibrationError(
             f"the camera's colour images are {intrinsics.width} x {intrinsics.height} pixels; the poses were planned "
-            f"for {planned_intrinsics.width} x {planned_intrinsics.height} (sensor.width, sensor.height or --render-size)")
+            f"for {planned_intrinsics.width} x {planned_intrinsics.height} "
+            "(sensor.width, sensor.height or --render-size)")
     return Acquired(observations, intrinsics, planned)
 
 

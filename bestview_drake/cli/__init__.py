@@ -8,7 +8,7 @@
     bestview calibrate ...                    hand-eye calibration with an AprilTag                      (calibrate.py)
     bestview match --model MESH --scene PLY   the part's pose in a scan, its score and the time          (match.py)
     bestview inspect   SCENARIO --plan --out  the online inspection: pass / fail                          (inspect.py)
-    bestview reconstruct SCENARIO --auto ...  the scene as a point cloud from scans (twin or recorded)    (reconstruct.py)
+    bestview reconstruct SCENARIO --auto ...  the scene as a point cloud from twin or recorded scans  (reconstruct.py)
     bestview gui       SCENARIO               the cell, views and plans in the browser, with controls    (gui.py)
 
 A command parses its flags, builds the scenario (or config) with the flags' overrides, calls its

@@ -52,26 +52,34 @@ def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
     source.add_argument("--simulate", action="store_true", help="calibrate the scenario's digital twin")
     source.add_argument("--images", type=Path, help="folder of recorded colour images")
     source.add_argument("--replay", type=Path, metavar="DIR",
-                        help="take the planned poses from a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) "
-                        "instead of the twin")
+                        help="take the planned poses from a recorded cell (a folder of --record, or a ROS 1 / "
+                        "ROS 2 bag) instead of the twin")
     parser.add_argument("--record", type=Path, metavar="DIR",
                         help="with --simulate: record the twin's moves and images into DIR (for --replay)")
-    parser.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag "
+    parser.add_argument("--bag", action="store_true",
+                        help="with --record: also write the session as a ROS 2 bag, DIR/bag "
                         "(--replay DIR/bag replays it)")
     add_cell_options(parser, source)
     parser.add_argument("--robot-poses", type=Path, help="CSV: image,x,y,z,qx,qy,qz,qw (X_BE per image)")
     parser.add_argument("--intrinsics", type=Path, help="YAML: width, height, fx, fy, cx, cy, distortion, X_SC")
-    parser.add_argument("--config", type=Path, help="calibration settings YAML: the scenario's `calibration` section's keys, merged onto it (scenario/calibration.py)")
+    parser.add_argument("--config", type=Path,
+                        help="calibration settings YAML: the scenario's `calibration` section's keys, merged onto it "
+                        "(scenario/calibration.py)")
     parser.add_argument("--poses", type=positive_int, help="number of robot poses to plan (default 15)")
     parser.add_argument("--tag-id", type=nonnegative_int, help="tag36h11 id (default 0)")
-    parser.add_argument("--tag-size", type=positive_float, help="side of the tag's black square, metres (default 0.08 in simulation)")
+    parser.add_argument("--tag-size", type=positive_float,
+                        help="side of the tag's black square, metres (default 0.08 in simulation)")
     parser.add_argument(
         "--pixel-noise", type=nonnegative_float,
-        help="Gaussian noise added to each corner coordinate, pixels (default 0.3 with --simulate, 0 for recorded images)",
+        help="Gaussian noise added to each corner coordinate, pixels (default 0.3 with --simulate, "
+        "0 for recorded images)",
     )
-    parser.add_argument("--min-rotation-deg", type=finite_float, help="rotation needed about two axes between poses (default 5)")
-    parser.add_argument("--tilt-deg", type=finite_float, nargs=2, metavar=("MIN", "MAX"), help="view tilt from the tag normal (default 15 45)")
-    parser.add_argument("--render-size", type=positive_int, nargs=2, metavar=("WIDTH", "HEIGHT"), help="twin camera image size, pixels")
+    parser.add_argument("--min-rotation-deg", type=finite_float,
+                        help="rotation needed about two axes between poses (default 5)")
+    parser.add_argument("--tilt-deg", type=finite_float, nargs=2, metavar=("MIN", "MAX"),
+                        help="view tilt from the tag normal (default 15 45)")
+    parser.add_argument("--render-size", type=positive_int, nargs=2, metavar=("WIDTH", "HEIGHT"),
+                        help="twin camera image size, pixels")
     parser.add_argument("--seed", type=nonnegative_int, help="seed of the poses and the pixel noise (default 0)")
     parser.add_argument("--out", type=Path, default=Path("out/calib"), help="output folder (default out/calib)")
     parser.set_defaults(run=run_calibrate)
@@ -146,10 +154,12 @@ def _calibrate(args: argparse.Namespace, scenario, config, out: Path) -> int:
     if args.simulate or args.replay is not None or real:
         form = "--simulate" if args.simulate else "--replay DIR" if args.replay is not None else "--robot franka:HOST"
         if args.scenario is None:
-            raise CalibrationError(f"calibrate {form}: give the scenario YAML file (bestview calibrate SCENARIO {form})")
+            raise CalibrationError(
+                f"calibrate {form}: give the scenario YAML file (bestview calibrate SCENARIO {form})")
         for name in ("robot_poses", "intrinsics"):
             if getattr(args, name) is not None:
-                raise CalibrationError(f"calibrate {form}: --{name.replace('_', '-')} is for recorded data (--images); leave it out")
+                raise CalibrationError(
+                    f"calibrate {form}: --{name.replace('_', '-')} is for recorded data (--images); leave it out")
         recording = None
 
         def through(robot, camera):
@@ -206,7 +216,8 @@ def _calibrate(args: argparse.Namespace, scenario, config, out: Path) -> int:
         print(
             f"data written to {recorded}; the same calibration from the files:\n"
             f"  bestview calibrate --images {recorded / 'images'} --robot-poses {recorded / 'robot_poses.csv'} "
-            f"--intrinsics {recorded / 'intrinsics.yaml'} --tag-id {config.target.tag_id} --tag-size {config.target.size_m:g} "
+            f"--intrinsics {recorded / 'intrinsics.yaml'} --tag-id {config.target.tag_id} "
+            f"--tag-size {config.target.size_m:g} "
             f"--pixel-noise {config.detection.pixel_noise_px:g} --seed {config.seed} --out OUT"
         )
     return 0

@@ -10,9 +10,9 @@ scenario plus the truth file: the part's actual pose, unknown obstacles), maps t
 OctoMap along the scan trajectory, plans and executes collision-free motions to the views best
 first, scans, registers the scan on the fixture (the scene's CAD, the part's region cut out: the
 part is measured relative to the assembly), matches the part near its nominal pose and prints the
-verdict with both deviations (fixture-referenced and in the base frame) and their uncertainty. Outputs in --out: verdict.json, scan.ply,
-octomap.bt and, with Meshcat (the default), replay.html, a page that replays the motion and the
-scans offline.
+verdict with both deviations (fixture-referenced and in the base frame) and their uncertainty.
+Outputs in --out: verdict.json, scan.ply, octomap.bt and, with Meshcat (the default), replay.html,
+a page that replays the motion and the scans offline.
 
 With --record DIR the twin's motions and captures are recorded into DIR (hardware/record.py);
 --replay DIR inspects such a recording instead of the twin (hardware/replay.py: the same plan must
@@ -54,12 +54,14 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=Path("out/inspect"), help="output folder (default out/inspect)")
     parser.add_argument("--record", type=Path, default=None, metavar="DIR",
                         help="record the cell's motions and captures into DIR (for --replay)")
-    parser.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag "
+    parser.add_argument("--bag", action="store_true",
+                        help="with --record: also write the session as a ROS 2 bag, DIR/bag "
                         "(--replay DIR/bag replays it)")
     parser.add_argument("--replay", type=Path, default=None, metavar="DIR",
-                        help="inspect a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) instead of the twin; the same plan "
-                        "must ask for the recorded motions")
-    parser.add_argument("--seed", type=nonnegative_int, default=None, help="seed of the planner (default: the scenario's)")
+                        help="inspect a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) instead of the "
+                        "twin; the same plan must ask for the recorded motions")
+    parser.add_argument("--seed", type=nonnegative_int, default=None,
+                        help="seed of the planner (default: the scenario's)")
     parser.add_argument("--no-meshcat", dest="meshcat", action="store_false",
                         help="no Meshcat (and no replay.html)")
     parser.add_argument("--port", type=port, default=None, help="Meshcat port (default: first free of 7000-7099)")
@@ -78,8 +80,8 @@ def run_inspect(args: argparse.Namespace) -> int:
 
     check_output_dir(args.out)
     if args.replay is not None and (args.truth is not None or args.record is not None or real_cell_asked(args)):
-        raise BestviewError("inspect --replay DIR inspects a recording: --truth, --record, --robot and --camera are for "
-                            "a live cell")
+        raise BestviewError("inspect --replay DIR inspects a recording: --truth, --record, --robot and --camera "
+                            "are for a live cell")
     if args.dry_run and args.robot is None:
         raise BestviewError("inspect --dry-run reads a real robot and moves the twin: give --robot franka:HOST")
     if args.bag and args.record is None:

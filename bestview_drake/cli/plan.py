@@ -30,13 +30,15 @@ def add_plan_parser(commands) -> argparse.ArgumentParser:
     plan.add_argument("--thesis", action="store_true",
                       help="BO with the thesis's penalty for unreachable views instead of the known constraint")
     plan.add_argument("--cost", choices=COST_FUNCTIONS, default=None, help="cost function (default: the scenario's)")
-    plan.add_argument("--alpha", type=finite_float, default=None, help="the thesis's UCB alpha (default: the scenario's)")
+    plan.add_argument("--alpha", type=finite_float, default=None,
+                      help="the thesis's UCB alpha (default: the scenario's)")
     plan.add_argument("--surface-from", type=Path, default=None,
                       help="a grid run's folder to draw the report's score surface from")
     plan.add_argument("--meshcat", action="store_true",
                       help="also draw the plan in a live Meshcat server and keep serving it until Ctrl-C (default: "
                            "no server; scene.html holds the same scene as a page that opens offline)")
-    plan.add_argument("--port", type=port, default=None, help="with --meshcat: its port (default: first free of 7000-7099)")
+    plan.add_argument("--port", type=port, default=None,
+                      help="with --meshcat: its port (default: first free of 7000-7099)")
     add_parallel_options(plan)
     plan.add_argument("--no-reach-cache", dest="reach_cache", action="store_false",
                       help="check every view's reachability anew (default: answers are kept in the cache folder "

@@ -40,16 +40,18 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
                       help="truth YAML of the real cell (part pose, obstacles); default: the cell as designed")
     twin.add_argument("--auto", action="store_true",
                       help="spherical path around the part (else the scenario's reconstruction.sensor_poses)")
-    twin.add_argument("--scans", type=positive_int, default=None, help="scans of the spherical path (default: reconstruction.path.scans)")
+    twin.add_argument("--scans", type=positive_int, default=None,
+                      help="scans of the spherical path (default: reconstruction.path.scans)")
     twin.add_argument("--center", type=finite_float, nargs=3, default=None, metavar=("X", "Y", "Z"),
                       help="rough object position in the world, metres (default: the part's centre)")
     twin.add_argument("--record", type=Path, default=None, metavar="DIR",
                       help="record the twin's moves and scans into DIR (for --replay)")
-    twin.add_argument("--bag", action="store_true", help="with --record: also write the session as a ROS 2 bag, DIR/bag "
-                        "(--replay DIR/bag replays it)")
+    twin.add_argument("--bag", action="store_true",
+                      help="with --record: also write the session as a ROS 2 bag, DIR/bag "
+                      "(--replay DIR/bag replays it)")
     twin.add_argument("--replay", type=Path, default=None, metavar="DIR",
-                      help="take the scans from a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) instead of the twin; "
-                      "--truth then only measures the result")
+                      help="take the scans from a recorded cell (a folder of --record, or a ROS 1 / ROS 2 bag) "
+                      "instead of the twin; --truth then only measures the result")
     add_cell_options(parser)
     recorded = parser.add_argument_group("recorded scans")
     recorded.add_argument("--scans-dir", type=Path, default=None, help="folder of the scans (PLY, sensor frame)")
@@ -58,9 +60,11 @@ def add_reconstruct_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--calibration", type=Path, default=None,
                         help="calibration.yaml of `bestview calibrate`: its X_ES merges the scans "
                         "(default: the scenario's sensor.X_ES)")
-    parser.add_argument("--voxel", type=positive_float, default=None, help="voxel size, metres (default: reconstruction.voxel_size_m)")
+    parser.add_argument("--voxel", type=positive_float, default=None,
+                        help="voxel size, metres (default: reconstruction.voxel_size_m)")
     parser.add_argument("--icp", action="store_true", help="refine the alignment between scans with ICP")
-    parser.add_argument("--seed", type=nonnegative_int, default=None, help="seed of the twin's execution error (default: reconstruction.seed)")
+    parser.add_argument("--seed", type=nonnegative_int, default=None,
+                        help="seed of the twin's execution error (default: reconstruction.seed)")
     parser.add_argument("--no-mesh", dest="mesh", action="store_false", help="do not write scene_mesh.obj")
     parser.set_defaults(run=run_reconstruct)
     return parser
@@ -116,7 +120,8 @@ def run_reconstruct(args: argparse.Namespace) -> int:
     if args.scans_dir is not None:
         if args.poses is None:
             raise BestviewError("--scans-dir needs --poses: the robot's pose for every scan")
-        if args.truth is not None or args.auto or args.record is not None or args.replay is not None or real_cell_asked(args):
+        if (args.truth is not None or args.auto or args.record is not None or args.replay is not None
+                or real_cell_asked(args)):
             raise BestviewError("--scans-dir reads recorded scans: --truth, --auto, --record, --replay, --robot and "
                                 "--camera are for scanning a cell")
         if X_ES is None:
@@ -131,7 +136,8 @@ def run_reconstruct(args: argparse.Namespace) -> int:
                                         units=args.scan_units, mesh=args.mesh)
     else:
         if scenario is None:
-            raise BestviewError("scanning the twin needs a SCENARIO (or pass --scans-dir and --poses for recorded scans)")
+            raise BestviewError(
+                "scanning the twin needs a SCENARIO (or pass --scans-dir and --poses for recorded scans)")
         from bestview_drake.twin.truth import load_truth
 
         truth = load_truth(args.truth) if args.truth is not None else None
@@ -165,7 +171,8 @@ def run_reconstruct(args: argparse.Namespace) -> int:
     error = summary.get("error_vs_true_surface")
     if error:
         print(f"distance to the true surface: median {error['median_mm']:.2f} mm, 90% {error['p90_mm']:.2f} mm; "
-              f"{100 * error['coverage']:.0f}% of the designed scene covered within {error['coverage_distance_mm']:g} mm")
+              f"{100 * error['coverage']:.0f}% of the designed scene covered within "
+              f"{error['coverage_distance_mm']:g} mm")
     if "scenario" in files:
         print(f"scenario on the reconstructed scene: {files['scenario']}")
     return 0

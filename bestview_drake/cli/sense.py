@@ -24,7 +24,8 @@ def add_sense_parser(commands) -> argparse.ArgumentParser:
                        help="polar angle from the world z axis, degrees, 0 (above the centre) to 180")
     sense.add_argument("--theta", type=finite_float, required=True,
                        help="azimuth from the world x axis, degrees; any value, wrapped into (-180, 180] (244 is -116)")
-    sense.add_argument("--roll", type=finite_float, default=None, help="roll about the optical axis, degrees (default: scenario)")
+    sense.add_argument("--roll", type=finite_float, default=None,
+                       help="roll about the optical axis, degrees (default: scenario)")
     sense.add_argument("--out", type=Path, default=Path("out/sense"), help="output folder (default out/sense)")
     noise = sense.add_mutually_exclusive_group()
     noise.add_argument("--noise", dest="noise", action="store_true", default=None, help="D400 effects on")
@@ -87,8 +88,8 @@ def run_sense(args: argparse.Namespace) -> int:
         else:
             p_WQ = hpr_scan(scenario, X_WS)
         ply = save_ply(out / f"{stem}.ply", p_WQ)
-        record.update(points=int(len(p_WQ)), ply=str(in_place(ply, out, args.out)), scan_time_s=time.perf_counter() - start,
-                      frame="world")
+        record.update(points=int(len(p_WQ)), ply=str(in_place(ply, out, args.out)),
+                      scan_time_s=time.perf_counter() - start, frame="world")
         # X_WS beside the cloud: `bestview match --scene` turns the scan's normals towards this sensor.
         save_scan_pose(ply, X_WS.GetAsMatrix4(), record)
         print(f"scan: {len(p_WQ)} points in the world frame written to {in_place(ply, out, args.out)}")

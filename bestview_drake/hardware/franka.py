@@ -169,16 +169,17 @@ class FrankaRobot:
         turn = float(np.arccos(np.clip((np.trace(X_model[:3, :3].T @ X_reported[:3, :3]) - 1) / 2, -1, 1)))
         if offset > 1e-3 or turn > 1e-3:
             raise FrankaError(
-                f"--robot franka:{self.host}: the robot reports its flange {offset * 1e3:.1f} mm and {turn * 1e3:.1f} mrad "
-                f"from the {self._arm.name} model's kinematics of its joints; is hardware.franka.reported_frame "
-                f"({self._config.reported_frame!r}) right (franka-sim: 'link7')?")
+                f"--robot franka:{self.host}: the robot reports its flange {offset * 1e3:.1f} mm and "
+                f"{turn * 1e3:.1f} mrad from the {self._arm.name} model's kinematics of its joints; "
+                f"is hardware.franka.reported_frame ({self._config.reported_frame!r}) right (franka-sim: 'link7')?")
 
     def _not_ready(self) -> str:
         mode = mode_name(self._state)
         if mode in READY_MODES:
             return ""
         errors = errors_text(self._state.current_errors) or errors_text(self._state.last_motion_errors)
-        return f"the robot is in mode {mode}{' (' + errors + ')' if errors else ''}: {ADVICE.get(mode, ADVICE['Other'])}"
+        return (f"the robot is in mode {mode}{' (' + errors + ')' if errors else ''}: "
+                f"{ADVICE.get(mode, ADVICE['Other'])}")
 
     def _read(self):
         if not self._lost:
@@ -292,6 +293,7 @@ class FrankaRobot:
         while True:
             window.append(np.asarray(self._read().q, dtype=float))
             if (self._lost or time.monotonic() > deadline
-                    or (len(window) == WINDOW and np.max(np.ptp(np.array(window), axis=0)) <= self._config.settle_tolerance_rad)):
+                    or (len(window) == WINDOW
+                        and np.max(np.ptp(np.array(window), axis=0)) <= self._config.settle_tolerance_rad)):
                 return window[-1]
             time.sleep(0.001)

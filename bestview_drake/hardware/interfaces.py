@@ -54,7 +54,8 @@ def depth_points(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     (`geometry.pinhole.backproject` with the camera's K; the image's size must be the camera's)."""
     depth = np.asarray(depth)
     if depth.shape != (intrinsics.height, intrinsics.width):
-        raise ValueError(f"depth image {depth.shape} does not match the intrinsics' {intrinsics.height} x {intrinsics.width}")
+        raise ValueError(f"depth image {depth.shape} does not match the intrinsics' "
+                         f"{intrinsics.height} x {intrinsics.width}")
     return backproject(depth, intrinsics.K)
 
 

@@ -103,7 +103,8 @@ def _profile(sensor, stream, fmt, width: int, height: int, fps: int, what: str):
         if (video.width(), video.height(), profile.fps()) == (width, height, fps):
             return profile
     raise RealSenseError(f"the RealSense has no {what} stream {width}x{height} at {fps} fps (it has "
-                         f"{', '.join(sorted(set(found))) or 'none'}); see sensor.width/height and hardware.realsense.fps")
+                         f"{', '.join(sorted(set(found))) or 'none'}); see sensor.width/height and "
+                         "hardware.realsense.fps")
 
 
 class RealSenseCamera:
@@ -140,7 +141,8 @@ class RealSenseCamera:
         self._depth_profile = _profile(depth, rs.stream.depth, rs.format.z16, width, height, config.fps, "depth")
         self.intrinsics = intrinsics_of(self._depth_profile)
         # The device's metres per unit (each frame carries its own too, which the capture uses).
-        self.depth_scale_m = float(depth.get_option(rs.option.depth_units)) if depth.supports(rs.option.depth_units) else math.nan
+        self.depth_scale_m = (float(depth.get_option(rs.option.depth_units)) if depth.supports(rs.option.depth_units)
+                              else math.nan)
         if depth.supports(rs.option.visual_preset) and not depth.is_option_read_only(rs.option.visual_preset):
             preset = getattr(rs.rs400_visual_preset, config.visual_preset)
             depth.set_option(rs.option.visual_preset, float(preset))
@@ -148,8 +150,8 @@ class RealSenseCamera:
         self._color_sensor = self._color_profile = None
         self.color_intrinsics = None
         if config.color:
-            color = next((s for s in sensors if any(p.stream_type() == rs.stream.color for p in s.get_stream_profiles())),
-                         None)
+            color = next((s for s in sensors
+                          if any(p.stream_type() == rs.stream.color for p in s.get_stream_profiles())), None)
             if color is not None:
                 self._color_sensor = color
                 self._color_profile = _profile(color, rs.stream.color, rs.format.rgb8, width, height, config.fps,
@@ -176,7 +178,8 @@ class RealSenseCamera:
     def name(device) -> str:
         import pyrealsense2 as rs
 
-        info = [device.get_info(i) if device.supports(i) else "" for i in (rs.camera_info.name, rs.camera_info.serial_number)]
+        info = [device.get_info(i) if device.supports(i) else ""
+                for i in (rs.camera_info.name, rs.camera_info.serial_number)]
         return " ".join(part for part in info if part)
 
     @classmethod
@@ -193,9 +196,11 @@ class RealSenseCamera:
         devices = {d.get_info(rs.camera_info.serial_number): d for d in context.query_devices()}
         found = ", ".join(sorted(devices)) or "none"
         if serial and serial not in devices:
-            raise RealSenseError(f"--camera realsense:{serial}: no RealSense with that serial is connected (found: {found})")
+            raise RealSenseError(f"--camera realsense:{serial}: no RealSense with that serial is connected "
+                                 f"(found: {found})")
         if not serial and len(devices) != 1:
-            raise RealSenseError(f"--camera realsense: {'no RealSense is connected' if not devices else 'several are connected'}"
+            raise RealSenseError("--camera realsense: "
+                                 f"{'no RealSense is connected' if not devices else 'several are connected'}"
                                  f" (found: {found}); name one with realsense:SERIAL")
         device = devices[serial or next(iter(devices))]
         return cls(device, int(sensor.resolved("width")), int(sensor.resolved("height")), config, robot, X_WB, X_ES,

@@ -162,7 +162,8 @@ class ReplayCell:
             records = [s["realsense"] for s in self._steps if s.get("step") == "capture" and s.get("realsense")]
             try:
                 self._realsense[path] = RealSenseRecording(
-                    path, {int(n) for r in records if self.folder / str(r.get("file")) == path for n in r["depth_frames"]},
+                    path, {int(n) for r in records if self.folder / str(r.get("file")) == path
+                           for n in r["depth_frames"]},
                     {int(r["color_frame"]) for r in records
                      if self.folder / str(r.get("file")) == path and r.get("color_frame") is not None})
             except (RealSenseError, KeyError, TypeError, ValueError) as error:
@@ -238,7 +239,8 @@ class ReplayCell:
         except (TypeError, ValueError):
             scale = -1.0
         if not scale > 0:
-            raise ReplayError(f"{self._file}: {where}.depth_scale_m: expected the metres per unit of the depth image (> 0)")
+            raise ReplayError(f"{self._file}: {where}.depth_scale_m: "
+                              "expected the metres per unit of the depth image (> 0)")
         if path.suffix == ".npy":
             depth = np.load(path, allow_pickle=False)
         elif path.suffix == ".png":

@@ -47,7 +47,8 @@ DEPTH_INFO = "/camera/depth/camera_info"
 COLOR = "/camera/color/image_raw"
 COLOR_INFO = "/camera/color/camera_info"
 STEPS = "/bestview/steps"
-BASE_FRAME, FLANGE_FRAME, WORLD_FRAME, SENSOR_FRAME = "panda_link0", "panda_link8", "world", "camera_depth_optical_frame"
+BASE_FRAME, FLANGE_FRAME, WORLD_FRAME, SENSOR_FRAME = (
+    "panda_link0", "panda_link8", "world", "camera_depth_optical_frame")
 JOINT_NAMES = [f"panda_joint{i}" for i in range(1, 8)]
 DEPTH_ENCODINGS = ("32FC1", "16UC1", "mono16")
 
@@ -225,13 +226,16 @@ def _convert(reader, bag: Path, folder: Path, X_WB: RigidTransform, X_ES: RigidT
     topics = {c.topic: c.msgtype for c in reader.connections}
     has = ", ".join(f"{t} ({m})" for t, m in sorted(topics.items())) or "none"
     by_type = lambda kind: [t for t, m in sorted(topics.items()) if m == kind]  # noqa: E731
-    images, infos, states = by_type("sensor_msgs/msg/Image"), by_type("sensor_msgs/msg/CameraInfo"), by_type("sensor_msgs/msg/JointState")
+    images, infos, states = (by_type("sensor_msgs/msg/Image"), by_type("sensor_msgs/msg/CameraInfo"),
+                             by_type("sensor_msgs/msg/JointState"))
     depth_topic = DEPTH if DEPTH in images else next((t for t in images if "depth" in t), None)
-    info_topic = DEPTH_INFO if DEPTH_INFO in infos else next((t for t in infos if "depth" in t), infos[0] if infos else None)
+    info_topic = (DEPTH_INFO if DEPTH_INFO in infos
+                  else next((t for t in infos if "depth" in t), infos[0] if infos else None))
     joint_topic = JOINTS if JOINTS in states else (states[0] if states else None)
     tf_topic = TF if topics.get(TF) == "tf2_msgs/msg/TFMessage" else None
     steps_topic = STEPS if topics.get(STEPS) == "std_msgs/msg/String" else None
-    missing = [what for what, topic in (("depth sensor_msgs/Image", depth_topic), ("sensor_msgs/CameraInfo", info_topic),
+    missing = [what for what, topic in (("depth sensor_msgs/Image", depth_topic),
+                                        ("sensor_msgs/CameraInfo", info_topic),
                                         ("sensor_msgs/JointState", joint_topic)) if topic is None]
     if steps_topic is None and tf_topic is None:
         missing.append(f"tf ({BASE_FRAME} -> {FLANGE_FRAME}) for the flange")
@@ -288,11 +292,13 @@ def _convert(reader, bag: Path, folder: Path, X_WB: RigidTransform, X_ES: RigidT
         manifest_steps = _recorded_steps(recorded, frames, captures, folder)
     else:
         manifest_steps = _foreign_steps(bag, states_seen[0], captures, frames, folder, X_WB, X_ES)
-    initial = {"joints": states_seen[0].tolist(), "X_BE": (first_X_BE if first_X_BE is not None else np.eye(4)).tolist()}
+    initial = {"joints": states_seen[0].tolist(),
+               "X_BE": (first_X_BE if first_X_BE is not None else np.eye(4)).tolist()}
     manifest = {"format": FORMAT, "version": VERSION, "initial": initial, "steps": manifest_steps,
                 "source": str(bag)}
     (folder / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
-    _log.info("bag %s: %d captures, %d moves read", bag, len(captures), sum(s["step"] == "move" for s in manifest_steps))
+    _log.info("bag %s: %d captures, %d moves read", bag, len(captures),
+              sum(s["step"] == "move" for s in manifest_steps))
     return folder
 
 

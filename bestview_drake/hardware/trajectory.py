@@ -5,16 +5,17 @@ waypoints (`interfaces.Robot.execute`). `JointTrajectory` follows exactly those 
 waypoints that lie on one line are merged, and each remaining segment a -> b is q = a + s (b - a)
 with s(t) one Ruckig profile from rest (s = 0) to rest (s = 1) under the limits of s that the
 joints' impose (v_s = min_i v_i / |b_i - a_i|, the same for acceleration and jerk): jerk-limited
-and time-optimal on that line under the arm's limits times the speed factor (Berscheid and Kroeger, "Jerk-limited Real-time Trajectory
-Generation with Arbitrary Target States", RSS 2021). Blending through the corners would leave the
-checked lines; stopping at them costs a fraction of a second per corner of a shortcut path.
+and time-optimal on that line under the arm's limits times the speed factor (Berscheid and
+Kroeger, "Jerk-limited Real-time Trajectory Generation with Arbitrary Target States", RSS 2021).
+Blending through the corners would leave the checked lines; stopping at them costs a fraction of
+a second per corner of a shortcut path.
 
 With an arm's `station.arms.VelocityEnvelope` (the FR3's position-based velocity limits) every
 segment is also sampled at 1 kHz: where its velocity leaves ENVELOPE_SHARE of the envelope less
 VELOCITY_MARGIN_RAD_S (what the arm's tracking adds), the segment is timed again under
 acceleration and jerk limits RETIME_FACTOR lower (the velocity's by its square root: the envelope
-binds in the deceleration towards a limit), up to RETIME_TRIES times; a segment that still leaves it (a waypoint where the
-joint may not move towards its limit) is refused.
+binds in the deceleration towards a limit), up to RETIME_TRIES times; a segment that still
+leaves it (a waypoint where the joint may not move towards its limit) is refused.
 
 Units: radians, seconds. `at(t)` gives q (7,), `duration` the whole time; a path beyond the joint
 limits is refused before any profile is made (`JointLimitError`).

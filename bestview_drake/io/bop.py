@@ -278,7 +278,8 @@ def load_frame(dataset: Path, scene_id: int, im_id: int, split: str = "test") ->
         BopError: a missing file, scene, image or field; a depth scale that is not > 0.
     """
     folder = scene_dir(dataset, scene_id, split)
-    camera_path, gt_path, info_path = (folder / name for name in ("scene_camera.json", "scene_gt.json", "scene_gt_info.json"))
+    camera_path, gt_path, info_path = (
+        folder / name for name in ("scene_camera.json", "scene_gt.json", "scene_gt_info.json"))
     gts, cameras, infos = _read_json(gt_path), _read_json(camera_path), _read_json(info_path)
     entries = _entry(gt_path, gts, im_id, "image")
     camera, info = _entry(camera_path, cameras, im_id, "image"), _entry(info_path, infos, im_id, "image")
@@ -354,7 +355,8 @@ def save_models_info(dataset: Path, info: dict[int, dict]) -> None:
     _write_json(Path(dataset) / "models" / "models_info.json", {str(k): info[k] for k in sorted(info)})
 
 
-def symmetry_transforms(info: dict, where: str = "models_info", step_rel: float = MAX_SYMMETRY_STEP_REL) -> list[np.ndarray]:
+def symmetry_transforms(info: dict, where: str = "models_info",
+                        step_rel: float = MAX_SYMMETRY_STEP_REL) -> list[np.ndarray]:
     """The (4, 4) symmetry transforms of one models_info entry, metres, identity first.
 
     As bop_toolkit's `misc.get_symmetry_transformations`: every discrete symmetry (16 numbers,

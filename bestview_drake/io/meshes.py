@@ -173,9 +173,9 @@ _SIGNATURES = (
     (b"\x89PNG\r\n\x1a\n", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"), (b"GIF8", "a GIF image"),
     (b"BM", "a BMP image"), (b"II*\x00", "a TIFF image"), (b"MM\x00*", "a TIFF image"), (b"%PDF", "a PDF document"),
     (b"PK\x03\x04", "a ZIP archive (a 3MF, STEP-zip or Office file?)"), (b"\x1f\x8b", "a gzip archive"),
-    (b"7z\xbc\xaf", "a 7-Zip archive"), (b"\x7fELF", "a program (ELF)"), (b"ISO-10303-21", "a STEP file (CAD: export a mesh)"),
-    (b"\xd0\xcf\x11\xe0", "an Office or SolidWorks file"), (b"<?xml", "an XML file"), (b"<html", "an HTML page"),
-    (b"<!DOCTYPE", "an HTML page"),
+    (b"7z\xbc\xaf", "a 7-Zip archive"), (b"\x7fELF", "a program (ELF)"),
+    (b"ISO-10303-21", "a STEP file (CAD: export a mesh)"), (b"\xd0\xcf\x11\xe0", "an Office or SolidWorks file"),
+    (b"<?xml", "an XML file"), (b"<html", "an HTML page"), (b"<!DOCTYPE", "an HTML page"),
 )
 
 

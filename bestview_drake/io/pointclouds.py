@@ -96,8 +96,8 @@ def load_cloud(path: Path, *, units: str, field: str, source: Path | None) -> tu
     low, high = PLAUSIBLE_SIZE_M
     if not low <= size <= high:
         fits = [u for u, s in UNIT_SCALES.items() if u != units and low <= size / UNIT_SCALES[units] * s <= high]
-        advice = f"it looks like {'millimetres' if fits[0] == 'mm' else 'metres'}; set {units_field}: {fits[0]}" if fits else \
-            f"expected between {low} m and {high} m across; check the file and {units_field}"
+        advice = (f"it looks like {'millimetres' if fits[0] == 'mm' else 'metres'}; set {units_field}: {fits[0]}"
+                  if fits else f"expected between {low} m and {high} m across; check the file and {units_field}")
         raise MeshError(f"{what}: the point cloud is {size:.4g} m across with units '{units}': {advice}")
     return p, n
 

@@ -64,7 +64,8 @@ def load_robot_poses(path: str | Path, error: type = BestviewError) -> list[tupl
     header = [h.strip() for h in rows[0]]
     missing = [c for c in POSE_COLUMNS if c not in header]
     if missing:
-        raise error(f"{path}: line 1: missing column(s) {', '.join(missing)}; expected the header {','.join(POSE_COLUMNS)}")
+        raise error(f"{path}: line 1: missing column(s) {', '.join(missing)}; "
+                    f"expected the header {','.join(POSE_COLUMNS)}")
     index = {c: header.index(c) for c in POSE_COLUMNS}
     poses = []
     for number, row in enumerate(rows[1:], start=2):

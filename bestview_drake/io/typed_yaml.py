@@ -53,7 +53,8 @@ def read_yaml_file(path: str | Path, *, error: type = BestviewError, what: str =
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:
         line = raw[:e.start].count(b"\n") + 1
-        raise error(f"{path}: line {line}: not UTF-8 text (byte 0x{raw[e.start]:02x}); save the file as UTF-8") from None
+        raise error(f"{path}: line {line}: not UTF-8 text (byte 0x{raw[e.start]:02x}); "
+                    "save the file as UTF-8") from None
     return parse_yaml(text, str(path), error=error)
 
 

@@ -69,9 +69,11 @@ def load_summary(run: Path) -> dict:
         summary = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, ValueError) as e:
         where = f" (line {e.lineno}, column {e.colno})" if isinstance(e, json.JSONDecodeError) else ""
-        raise BestviewError(f"{path}: not valid JSON{where}: the file is truncated or not written by `bestview plan`") from None
+        raise BestviewError(f"{path}: not valid JSON{where}: the file is truncated or not written by "
+                            "`bestview plan`") from None
     if not isinstance(summary, dict):
-        raise BestviewError(f"{path}: expected a JSON object (the summary of `bestview plan`), got {type(summary).__name__}")
+        raise BestviewError(f"{path}: expected a JSON object (the summary of `bestview plan`), "
+                            f"got {type(summary).__name__}")
     for key, kind in SUMMARY_KEYS.items():
         if not isinstance(summary.get(key), kind) or isinstance(summary.get(key), bool):
             raise BestviewError(f"{path}: {key}: expected {'a string' if kind is str else 'a number'}, "
@@ -106,7 +108,8 @@ def compare_runs(runs: list[Path]) -> str:
     ref_score = reference.score if reference else 0.0
     ref_time = rows[0][1]["wall_time_s"]
     lines = [
-        "| run | method | optimal phi | optimal theta | score | evaluations | wall time s | score / ref | time / ref | evals to 95% | evals to 99% |",
+        "| run | method | optimal phi | optimal theta | score | evaluations | wall time s | score / ref | time / ref "
+        "| evals to 95% | evals to 99% |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for run, summary, records in rows:
@@ -118,9 +121,11 @@ def compare_runs(runs: list[Path]) -> str:
             cells += [f"{best.phi_deg:.1f}", f"{best.theta_deg:.1f}", f"{objective(best):.3f}"]
         cells += [str(summary["evaluations"]), f"{summary['wall_time_s']:.1f}"]
         score = objective(best) if best else 0.0
-        cells += [f"{score / ref_score:.3f}" if ref_score else "-", f"{summary['wall_time_s'] / ref_time:.3f}" if ref_time else "-"]
+        cells += [f"{score / ref_score:.3f}" if ref_score else "-",
+                  f"{summary['wall_time_s'] / ref_time:.3f}" if ref_time else "-"]
         for fraction in (0.95, 0.99):
-            needed = evaluations_to_reach(records, fraction * ref_score, summary.get("thesis_mode", False)) if ref_score else None
+            needed = (evaluations_to_reach(records, fraction * ref_score, summary.get("thesis_mode", False))
+                      if ref_score else None)
             cells.append("-" if needed is None else str(needed))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -130,7 +130,8 @@ class ListPolicy:
     def initial(self) -> ListState:
         return ListState()
 
-    def next_batch(self, state: ListState, size: int, unchecked: bool = False) -> tuple[list[View], ListState, list[View]]:
+    def next_batch(self, state: ListState, size: int,
+                   unchecked: bool = False) -> tuple[list[View], ListState, list[View]]:
         """The next `size` views to render; with `unchecked`, views whose reachability is not
         known come back with reach None (the caller's workers check them) and count in `size`."""
         views, skipped = [], []
@@ -199,7 +200,8 @@ class BoPolicy:
     def initial(self) -> bo.BoState:
         return bo.initial_state(self.candidates, self.config, self.seed)
 
-    def next_batch(self, state: bo.BoState, size: int, unchecked: bool = False) -> tuple[list[View], bo.BoState, list[View]]:
+    def next_batch(self, state: bo.BoState, size: int,
+                   unchecked: bool = False) -> tuple[list[View], bo.BoState, list[View]]:
         """Up to `size` views (kriging believer), never more than the budget leaves; their
         reachability is always checked here (the walk needs it)."""
         size = min(size, self.config.budget - state.evaluations)

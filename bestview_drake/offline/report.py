@@ -167,7 +167,8 @@ def _best_views(path: Path, records: list[ViewRecord], views: _Views, p_WC: np.n
         arrows.append((start, p_WC))  # to the part's marker, the arrowhead on it
         handles.append(ax.quiver(*start, *(p_WC - start), color=RANK_COLORS[rank], linewidth=2.5 if rank == 0 else 1.5,
                                  arrow_length_ratio=0.12,
-                                 label=f"{rank + 1}: score {r.score:.2f}, phi {r.phi_deg:.0f}, theta {r.theta_deg:.0f}"))
+                                 label=f"{rank + 1}: score {r.score:.2f}, phi {r.phi_deg:.0f}, "
+                                 f"theta {r.theta_deg:.0f}"))
     handles.append(ax.scatter(*p_WC, c="black", s=40, marker="s", depthshade=False, label="the part (sphere centre)"))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")

@@ -232,7 +232,8 @@ class RayPool:
 
     def __init__(self, scenario: Scenario, workers: int | None, ray):
         self._ray = ray
-        self.workers = check_workers(workers) if workers is not None else max(1, int(ray.cluster_resources().get("CPU", 1)))
+        self.workers = (check_workers(workers) if workers is not None
+                        else max(1, int(ray.cluster_resources().get("CPU", 1))))
         text = ray.put(dump_scenario(scenario))  # once, by reference
         actor = ray.remote(num_cpus=1)(_RayViewWorker)
         self._actors = [actor.remote(text, scenario.source) for _ in range(self.workers)]

@@ -214,7 +214,8 @@ def _bounding_spheres(plant, inspector, geometry_ids) -> list:
         elif isinstance(shape, Sphere):
             radius = float(shape.radius())
         elif isinstance(shape, (Cylinder, Capsule)):
-            radius = float(np.hypot(shape.radius(), shape.length() / 2) + (shape.radius() if isinstance(shape, Capsule) else 0))
+            radius = float(np.hypot(shape.radius(), shape.length() / 2)
+                           + (shape.radius() if isinstance(shape, Capsule) else 0))
         if radius is None:  # an unusual shape: every point is a candidate
             radius = np.inf
         spheres.append((body, X_BG @ centre, radius))

@@ -70,11 +70,13 @@ def load_plan(plan_dir: str | Path) -> list[PlannedView]:
     if not plan_dir.is_dir():
         raise BestviewError(f"{plan_dir}: plan folder not found (expected the --out folder of `bestview plan`)")
     if not path.is_file():
-        raise BestviewError(f"{plan_dir}: no {VIEWS_FILE} in the plan folder (expected the --out folder of `bestview plan`)")
+        raise BestviewError(f"{plan_dir}: no {VIEWS_FILE} in the plan folder "
+                            "(expected the --out folder of `bestview plan`)")
     records = load_views_csv(path)
     views = planned_views(records, str(path))
     if not views:
-        raise BestviewError(f"{path}: none of its {len(records)} views is reachable (reach = 1); nothing to inspect from")
+        raise BestviewError(f"{path}: none of its {len(records)} views is reachable (reach = 1); "
+                            "nothing to inspect from")
     return views
 
 

@@ -104,7 +104,8 @@ def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig 
     from bestview_drake.twin.sim import SimCell
 
     config = inspection_config(scenario)
-    cell = SimCell(real_cell(scenario, truth, cache_dir), config.motion.resolution_rad, config.motion.speed_rad_s, meshcat)
+    cell = SimCell(real_cell(scenario, truth, cache_dir), config.motion.resolution_rad, config.motion.speed_rad_s,
+                   meshcat)
     robot, camera, recording = cell.robot, cell.camera, None
     if record is not None:
         from bestview_drake.hardware.record import Recording
@@ -123,8 +124,9 @@ def run_inspection(scenario: Scenario, plan_dir: str | Path, truth: TruthConfig 
 
 def replay_inspection(scenario: Scenario, plan_dir: str | Path, folder: str | Path, out_dir: str | Path | None = None,
                       meshcat=None, cache_dir: Path | None = None) -> InspectionRun:
-    """Inspects a recorded cell (`hardware.replay.open_replay`: a recorded folder or a ROS bag) from the plan's views: the
-    recording's motions and captures served in order (`inspect_cell`'s arguments otherwise).
+    """Inspects a recorded cell (`hardware.replay.open_replay`: a recorded folder or a ROS bag) from
+    the plan's views: the recording's motions and captures served in order (`inspect_cell`'s
+    arguments otherwise).
 
     Raises:
         ReplayError: the inspection asks for another motion than the recording holds.

@@ -87,7 +87,8 @@ def candidate_views(limits: SphereLimits, n_sphere: int, roll_range=None, rho_ra
     """
     d = fibonacci_sphere(n_sphere)
     phi, theta = angles(d)
-    inside = (phi >= limits.phi_min) & (phi <= limits.phi_max) & (theta >= limits.theta_min) & (theta <= limits.theta_max)
+    inside = ((phi >= limits.phi_min) & (phi <= limits.phi_max)
+              & (theta >= limits.theta_min) & (theta <= limits.theta_max))
     if not inside.any():
         raise ValueError("no candidate view lies inside the phi/theta limits: widen them or add candidates")
     phi, theta, d = phi[inside], theta[inside], d[inside]

@@ -113,7 +113,8 @@ def scene_fixture(scenario, model, X_WP_nominal: np.ndarray, config) -> FixtureM
     source = Path(scenario.source) if scenario.source else None
     scene_file = Path(scenario.scene.file)
     p_AF, n_AF = cached_samples(
-        scene_file, scenario.scene.units, lambda: load_mesh(scene_file, units=scenario.scene.units, field="scene.file", source=source),
+        scene_file, scenario.scene.units,
+        lambda: load_mesh(scene_file, units=scenario.scene.units, field="scene.file", source=source),
         config.spacing_m, scenario.matching.seed)
     X_WA = scenario.scene.X_WA.GetDeterministicValue().GetAsMatrix4()
     p_WF, n_WF = apply(X_WA, p_AF), n_AF @ X_WA[:3, :3].T
@@ -231,8 +232,8 @@ def _register(p_RQ, p_RV, model: FixtureModel, p_Wc, settings: RegistrationSetti
             J = np.hstack([J, np.einsum("ij,ij->i", q - (M[:3, :3] @ p_RV + M[:3, 3]), n)[:, None]])
         return q, n, r, J, tukey_weights(r, distance)
 
-    stages = np.geomspace(settings.max_correction_m, settings.inlier_m, 3) if settings.max_correction_m > settings.inlier_m \
-        else [settings.inlier_m]
+    stages = (np.geomspace(settings.max_correction_m, settings.inlier_m, 3)
+              if settings.max_correction_m > settings.inlier_m else [settings.inlier_m])
     for distance in stages:
         for _ in range(settings.iterations):
             q, n, r, J, w = residuals(distance)

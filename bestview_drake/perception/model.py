@@ -99,7 +99,8 @@ def model_key(mesh: trimesh.Trimesh, config: MatcherConfig) -> str:
 
 def settings_key(digest, config: MatcherConfig) -> str:
     """The cache key: `digest` (a hashlib object fed with the model's source) and the settings."""
-    settings = {name: getattr(config, name) for name in ("sampling_rel", "angle_step_deg", "dense_sampling_rel", "seed")}
+    settings = {name: getattr(config, name)
+                for name in ("sampling_rel", "angle_step_deg", "dense_sampling_rel", "seed")}
     digest.update(json.dumps([_FORMAT_VERSION, settings], sort_keys=True).encode())
     return digest.hexdigest()[:20]
 

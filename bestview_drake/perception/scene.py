@@ -4,8 +4,9 @@ The cloud is voxelized at `scene_voxel_rel` x d (`voxel_down`, the voxel means, 
 voxel_down_sample), then normals are estimated on the voxelized cloud (`estimate_normals`: PCA of
 the nearest 30 neighbours within `normal_radius_rel` x d, as Open3D's hybrid search, compiled with
 numba) and turned towards the viewpoint, the sensor's position: a depth sensor sees only surfaces
-that face it. Given normals are kept (averaged per voxel, normalized). Points with a non-finite coordinate or normal are dropped, as depth
-images and Drake's `DepthImageToPointCloud` give NaN for pixels without data.
+that face it. Given normals are kept (averaged per voxel, normalized). Points with a non-finite
+coordinate or normal are dropped, as depth images and Drake's `DepthImageToPointCloud` give NaN
+for pixels without data.
 
 The scan's depth noise (`noise.DepthNoise`) is the sensor preset's (`depth_sigma_1m_m`) or is
 measured on the raw points (after the crop, before the voxel averaging); the scene keeps it for the

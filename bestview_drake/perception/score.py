@@ -81,7 +81,8 @@ def surface_matches(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, sc
     found = np.isfinite(gap) & (gap <= tolerance)
     max_angle_deg = config.score_normal_deg
     matched = np.zeros(len(p_CM), dtype=bool)
-    matched[found] = np.einsum("ij,ij->i", n_CM[found], scene.n_CQ[nearest[found]]) > math.cos(math.radians(max_angle_deg))
+    matched[found] = (np.einsum("ij,ij->i", n_CM[found], scene.n_CQ[nearest[found]])
+                      > math.cos(math.radians(max_angle_deg)))
     return matched
 
 

@@ -186,7 +186,8 @@ class ReachabilityChecker:
         p_W_shoulder = joint2.frame_on_child().CalcPoseInWorld(context).translation()
         bound = 0.0
         for name in ARM_JOINTS[2:]:
-            bound += np.linalg.norm(plant.GetJointByName(name).frame_on_parent().GetFixedPoseInBodyFrame().translation())
+            bound += np.linalg.norm(
+                plant.GetJointByName(name).frame_on_parent().GetFixedPoseInBodyFrame().translation())
         link7 = plant.GetBodyByName("panda_link7").body_frame()
         bound += np.linalg.norm(self._sensor_frame.CalcPose(context, link7).translation())
         return p_W_shoulder, bound + self._config.position_tolerance_m

@@ -119,8 +119,8 @@ def spherical_path(check, p_WC: np.ndarray, config: PathConfig) -> list[ScanPose
     if not poses:
         raise ReconstructionError(
             f"reconstruction.path: none of the {config.scans} views (phi {config.phi_deg} deg, radius "
-            f"{config.radius} m around {np.round(p_WC, 3).tolist()}) is reachable; expected a path the robot can follow "
-            "(change phi_deg, radius or theta_deg)"
+            f"{config.radius} m around {np.round(p_WC, 3).tolist()}) is reachable; "
+            "expected a path the robot can follow (change phi_deg, radius or theta_deg)"
         )
     return poses
 
@@ -146,7 +146,8 @@ def manual_poses(check, sensor_poses: list[RigidTransform]) -> list[ScanPose]:
     return poses
 
 
-def acquire(robot: Robot, camera: Camera, reach_check, plan) -> tuple[list[ScanPose], list[SensorScan], list[np.ndarray]]:
+def acquire(robot: Robot, camera: Camera, reach_check,
+            plan) -> tuple[list[ScanPose], list[SensorScan], list[np.ndarray]]:
     """Plans the scans and takes them on a cell: (the poses taken, their scans, the joints reported).
 
     Each pose the plan checks is checked for reachability on the known cell (reach_check); a

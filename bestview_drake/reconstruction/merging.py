@@ -149,7 +149,8 @@ def voxel_average(p: np.ndarray, voxel_m: float, *attributes: np.ndarray) -> tup
     def mean(values: np.ndarray) -> np.ndarray:
         values = np.asarray(values, dtype=float)
         flat = values.reshape(len(values), -1)
-        sums = np.stack([np.bincount(inverse, weights=flat[:, j], minlength=len(counts)) for j in range(flat.shape[1])], axis=1)
+        sums = np.stack([np.bincount(inverse, weights=flat[:, j], minlength=len(counts))
+                         for j in range(flat.shape[1])], axis=1)
         return (sums / counts[:, None]).reshape((len(counts), *values.shape[1:]))
 
     return (mean(p), *(mean(a) for a in attributes))
@@ -212,7 +213,8 @@ def icp_refine(clouds: list[np.ndarray], names: list[str], config: IcpConfig, vo
                          names[i], result.fitness, config.min_fitness)
         _log.info("ICP: scan %s fitness %.2f, RMSE %.2f mm, centroid moved %.2f mm%s", names[i], result.fitness,
                   1000 * result.inlier_rmse, 1000 * shift, "" if applied else " (refused)")
-        corrections.append(IcpCorrection(names[i], X, shift, float(result.fitness), float(result.inlier_rmse), bool(applied)))
+        corrections.append(IcpCorrection(names[i], X, shift, float(result.fitness), float(result.inlier_rmse),
+                                         bool(applied)))
         target_points = voxel_average(np.vstack([target_points, source_points]), sample)[0]
     return corrections
 
@@ -241,7 +243,8 @@ def merge_scans(scans: list[SensorScan], X_ES: RigidTransform, config: Reconstru
     counts = [len(c) for c in clouds]
     corrections = []
     if config.icp.enabled and len(clouds) > 1:
-        corrections = icp_refine(clouds, [s.name for s in scans], config.icp, config.voxel_size_m, config.normal_neighbors)
+        corrections = icp_refine(clouds, [s.name for s in scans], config.icp, config.voxel_size_m,
+                                 config.normal_neighbors)
         for i, correction in enumerate(corrections, start=1):
             if correction.applied:
                 views[i] = correction.X_corr[:3, :3] @ views[i] + correction.X_corr[:3, 3]

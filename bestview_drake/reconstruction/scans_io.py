@@ -56,7 +56,8 @@ def load_scans(scans_dir: str | Path, poses_csv: str | Path, units: str = "m") -
     names = [name for name, _ in rows]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
-        raise ReconstructionError(f"{poses_csv}: scan '{duplicates[0]}' is listed more than once; expected one row per scan")
+        raise ReconstructionError(f"{poses_csv}: scan '{duplicates[0]}' is listed more than once; "
+                                  "expected one row per scan")
     unlisted = sorted(p.name for p in scans_dir.glob("*.ply") if p.name not in names)
     if unlisted:
         raise ReconstructionError(

@@ -214,7 +214,8 @@ def reconstruct_cell(scenario: Scenario, config: ReconstructionConfig, robot: Ro
         X_WB = robot_base(scenario).GetAsMatrix4()
         p_WQ = cloud.p_BQ @ X_WB[:3, :3].T + X_WB[:3, 3]
         reference, _ = sample_surface_uniform(scene_mesh_in_world(scenario), 0.002, scenario.seed)
-        summary["error_vs_true_surface"] = surface_error(p_WQ, true_scene_mesh(scenario, true_cell), reference).as_dict()
+        summary["error_vs_true_surface"] = surface_error(p_WQ, true_scene_mesh(scenario, true_cell),
+                                                         reference).as_dict()
     files = write_reconstruction(out_dir, cloud, scans, summary, scenario, mesh=mesh)
     return Reconstruction(cloud, scans, poses, X_ES, summary, files)
 

@@ -177,7 +177,8 @@ def check_calibration(config: CalibrationConfig, at: Where) -> None:
         fail(at, "seed", "an integer >= 0", config.seed)
 
 
-def calibration_settings(overlays: Sequence[Mapping] = (), where: str = "the calibration settings") -> CalibrationConfig:
+def calibration_settings(overlays: Sequence[Mapping] = (),
+                         where: str = "the calibration settings") -> CalibrationConfig:
     """The calibration section alone (`calibrate --images` needs no scenario): the defaults with
     `overlays` (mappings in this section's form, e.g. a `--config` file's) merged on in order,
     loaded and checked. Raises ScenarioError naming `where` and the dotted field."""

@@ -98,14 +98,16 @@ class ArmSpec:
         """(7,) the lower limits the planner uses (module docstring)."""
         if self.envelope is None:
             return self.lower
-        return np.maximum(self.lower, self.envelope.lower + self.envelope.margin(PLANNING_VELOCITY_SHARE, self.velocity))
+        return np.maximum(self.lower,
+                          self.envelope.lower + self.envelope.margin(PLANNING_VELOCITY_SHARE, self.velocity))
 
     @property
     def planning_upper(self) -> np.ndarray:
         """(7,) the upper limits the planner uses (module docstring)."""
         if self.envelope is None:
             return self.upper
-        return np.minimum(self.upper, self.envelope.upper - self.envelope.margin(PLANNING_VELOCITY_SHARE, self.velocity))
+        return np.minimum(self.upper,
+                          self.envelope.upper - self.envelope.margin(PLANNING_VELOCITY_SHARE, self.velocity))
 
 
 def _a(*values: float) -> np.ndarray:

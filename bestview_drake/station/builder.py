@@ -243,7 +243,8 @@ def _add_fixed_body(plant: MultibodyPlant, name: str, files: BodyAssets, X_WB: R
     plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(str(files.visual)), f"{name}_visual", color)
     friction = CoulombFriction(0.5, 0.5)
     for index, piece in enumerate(files.collision):
-        plant.RegisterCollisionGeometry(body, RigidTransform(), Convex(str(piece)), f"{name}_collision_{index}", friction)
+        plant.RegisterCollisionGeometry(body, RigidTransform(), Convex(str(piece)), f"{name}_collision_{index}",
+                                        friction)
     plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WB)
 
 
@@ -275,7 +276,8 @@ def _add_camera(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph, cam
         scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams(backend="EGL")))
     camera = camera_model(scenario)
     info = camera.camera_info()
-    core = RenderCameraCore(RENDERER, camera.render_camera_info(), ClippingRange(0.01, camera.depth_max_m + 1.0), RigidTransform())
+    core = RenderCameraCore(RENDERER, camera.render_camera_info(), ClippingRange(0.01, camera.depth_max_m + 1.0),
+                            RigidTransform())
     depth_camera = DepthRenderCamera(core, DepthRange(max(camera.depth_min_m, 0.011), camera.depth_max_m))
     sensor = builder.AddNamedSystem(
         "camera",

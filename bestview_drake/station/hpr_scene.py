@@ -30,7 +30,8 @@ def hpr_scan(scenario: Scenario, X_WS: RigidTransform) -> np.ndarray:
     removal keeps for the sensor at X_WS."""
     source = Path(scenario.source)
     clouds = []
-    for name, config, X in (("scene", scenario.scene, scenario.scene.X_WA), ("part", scenario.part, scenario.part.X_WP)):
+    for name, config, X in (("scene", scenario.scene, scenario.scene.X_WA),
+                            ("part", scenario.part, scenario.part.X_WP)):
         if is_point_cloud_file(config.file):
             p_AQ, _ = load_cloud(Path(config.file), units=config.units, field=f"{name}.file", source=source)
         else:

@@ -69,7 +69,8 @@ class SceneChecker:
         self._station = make_station(_without_noise(scenario))
         self._context = owned(self._station.CreateDefaultContext())
         part = trimesh.load(scenario.part.file, force="mesh").apply_transform(pose(scenario.part.X_WP).GetAsMatrix4())
-        scene = trimesh.load(scenario.scene.file, force="mesh").apply_transform(pose(scenario.scene.X_WA).GetAsMatrix4())
+        scene = trimesh.load(scenario.scene.file, force="mesh").apply_transform(
+            pose(scenario.scene.X_WA).GetAsMatrix4())
         self._to_part, self._to_scene = _Distance(part), _Distance(scene)
 
     def home_clearance_m(self) -> float:

@@ -9,15 +9,19 @@ solid (the render mesh), and the pieces themselves are the collision file's conv
 Each kind is a function `kind(size, params, rng) -> Fixture`, sized by the part (`PartSize`: the
 radius of its footprint about the z axis of P, whatever its yaw, and its height). `params` are
 the kind's parameters; a parameter that is not given is drawn from its range (`RANGES`) by `rng`,
-so a seed makes a fixture and other seeds make others of the same kind:
+so a seed makes a fixture and other seeds make others of the same kind. Each kind, what hides the
+part and its parameters (ranges):
 
-| kind | what hides the part | parameters (ranges) |
-|---|---|---|
-| u_bracket | a back wall (+y), two arms (+-x), a roof over the back, a pillar in front | clearance, wall_height, roof_depth, pillar_side |
-| shelf | two side panels, a back panel, a board above the part and a second one higher | clearance, board_gap, second_board |
-| tote | a bin: a floor and four walls, the front (-y) one lower | clearance, wall_height, front_wall |
-| clamp | two jaws at +-x, a clamp bar across above the part, pillars | clearance, jaw_height, bar_gap, bar_width, pillars |
-| bolted_plate | upright plates behind (+y) and at one side, a cover plate on them over the back, bolt heads | clearance, upright_height, side, bolts, cover_depth |
+- u_bracket: a back wall (+y), two arms (+-x), a roof over the back, a pillar in front;
+  parameters clearance, wall_height, roof_depth, pillar_side.
+- shelf: two side panels, a back panel, a board above the part and a second one higher;
+  parameters clearance, board_gap, second_board.
+- tote: a bin: a floor and four walls, the front (-y) one lower;
+  parameters clearance, wall_height, front_wall.
+- clamp: two jaws at +-x, a clamp bar across above the part, pillars;
+  parameters clearance, jaw_height, bar_gap, bar_width, pillars.
+- bolted_plate: upright plates behind (+y) and at one side, a cover plate on them over the back,
+  bolt heads; parameters clearance, upright_height, side, bolts, cover_depth.
 
 Occluders (`occluder`) are boxes or posts standing on the base in front of the open side.
 """
@@ -75,11 +79,14 @@ def cylinder(x: float, y: float, radius: float, z0: float, z1: float, sections: 
 #: kind -> parameter -> (low, high), the range a missing parameter is drawn from. Lengths in m; an
 #: integer parameter (a count, a side) is drawn from the integers low..high.
 RANGES: dict[str, dict[str, tuple[float, float]]] = {
-    "u_bracket": {"clearance": (0.012, 0.022), "wall_height": (1.8, 2.6), "roof_depth": (0.45, 0.7), "pillar_side": (-1, 1)},
+    "u_bracket": {"clearance": (0.012, 0.022), "wall_height": (1.8, 2.6), "roof_depth": (0.45, 0.7),
+                  "pillar_side": (-1, 1)},
     "shelf": {"clearance": (0.015, 0.030), "board_gap": (0.03, 0.06), "second_board": (0, 1)},
     "tote": {"clearance": (0.012, 0.025), "wall_height": (1.7, 2.4), "front_wall": (0.6, 1.0)},
-    "clamp": {"clearance": (0.008, 0.015), "jaw_height": (0.8, 1.2), "bar_gap": (0.015, 0.04), "bar_width": (1.3, 1.8), "pillars": (1, 2)},
-    "bolted_plate": {"clearance": (0.015, 0.030), "upright_height": (1.6, 2.4), "side": (-1, 1), "bolts": (4, 6), "cover_depth": (0.5, 0.8)},
+    "clamp": {"clearance": (0.008, 0.015), "jaw_height": (0.8, 1.2), "bar_gap": (0.015, 0.04), "bar_width": (1.3, 1.8),
+              "pillars": (1, 2)},
+    "bolted_plate": {"clearance": (0.015, 0.030), "upright_height": (1.6, 2.4), "side": (-1, 1), "bolts": (4, 6),
+                     "cover_depth": (0.5, 0.8)},
 }
 _INTEGER = {"pillar_side", "second_board", "pillars", "side", "bolts"}
 

@@ -121,7 +121,8 @@ def load_suite(path: Path = SUITE_FILE) -> SuiteConfig:
             raise SuiteError(f"{where}: expected occluders >= 0 and seed >= 0")
     for name, placement in suite.placements.items():
         if len(placement.position) != 3 or len(placement.opening_deg) != 2 or placement.jitter < 0:
-            raise SuiteError(f"{path}: placements.{name}: expected position [x, y, z], opening_deg [min, max], jitter >= 0")
+            raise SuiteError(f"{path}: placements.{name}: expected position [x, y, z], opening_deg [min, max], "
+                             "jitter >= 0")
     return suite
 
 
@@ -177,7 +178,8 @@ def _part(entry: SceneEntry, suite_file: Path, field: str) -> tuple[str, trimesh
     return path.stem, load_mesh(path, units=entry.units, field=field, source=Path(suite_file))
 
 
-def make_scene(entry: SceneEntry, placement: PlacementConfig, suite_file: Path = SUITE_FILE, field: str = "part") -> Scene:
+def make_scene(entry: SceneEntry, placement: PlacementConfig, suite_file: Path = SUITE_FILE,
+               field: str = "part") -> Scene:
     """Draws a scene from its seed (see the module docstring for the order).
 
     Args:
@@ -228,7 +230,8 @@ def scenario_text(scene: Scene) -> str:
     """The scenario YAML of a scene (the demo's sensor, robot, sphere and reachability settings)."""
     e = scene.entry
     return f"""\
-# Suite scene {e.name}: {scene.part_name} in a {e.fixture}, placement {e.placement}, {e.occluders} occluder(s), seed {e.seed}.
+# Suite scene {e.name}: {scene.part_name} in a {e.fixture}, placement {e.placement}, {e.occluders} occluder(s), \
+seed {e.seed}.
 # Fixture parameters: {_params_text(scene.params)}.
 # Made by `python -m bestview_drake.suite scenes/suite` from suite.yaml: regenerate, do not edit.
 # Lengths in metres, angles in degrees.
@@ -268,7 +271,8 @@ def truth_text(scene: Scene) -> str:
     dyaw = _wrap_deg(actual[3] - nominal[3])
     text = f"""\
 # The real cell behind {e.name}.yaml, for `bestview inspect --truth`: the part is mis-mounted by
-# {dx + 0.0:.1f} mm along x, {dy + 0.0:.1f} mm along y and {dyaw + 0.0:.1f} deg about z (nominal: {_pose_yaml(nominal)}).
+# {dx + 0.0:.1f} mm along x, {dy + 0.0:.1f} mm along y and {dyaw + 0.0:.1f} deg about z \
+(nominal: {_pose_yaml(nominal)}).
 # Made by `python -m bestview_drake.suite scenes/suite`: regenerate, do not edit.
 part_present: true
 part_X_WP: {_pose_yaml(actual)}
@@ -299,8 +303,10 @@ def write_scene(scene: Scene, out_dir: Path) -> dict[str, Path]:
         "truth": out_dir / f"{e.name}_truth.yaml",
     }
     description = PARTS[e.part].description if e.part in PARTS else f"from {Path(e.part).name}"
-    save_obj(scene.part_mesh, files["part"], comment=f"bestview_drake suite part {scene.part_name}: {description}, frame P")
-    save_obj(scene.render, files["render"], comment=f"bestview_drake suite {e.name}: {e.fixture} and occluders, frame A")
+    save_obj(scene.part_mesh, files["part"],
+             comment=f"bestview_drake suite part {scene.part_name}: {description}, frame P")
+    save_obj(scene.render, files["render"],
+             comment=f"bestview_drake suite {e.name}: {e.fixture} and occluders, frame A")
     save_obj(scene.collision, files["collision"], comment=f"bestview_drake suite {e.name}: convex pieces, frame A")
     files["scenario"].write_text(scenario_text(scene), encoding="ascii")
     files["truth"].write_text(truth_text(scene), encoding="ascii")

@@ -5,18 +5,18 @@ stands on, z up), metres, like the demo part (`bestview_drake.demo_scene.make_pa
 either free of symmetry or near-symmetric: a rotation (`Symmetry`) maps it onto itself but for one
 small feature, the case where a matcher finds the part turned by 180 degrees (issue 11).
 
-| name | shape | symmetry |
+| name | shape | symmetry (about z) |
 |---|---|---|
 | demo_part | 80 x 60 mm plate, off-centre bored boss, chamfered corner | none |
 | angle_bracket | L bracket (70 x 50 mm, 45 mm upright), rib, two holes, cut corner | none |
 | valve_body | horizontal bored cylinder (36 x 84 mm) on a foot, boss, cut corner | none |
-| keyed_cylinder | 50 mm cylinder, 50 mm high, centre bore, one keyway (6 x 3 mm) | 180 deg about z but for the keyway |
-| chamfered_block | 60 x 40 x 30 mm block, blind centre hole, one chamfered corner (12 mm) | 180 deg about z but for the chamfer |
-| tabbed_bottle | revolved bottle (44 mm body, 90 mm high), one tab (8 x 4 x 20 mm) | 180 deg about z but for the tab |
-| nozzle_bottle | revolved bottle (44 mm body, 86 mm high), nozzle (8 mm) 7 mm off its axis | 180 deg about z but for the nozzle |
-| tabbed_oval | open oval container (60 x 36 x 40 mm), one small tab (5 x 6 x 10 mm) | 180 deg about z but for the tab |
-| keyed_flange | 80 mm flange, hub, six bolt holes, one keyed (4 x 3 mm slot) | 60 deg turns about z but for the key |
-| pin_connector | 44 x 22 x 16 mm housing, three 4 mm pins in a row, a fourth off it | 180 deg about z but for the fourth pin |
+| keyed_cylinder | 50 mm cylinder, 50 mm high, centre bore, one keyway (6 x 3 mm) | 180 deg but for the keyway |
+| chamfered_block | 60 x 40 x 30 mm block, blind centre hole, a chamfered corner (12 mm) | 180 deg but for the chamfer |
+| tabbed_bottle | revolved bottle (44 mm body, 90 mm high), one tab (8 x 4 x 20 mm) | 180 deg but for the tab |
+| nozzle_bottle | revolved bottle (44 mm body, 86 mm high), nozzle (8 mm) 7 mm off axis | 180 deg but for the nozzle |
+| tabbed_oval | open oval container (60 x 36 x 40 mm), one small tab (5 x 6 x 10 mm) | 180 deg but for the tab |
+| keyed_flange | 80 mm flange, hub, six bolt holes, one keyed (4 x 3 mm slot) | 60 deg turns but for the key |
+| pin_connector | 44 x 22 x 16 mm housing, three 4 mm pins in a row, a fourth off it | 180 deg but for the fourth pin |
 
 `angle_bracket` and `valve_body` are the matching benchmark's parts (bench/matching/parts.py
 imports them from here).
@@ -139,7 +139,8 @@ def keyed_cylinder() -> trimesh.Trimesh:
     solid = _cylinder_z(_KEYED_RADIUS, 0.0, _KEYED_HEIGHT, 0.0, 0.0)
     solid -= _cylinder_z(_KEYED_BORE, -0.001, _KEYED_HEIGHT + 0.001, 0.0, 0.0)
     width, depth, length = _KEYWAY
-    solid -= _box((_KEYED_RADIUS - depth, -width / 2, _KEYED_HEIGHT - length), (_KEYED_RADIUS + 0.002, width / 2, _KEYED_HEIGHT + 0.001))
+    solid -= _box((_KEYED_RADIUS - depth, -width / 2, _KEYED_HEIGHT - length),
+                  (_KEYED_RADIUS + 0.002, width / 2, _KEYED_HEIGHT + 0.001))
     return to_trimesh(solid)
 
 

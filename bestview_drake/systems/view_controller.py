@@ -127,7 +127,8 @@ class ViewController(LeafSystem):
         self._outcome = self.DeclareAbstractInputPort("outcome", AbstractValue.Make(object()))
         self._stages = [(name, self.DeclareAbstractInputPort(name, model)) for name, model in stages]
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(RunState(policy.initial(), None, log)))
-        self.DeclareVectorOutputPort("q", BasicVector(len(self._q_home)), self._calc_q, {self.abstract_state_ticket(self._state_index)})
+        self.DeclareVectorOutputPort("q", BasicVector(len(self._q_home)), self._calc_q,
+                                     {self.abstract_state_ticket(self._state_index)})
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0, 0.0, self._update)
 
     def run_state(self, context) -> RunState:

@@ -211,7 +211,8 @@ def box_model(folder: Path, size: list[float], color: list[float]) -> Path:
         '<sdf version="1.9">\n  <model name="obstacle">\n    <link name="body">\n'
         f"      <inertial><mass>{mass}</mass><inertia><ixx>{inertia[0]:.9g}</ixx><iyy>{inertia[1]:.9g}</iyy>"
         f"<izz>{inertia[2]:.9g}</izz><ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial>\n"
-        f'      <visual name="visual">{geometry}<material><diffuse>{r:.4g} {g:.4g} {b:.4g} {a:.4g}</diffuse></material></visual>\n'
+        f'      <visual name="visual">{geometry}<material><diffuse>{r:.4g} {g:.4g} {b:.4g} {a:.4g}</diffuse>'
+        "</material></visual>\n"
         f'      <collision name="collision">{geometry}</collision>\n'
         "    </link>\n  </model>\n</sdf>\n"
     )

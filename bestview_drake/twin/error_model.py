@@ -120,7 +120,8 @@ class CellErrors:
                 f"{1000 * np.max(np.abs(self.joint_offsets_rad)):.3g} mrad; joint frames up to "
                 f"{1000 * max(k[0] for k in kin):.3g} mm / {1000 * max(k[1] for k in kin):.3g} mrad; depth scale "
                 f"{100 * self.depth_scale:+.3g} %, bias {1000 * self.depth_bias_m:+.3g} mm; D400 "
-                f"{'worst' if self.d400_worst else 'as the scenario'}; part within {1000 * self.part_tolerance_m:.3g} mm")
+                f"{'worst' if self.d400_worst else 'as the scenario'}; "
+                f"part within {1000 * self.part_tolerance_m:.3g} mm")
 
 
 def random_pose_offset(rng: np.random.Generator, translation_m: float, rotation_rad: float) -> RigidTransform:

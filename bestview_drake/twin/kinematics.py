@@ -56,7 +56,8 @@ def perturbed_arm_urdf(X_JJt: Sequence[RigidTransform], cache_dir: Path | None =
     text = ET.tostring(tree.getroot(), encoding="unicode")
     path = source.with_name(f"panda_arm_twin_{hashlib.sha256(text.encode()).hexdigest()[:16]}.urdf")
     if not path.is_file():
-        write_text_atomic(path, "<?xml version=\"1.0\"?>\n<!-- The Panda with kinematic errors (bestview_drake/twin/kinematics.py). -->\n" + text)
+        write_text_atomic(path, "<?xml version=\"1.0\"?>\n"
+                          "<!-- The Panda with kinematic errors (bestview_drake/twin/kinematics.py). -->\n" + text)
     return path
 
 

@@ -84,7 +84,8 @@ class SimCell:
         step_s = self._resolution / float(speed_rad_s)
         q_home = np.asarray(cell.scenario.robot.q_home, dtype=float)
         self._player = builder.AddNamedSystem("player", JointPathPlayer(q_home, step_s))
-        self._monitor = builder.AddNamedSystem("monitor", CollisionMonitor(step_s, report_distance_m, _robot_ids(station)))
+        self._monitor = builder.AddNamedSystem(
+            "monitor", CollisionMonitor(step_s, report_distance_m, _robot_ids(station)))
         # The links are at the reported joints plus the real cell's joint offsets.
         offsets = builder.AddNamedSystem("joint_offsets", ConstantVectorSource(cell.errors.joint_offsets_rad))
         links = builder.AddNamedSystem("link_positions", Adder(2, len(q_home)))

@@ -60,7 +60,8 @@ class FpfhBackend:
         result = reg.registration_ransac_based_on_feature_matching(
             self._source, target, self._source_features, self._features(target), False, 1.5 * self._step,
             reg.TransformationEstimationPointToPoint(False), 3,
-            [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(1.5 * self._step)],
+            [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+             reg.CorrespondenceCheckerBasedOnDistance(1.5 * self._step)],
             reg.RANSACConvergenceCriteria(_RANSAC_ITERATIONS, _RANSAC_CONFIDENCE))
         if len(result.correspondence_set) < 3:
             return []
