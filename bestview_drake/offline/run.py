@@ -356,7 +356,8 @@ def _write_scene_html(path: Path, scenario: Scenario, records: list[ViewRecord],
         show_plan(meshcat, scenario, records, q_best, assets)
 
 
-def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluations: int, space, wall_s: float) -> dict:
+def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluations: int, space,
+             wall_s: float) -> dict:
     best = next((r for r in records if r.reach == 1 and r.correct), None)  # ranked: the best objective
     from pydrake.common.yaml import yaml_dump_typed
 

@@ -207,23 +207,13 @@ def free_space_test(model: SurfaceModel, X_WPn: np.ndarray, telling, p_WQ: np.nd
                     matching, envelope_m: float, p_WO: np.ndarray | None = None) -> Contradiction:
     """What free space says of the nominal pose X_WPn (4, 4) in the cloud p_WQ (N, 3) seen from p_WV (3,).
 
-    A pose within the tolerances puts no surface point further than envelope_m (the translation
-    tolerance plus the part's radius times the rotation tolerance) from where the nominal pose
-    puts it; a sample the sensor saw through by more than envelope_m plus the inlier tolerance
-    (`noise.inlier_distance_m` at its range: the depth noise), with nothing nearer within
-    envelope_m plus the inlier tolerance sideways either (where such a pose would have moved its
-    edge), rules every such pose out. The seen-through samples are found once, with the whole part
-    in the z-buffer as its own occluder (`visibility.seen_through`), and counted over the
-    squarely facing samples of each set tested: the whole part, and for each near-symmetry S the samples that tell the part from its
-    twin X_WPn S (`telling`: (S, mask of the samples that tell the part from its twin), from
-    `telling_sets`): a keyed cylinder turned half about its axis shows its surface where the
-    nominal's is, save the key, and only the key's samples tell. Which pose the part is at instead
-    is not this test's to say: with the key at the back no view of the front pins it.
-
-    The expected constraint (`Contradiction.expected_constraint`) is that of the samples the view
-    would see of the part at X_WPn with the known cell p_WO (M, 3) in front of it (the fixture's
-    CAD samples: what the scan shows is not the part's prediction); without p_WO, the scan's
-    points more than the envelope in front of a sample hide it.
+    A sample of the part at X_WPn that the sensor saw through by more than envelope_m (metres: the
+    farthest a pose within the tolerances moves a surface point) plus the inlier tolerance, with
+    nothing nearer within that distance sideways, rules every such pose out (`visibility.
+    seen_through`). The share is counted over the squarely facing samples of each set: the whole
+    part, and for each twin S the samples that tell it apart (`telling`: (S, mask) pairs of
+    `telling_sets`). `expected_constraint` is that of the samples the view would see of the part at
+    X_WPn in front of the known cell p_WO (M, 3; None: in front of the scan itself).
     """
     if not len(p_WQ):
         return Contradiction(0.0, 0, "")
@@ -407,7 +397,8 @@ def scale_sensitivity(p_WF: np.ndarray, n_WF: np.ndarray, p_WV: np.ndarray, p_Wc
     return g + xi
 
 
-def depth_scale_covariance(p_WV: np.ndarray, p_Wc: np.ndarray, sigma_scale: float, reference_range_m: float) -> np.ndarray:
+def depth_scale_covariance(p_WV: np.ndarray, p_Wc: np.ndarray, sigma_scale: float,
+                           reference_range_m: float) -> np.ndarray:
     """(6, 6) the covariance, as a twist (omega, v) about p_Wc (3,), of a depth scale error of
     standard deviation sigma_scale seen from p_WV (3,): it moves p_Wc along its ray by
     scale x (its range - reference_range_m), the reference being where a correction absorbed the

@@ -181,7 +181,8 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
         if ruling.outcome == TWIN:
             ambiguous.append((view.rank, ruling.twin, ruling.margin))
         if ruling.status:
-            return verdict(ruling.status, ruling.reason, ruling.score, view.rank if ruling.of_view else 0, **ruling.judged)
+            rank = view.rank if ruling.of_view else 0
+            return verdict(ruling.status, ruling.reason, ruling.score, rank, **ruling.judged)
         _log.info("view %s: %s", view.label, attempt.detail)
 
     status, reason, twin = conclusion(attempts, ambiguous, absences, config, facts)

@@ -79,17 +79,20 @@ def deviation(X_WP_nominal: np.ndarray, X_WP_estimated: np.ndarray, covariance: 
     X_PnPe = invert(X_WPn) @ X_WPe
     p = 1000.0 * X_PnPe[:3, 3]
     angle, axis = rotation_angle_axis(X_PnPe[:3, :3])
-    result = Deviation([float(v) for v in p], float(np.linalg.norm(p)), float(np.degrees(angle)), [float(v) for v in axis])
+    result = Deviation([float(v) for v in p], float(np.linalg.norm(p)), float(np.degrees(angle)),
+                       [float(v) for v in axis])
     if covariance is None or not np.all(np.isfinite(covariance)):
         return result
     cov_t, cov_r = deviation_covariances(covariance, X_WPn, X_WPe, p_Wc)
     cov_t = cov_t + systematic_mm**2 * np.eye(3)
     cov_r = cov_r + systematic_deg**2 * np.eye(3)
     u = p / np.linalg.norm(p) if np.linalg.norm(p) > 1e-9 else None
-    sigma_d = math.sqrt(max(0.0, u @ cov_t @ u)) if u is not None else math.sqrt(max(0.0, np.linalg.eigvalsh(cov_t)[-1]))
+    sigma_d = (math.sqrt(max(0.0, u @ cov_t @ u)) if u is not None
+               else math.sqrt(max(0.0, np.linalg.eigvalsh(cov_t)[-1])))
     sigma_a = (math.sqrt(max(0.0, np.asarray(axis) @ cov_r @ np.asarray(axis))) if angle > 1e-9
                else math.sqrt(max(0.0, np.linalg.eigvalsh(cov_r)[-1])))
-    return dataclasses.replace(result, translation_sigma_mm=[float(v) for v in np.sqrt(np.clip(np.diag(cov_t), 0, None))],
+    return dataclasses.replace(result,
+                               translation_sigma_mm=[float(v) for v in np.sqrt(np.clip(np.diag(cov_t), 0, None))],
                                rotation_sigma_deg=[float(v) for v in np.sqrt(np.clip(np.diag(cov_r), 0, None))],
                                distance_sigma_mm=float(sigma_d), angle_sigma_deg=float(sigma_a))
 
@@ -126,7 +129,8 @@ def judge(dev: Deviation, translation_mm: float, rotation_deg: float, sigmas: fl
     if d - k_d > translation_mm or a - k_a > rotation_deg:
         return FAIL, f"the part is off its nominal pose by {measured} ({tolerances})"
     if d + k_d <= translation_mm and a + k_a <= rotation_deg:
-        return PASS, f"the part is within {translation_mm:g} mm and {rotation_deg:g} deg of its nominal pose ({measured})"
+        return PASS, (f"the part is within {translation_mm:g} mm and {rotation_deg:g} deg of its nominal pose "
+                      f"({measured})")
     return UNDETERMINED, (f"the deviation {measured} straddles the tolerance ({tolerances}, "
                           f"{sigmas:g} sigma): the measurement cannot tell")
 
@@ -344,7 +348,8 @@ def _unpinned(measurement, free, what: str) -> Ruling:
                   pose_list(free.X_CP), FAIL,
                   f"the part is there but not at its nominal pose: {what}, but that pose does not beat its rivals "
                   f"(margin {free.margin:.3f} <= 0); no match pins the pose it is at (no deviation measured)",
-                  free.score, judged=dict(reference=measurement.reference, fixture=fixture_summary(measurement.fixture)))
+                  free.score,
+                  judged=dict(reference=measurement.reference, fixture=fixture_summary(measurement.fixture)))
 
 
 def _contradicted(measurement) -> Ruling:

@@ -238,7 +238,8 @@ def load_verdict_json(path: str | Path) -> Verdict:
         raise BestviewError(f"{path}: verdict file not found")
     try:
         data = json.loads(path.read_text())
-        deviations = {name: _deviation(data.pop(name, None)) for name in ("deviation", "deviation_fixture", "deviation_base")}
+        deviations = {name: _deviation(data.pop(name, None))
+                      for name in ("deviation", "deviation_fixture", "deviation_base")}
         attempts = [Attempt(**_floats(a, Attempt)) for a in data.pop("attempts")]
         octomap = MapSummary(**data.pop("octomap"))
         fixture = data.pop("fixture", None)

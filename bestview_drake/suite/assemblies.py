@@ -225,7 +225,8 @@ def write_assembly(assembly: Assembly, out_dir: Path) -> dict[str, Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m bestview_drake.suite.assemblies", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m bestview_drake.suite.assemblies",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("out_dir", type=Path, help="folder for the scenarios and meshes (scenes/assembly)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")

@@ -244,7 +244,8 @@ def load_truth(path: str | Path) -> TruthConfig:
         if obstacle.file:
             resolved = (base / obstacle.file).resolve()
             if not resolved.is_file():
-                raise TruthError(f"{path}: obstacles[{index}].file: file '{obstacle.file}' not found (looked at {resolved})")
+                raise TruthError(f"{path}: obstacles[{index}].file: file '{obstacle.file}' not found "
+                                 f"(looked at {resolved})")
             obstacle = dataclasses.replace(obstacle, file=str(resolved))
         obstacles.append(obstacle)
     truth = dataclasses.replace(truth, obstacles=obstacles)
