@@ -314,13 +314,15 @@ def test_page_in_a_browser(server, screenshot, tmp_path):
 
     server.page.meshcat.SetSliderValue(ui.PHI_MIN, 120.0)
     server.step()
-    c = _shot(screenshot, server, tmp_path / "c.png", lambda image: _masks(image)["pink"].sum() > 20000)
-    assert _masks(c)["pink"].sum() > 20000 and _masks(b)["pink"].sum() < 2000  # the sign turned red
-    with urllib.request.urlopen(server.page.meshcat.web_url(), timeout=10) as page:  # the server answers
-        assert page.status == 200
-    server.step()
-    server.page.meshcat.SetSliderValue(ui.PHI_MIN, 5.0)
-    server.step()
+    try:
+        c = _shot(screenshot, server, tmp_path / "c.png", lambda image: _masks(image)["pink"].sum() > 20000)
+        assert _masks(c)["pink"].sum() > 20000 and _masks(b)["pink"].sum() < 2000  # the sign turned red
+        with urllib.request.urlopen(server.page.meshcat.web_url(), timeout=10) as page:  # the server answers
+            assert page.status == 200
+    finally:  # the module's server is shared: the next test gets a good setting even if this one failed
+        server.step()
+        server.page.meshcat.SetSliderValue(ui.PHI_MIN, 5.0)
+        server.step()
     assert not server.messages[0].startswith("bad setting")
 
 
