@@ -54,3 +54,37 @@ def test_the_inspection_checks_each_view_as_the_plan_did(tmp_path):
         assert a.reachable and b.reachable and a.reason == b.reason
         np.testing.assert_allclose(a.q, b.q, atol=1e-9)
     assert plan_seed(tmp_path) is None  # a folder without summary.json: the inspection's own seed
+
+
+def test_the_online_deviation_of_a_correct_part_is_the_plans_pose_error_at_that_view():
+    """At error level none the twin is the plan's cell (same meshes, same noise seed): the online
+    deviation of a correctly mounted part equals the plan's pose error at the view within 0.1 mm
+    and 0.05 deg. Here the demo; every suite scene: bench/inspection/agreement.md."""
+    from bestview_drake.geometry.poses import pose_error
+    from bestview_drake.offline.evaluator import ViewTask, ViewWorker
+    from bestview_drake.online.sequence import inspect, part_model
+    from bestview_drake.scenario import pose
+    from bestview_drake.twin.cell import real_cell
+    from bestview_drake.twin.sim import SimCell
+    from bestview_drake.twin.truth import ErrorsConfig, TruthConfig
+
+    scenario = load_scenario(SCENES_DIR / "demo.yaml")
+    config = dataclasses.replace(scenario.inspection, scan=dataclasses.replace(scenario.inspection.scan, waypoints=[]))
+    scenario = dataclasses.replace(scenario, inspection=config)
+    checker = reachability_checker(scenario)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as plan_dir:
+        write_manual_plan(scenario, [VIEWS[0]], plan_dir, checker)
+        views = load_plan(plan_dir)
+    X_WPn = pose(scenario.part.X_WP).GetAsMatrix4()
+    offline = ViewWorker(scenario).run(ViewTask(0, views[0].X_WS.GetAsMatrix4())).match
+    plan_m, plan_deg = pose_error(offline.X_CP, X_WPn)
+    cell = SimCell(real_cell(scenario, TruthConfig(errors=ErrorsConfig(level="none"))), config.motion.resolution_rad,
+                   config.motion.speed_rad_s)
+    verdict = inspect(scenario, views, cell.robot, cell.camera, config=config,
+                      scene=PlanningScene(scenario, config.motion.margin_m), reach_check=checker.check,
+                      model=part_model(scenario)).verdict
+    assert offline.found and verdict.status == "pass"
+    assert abs(verdict.deviation.distance_mm - 1000 * plan_m) <= 0.1
+    assert abs(verdict.deviation.angle_deg - plan_deg) <= 0.05

@@ -97,3 +97,13 @@ def test_a_view_that_cannot_tell_is_passed_over_and_none_is_undetermined(connect
     assert verdict.status == UNDETERMINED and verdict.attempts[0].outcome == TWIN
     assert verdict.reason.startswith("this view cannot tell the part from its 180 deg twin about the part's axis")
     assert "margin" in verdict.reason and verdict.twin.startswith("180 deg") and math.isnan(verdict.score)
+
+
+def test_the_keyed_flange_has_its_sixth_turns_as_twins():
+    """Six bolt holes, one keyed: the turns by 60 deg either way are near-symmetries (the key's
+    hole tells them), tried beside the half and third turns (`perception.symmetry.ANGLES_DEG`)."""
+    scenario = load_scenario(SCENES_DIR / "suite" / "flange_plate_center.yaml")
+    twins = part_twins(scenario, part_model(scenario))
+    sixths = [t for t in twins if abs(t.angle_deg - 60.0) < 2.0]
+    assert len(sixths) == 2 and not any(t.exact for t in sixths), [t.words() for t in twins]
+    assert {round(t.angle_deg) for t in twins} >= {60, 120, 180}

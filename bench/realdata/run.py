@@ -31,7 +31,14 @@ Negative trials, with the prior (the nominal search of each backend, as above):
   order, cyclic; B's nominal: A's nominal rotation, B's centre at A's nominal centre), B's own
   pixels removed from the frame first, so that the region does not hold B.
 
-A negative trial counts as a false accept when its score is >= min_score.
+- wrong: the found decision (`perception.found`) at wrong poses of the object itself: its true
+  pose moved by 0.2-0.35 d, or turned by 20-60 deg or 90-180 deg about a random axis through its
+  centre (three per object, seeded), each refined as the matcher refines a hypothesis (coarse and
+  fine ICP) in the nominal search's crop; a refined pose within 0.1 d of the truth (ADD/ADI) is
+  left out (it is the right pose), the rest are the negatives (ours only).
+
+A negative trial counts as a false accept when its score is >= min_score, and as a wrong pose
+found when the matcher says `found` (the calibrated decision of `perception.found`).
 
 The depth image back-projects with K (0 or NaN = no data) to a camera-frame cloud, viewpoint at the
 origin. Writes the Markdown table to --out and the BOP19 results CSVs (one per backend and mode) to
@@ -165,6 +172,38 @@ def matched(model, p_CQ: np.ndarray, X_nominal: np.ndarray | None, config: Match
     return match_surface(model, p_CQ, None, None, config, roi, backend)
 
 
+def wrong_trials(model, truth, obj, p_CQ, nominal, config, scene_id, im_id, seed) -> list[Trial]:
+    """The "wrong" trials of one object (module docstring): the found decision at refined wrong poses."""
+    from bestview_drake.perception.found import decide, found_evidence
+    from bestview_drake.perception.refine import icp_target, refine_pose
+
+    rng = np.random.default_rng([seed, 23, scene_id, im_id, obj.gt_index])
+    scene = prepare_scene(p_CQ, None, np.zeros(3), model.diameter_m, config, near_roi(model, nominal_of(model, nominal, config)))
+    target = icp_target(model)
+    trials = []
+    for k in range(3):
+        start = time.perf_counter()
+        X = obj.X_CP.copy()
+        direction, axis = (v / np.linalg.norm(v) for v in rng.normal(size=(2, 3)))
+        if k == 0:
+            X[:3, 3] += rng.uniform(0.2, 0.35) * model.diameter_m * direction
+        else:
+            angle = rng.uniform(20, 60) if k == 1 else rng.uniform(90, 180)
+            c = obj.X_CP[:3, :3] @ model.p_PO + obj.X_CP[:3, 3]
+            X[:3, :3] = Rotation.from_rotvec(math.radians(angle) * axis).as_matrix() @ obj.X_CP[:3, :3]
+            X[:3, 3] = c - X[:3, :3] @ model.p_PO
+        X = refine_pose(refine_pose(X, model, scene, config, target, fine=False), model, scene, config, target, fine=True)
+        error = metrics.add_or_adi(X, obj.X_CP, truth.mesh.vertices, truth.symmetric)
+        if error < 0.1 * truth.diameter_m:
+            continue
+        s = score_pose(X, model, scene, config)
+        evidence = found_evidence(X, model, scene, config, s.score)
+        trials.append(Trial(scene_id, im_id, obj.obj_id, obj.visib_fract, "ppf", "wrong", obj.obj_id,
+                            decide(evidence, config), False, 1000 * error, s.score, s.score_visible,
+                            time.perf_counter() - start, X))
+    return trials
+
+
 def run(args: argparse.Namespace) -> tuple[list[Trial], dict]:
     frames = bop.list_frames(args.bop_dir, args.split)[: args.max_frames or None]
     loads = [os.getloadavg()[0]]
@@ -219,6 +258,8 @@ def run(args: argparse.Namespace) -> tuple[list[Trial], dict]:
                     X_other[:3, 3] += nominal[:3, :3] @ (model.p_PO - m_other.p_PO)
                     modes.append(("other", depth_to_points(without(frame.depth_m, masks[other.gt_index]), frame.K),
                                   X_other, other.obj_id))
+                if backend_name == "ppf":
+                    trials += wrong_trials(model, truth, obj, p_CQ, nominal, config, scene_id, im_id, args.seed)
                 for mode, cloud, X_nominal, model_id in modes:
                     m, b = prepared(model_id)
                     match = matched(m, cloud, X_nominal, config, b)
@@ -285,28 +326,33 @@ def report(trials: list[Trial], info: dict, args: argparse.Namespace, command: s
     def name(obj_id):
         return f"{obj_id}*" if models[obj_id].symmetric else str(obj_id)
 
-    lines += ["## Totals", "", "| backend | mode | objects | correct (recall) | correct and accepted | wrong but accepted "
-              "| median score of the correct | median time s | max time s |", "|---|---|---|---|---|---|---|---|---|"]
+    lines += ["## Totals", "", "Correct: found (the calibrated decision) and within 0.1 d. Wrong but found: a pose found "
+              "that is not within 0.1 d.", "",
+              "| backend | mode | objects | correct (recall) | correct and accepted | wrong but found | wrong but accepted "
+              "| median score of the correct | median time s | max time s |", "|---|---|---|---|---|---|---|---|---|---|"]
     for b in backends:
         for mode in ("prior", "whole"):
             rows = [t for t in trials if t.backend == b and t.mode == mode]
             if not rows:
-                lines.append(f"| {b} | {mode} | skipped | | | | | | |")
+                lines.append(f"| {b} | {mode} | skipped | | | | | | | |")
                 continue
             good = [t for t in rows if t.correct]
             lines.append(
                 f"| {b} | {mode} | {len(rows)} | {len(good)} ({100 * len(good) / len(rows):.0f} %) "
-                f"| {sum(t.score >= min_score for t in good)} | {sum(t.score >= min_score for t in rows if not t.correct)} "
+                f"| {sum(t.score >= min_score for t in good)} | {sum(t.found for t in rows if not t.correct)} "
+                f"| {sum(t.score >= min_score for t in rows if not t.correct)} "
                 f"| {statistics.median([t.score for t in good]) if good else float('nan'):.3f} "
                 f"| {statistics.median([t.time_s for t in rows]):.2f} | {max(t.time_s for t in rows):.2f} |")
-    lines += ["", "## Negative trials", "", "| backend | trial | trials | accepted (score >= "
-              f"{min_score}) | max score | median time s |", "|---|---|---|---|---|---|"]
+    lines += ["", "## Negative trials", "", "| backend | trial | trials | found (the calibrated decision) | accepted (score >= "
+              f"{min_score}) | max score | median time s |", "|---|---|---|---|---|---|---|"]
     for b in backends:
-        for mode in ("removed", "other"):
+        for mode in ("removed", "other", "wrong"):
             rows = [t for t in trials if t.backend == b and t.mode == mode]
             if rows:
                 accepted = sum(t.score >= min_score for t in rows)
-                lines.append(f"| {b} | {mode} | {len(rows)} | {accepted} ({100 * accepted / len(rows):.0f} %) "
+                found = sum(t.found for t in rows)
+                lines.append(f"| {b} | {mode} | {len(rows)} | {found} ({100 * found / len(rows):.0f} %) "
+                             f"| {accepted} ({100 * accepted / len(rows):.0f} %) "
                              f"| {max(t.score for t in rows):.3f} | {statistics.median([t.time_s for t in rows]):.2f} |")
     lines += ["", "## Per object", "",
               "Error: ADD or ADI (*) of the returned pose, mm; correct below 0.1 d. Score: the matcher's score "

@@ -5,7 +5,8 @@ refined pose hypotheses, scores each (`score.score_pose`, HALCON-like) and keeps
 `match_near(model, p_CQ, X_CP_nominal, ...)` is the inspection's search near a known nominal pose
 (`nominal.py`): a crop, votes restricted to near-nominal poses, the nominal refined as one more
 hypothesis, and "not found" when no refined pose lies within the limits. A match is `found` when
-its best pose scores at least `min_found_score` (and above 0: never found with score 0).
+its best pose passes the calibrated decision of `found.py` (what the view can see of it on the
+scan, free space, the silhouette against the depth edges; never found with score 0).
 The backends (`backends.make_backend`, each a `backends.base.Backend`): ours, "ppf" (point pair features after Drost et al. 2010
 with the improvements of Vidal et al. 2018, and point-to-plane ICP); "opencv" (OpenCV's
 `cv2.ppf_match_3d`, Drost's method, and its ICP); "fpfh" (Open3D's FPFH features, RANSAC and our
@@ -27,6 +28,7 @@ import numpy as np
 from bestview_drake.geometry.poses import pose_error
 from bestview_drake.perception.backends import make_backend
 from bestview_drake.perception.backends.base import Backend, Hypothesis
+from bestview_drake.perception.found import FoundEvidence, decide, found_evidence
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import DepthNoise
 from bestview_drake.perception.nominal import Nominal, near_roi, nominal_of
@@ -55,8 +57,10 @@ class Match:
             (`far_in_pose`) and its twins under the part's near-symmetries (a backwards part);
             0 when the chosen score is 0; NaN when nothing was found.
             A small margin means the view cannot tell the part from its twin.
-        found: whether a pose was found: the best hypothesis scores at least `min_found_score`
-            (and above 0: never found with score 0); the pose and scores are reported either way.
+        found: whether a pose was found: the calibrated decision of `found.decide` on the best
+            hypothesis (its score at least `min_found_score` and above 0, what the view can see of
+            it supported, free space and the silhouette); the pose and scores are reported either way.
+        evidence: the `found.FoundEvidence` of the chosen pose (None when nothing was scored).
     """
 
     X_CP: np.ndarray
@@ -68,6 +72,7 @@ class Match:
     backend: str
     margin: float = float("nan")
     found: bool = False
+    evidence: FoundEvidence | None = None
 
 
 def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config: MatcherConfig,
@@ -102,9 +107,10 @@ def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config
     rivals += [fit(score_pose(refine_pose(X_best @ S, model, scene, config, target, fine=False), model, scene,
                               config, visibility=False)) for S in model.symmetries]
     margin = fit(scores[best]) - max(rivals, default=0.0) if chosen.score > 0 else 0.0
-    found = chosen.score > 0 and chosen.score >= config.min_found_score
-    return Match(hypotheses[best].X_CP, chosen.score, chosen.score_visible, float(hypotheses[best].votes),
-                 len(hypotheses), time.perf_counter() - start, backend.name, float(margin), bool(found))
+    evidence = found_evidence(X_best, model, scene, config, chosen.score)
+    return Match(X_best, chosen.score, chosen.score_visible, float(hypotheses[best].votes),
+                 len(hypotheses), time.perf_counter() - start, backend.name, float(margin), decide(evidence, config),
+                 evidence)
 
 
 #: Two poses are "far" apart when they differ by more than this rotation or this fraction of the

@@ -5,11 +5,11 @@ pose that fits most of what any view sees: the backwards part. The matcher's mar
 (`matcher.match_scene`) compares the chosen pose with its twins X_CP S, for each near-symmetry S
 found here, so that a view which cannot see the telling feature has a small margin.
 
-The candidates are the half, third and quarter turns about the three principal axes of the part's
+The candidates are the half, quarter, third and sixth turns about the three principal axes of the part's
 samples through their centroid; S is kept when at least `min_overlap` of the samples, moved by S,
 lie within `distance_m` of a sample with a normal within `normal_deg` (the matcher's score
-criteria), and the `most` with the largest overlap are returned (each costs the matcher an ICP
-per match). Shapes: p_PM, n_PM (N, 3) in the part frame P; S (4, 4) in P.
+criteria), and the `most` (5: the five turns of a six-fold pattern) with the largest overlap are
+returned (each costs the matcher an ICP per match). Shapes: p_PM, n_PM (N, 3) in the part frame P; S (4, 4) in P.
 """
 
 from __future__ import annotations
@@ -21,11 +21,12 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 
-ANGLES_DEG = (180.0, 90.0, 270.0, 120.0, 240.0)
+#: The turns tried, in order: halves, quarters, thirds and sixths (a six-bolt flange's pattern).
+ANGLES_DEG = (180.0, 90.0, 270.0, 120.0, 240.0, 60.0, 300.0)
 
 
 def near_symmetries(p_PM: np.ndarray, n_PM: np.ndarray, distance_m: float, normal_deg: float = 45.0,
-                    min_overlap: float = 0.8, most: int = 3) -> list[np.ndarray]:
+                    min_overlap: float = 0.8, most: int = 5) -> list[np.ndarray]:
     """The near-symmetries S (4, 4) of the sampled surface (identity excluded), best overlap first."""
     p_PM, n_PM = np.asarray(p_PM, float), np.asarray(n_PM, float)
     centre = p_PM.mean(axis=0)

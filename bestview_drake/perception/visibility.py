@@ -125,3 +125,86 @@ def _zbuffers(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.nda
         y, x = np.mgrid[-spread_px:spread_px + 1, -spread_px:spread_px + 1]
         scene = minimum_filter(scene.reshape(size, size), footprint=x**2 + y**2 <= spread_px**2, mode="nearest").ravel()
     return front, z_m, model[pixel_M], scene[pixel_M]
+
+
+def silhouette_edges(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.ndarray, pixel_m: float,
+                     tolerance_m: float, jump_m: float) -> tuple[int, int]:
+    """The model's silhouette at a pose against the scene's depth edges: (supported, contradicted).
+
+    The model's front-facing points and the scene are splatted into z-buffers of square pixels of
+    pixel_m (as `visible_from`). A silhouette pixel is a model pixel with a 4-neighbour outside
+    the model; it is tested when the scene there is not more than tolerance_m in front of the
+    model (not hidden by an occluder). Beyond it, the scene's nearest depth in the outside pixels
+    one and two steps away (outward along each free 4-neighbour direction): a part really there
+    ends at a depth edge, so that depth is more than jump_m behind the model's edge, or there is
+    no data (a shadow, or nothing in the crop): supported; the scan's surface going on within
+    jump_m of the model's edge depth is a silhouette drawn on a continuous surface: contradicted;
+    a scene point in front beyond it (another object's edge) says nothing.
+
+    Args:
+        p_CM, n_CM: (M, 3) model points and unit normals in C; p_CQ (N, 3) the scene; p_CV (3,) the viewpoint.
+        pixel_m: z-buffer pixel size at the model's distance.
+        tolerance_m: depth tolerance of the occlusion test.
+        jump_m: the smallest depth step that is an edge.
+
+    Returns:
+        (supported, contradicted) silhouette pixel counts.
+    """
+    front = np.einsum("ij,ij->i", n_CM, p_CV - p_CM) > 0
+    if not front.any() or not len(p_CQ):
+        return 0, 0
+    project = _projector(p_CM, p_CV, pixel_m)
+    u_m, v_m, z_m = project(p_CM[front])
+    ok = np.isfinite(z_m)
+    u_m, v_m, z_m = u_m[ok], v_m[ok], z_m[ok]
+    if not len(z_m):
+        return 0, 0
+    half = int(max(np.abs(u_m).max(), np.abs(v_m).max())) + 4
+    size = 2 * half
+    u_q, v_q, z_q = project(p_CQ)
+    inside = np.isfinite(z_q) & (np.abs(u_q) < half) & (np.abs(v_q) < half)
+    scene = np.full((size, size), np.inf)
+    model = np.full((size, size), np.inf)
+    np.minimum.at(scene, (v_q[inside] + half, u_q[inside] + half), z_q[inside])
+    np.minimum.at(model, (v_m + half, u_m + half), z_m)
+    mask = np.isfinite(model)
+    supported = contradicted = 0
+    tested = mask & ~(scene < model - tolerance_m)
+    best = np.full((size, size), -1)  # per silhouette pixel: 1 supported, 0 contradicted, -1 neither
+    for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        out1 = ~np.roll(mask, (-dv, -du), axis=(0, 1))
+        out2 = ~np.roll(mask, (-2 * dv, -2 * du), axis=(0, 1))
+        edge = tested & out1
+        if not edge.any():
+            continue
+        beyond = np.minimum(np.roll(scene, (-dv, -du), axis=(0, 1)),
+                            np.where(out2, np.roll(scene, (-2 * dv, -2 * du), axis=(0, 1)), np.inf))
+        jump = beyond - model
+        good = edge & (jump > jump_m)
+        bad = edge & (np.abs(jump) <= jump_m)
+        best = np.where(good, 1, np.where(bad & (best < 1), 0, best))
+    supported = int((best == 1).sum())
+    contradicted = int((best == 0).sum())
+    return supported, contradicted
+
+
+def _projector(p_CM: np.ndarray, p_CV: np.ndarray, pixel_m: float):
+    """The pinhole projection `_zbuffers` uses: a function of (K, 3) points -> pixel columns, rows
+    (K,) int and depths (K,) (inf behind the viewpoint), the axis through the model's centroid."""
+    axis = p_CM.mean(axis=0) - p_CV
+    distance = np.linalg.norm(axis)
+    z_axis = axis / distance
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z_axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x_axis = np.cross(helper, z_axis)
+    x_axis /= np.linalg.norm(x_axis)
+    R_VC = np.stack([x_axis, np.cross(z_axis, x_axis), z_axis])
+    focal = distance / pixel_m
+
+    def project(p: np.ndarray):
+        q = (p - p_CV) @ R_VC.T
+        ahead = q[:, 2] > 1e-6
+        z = np.where(ahead, q[:, 2], np.inf)
+        zs = np.where(ahead, q[:, 2], 1.0)
+        return np.floor(focal * q[:, 0] / zs).astype(np.int64), np.floor(focal * q[:, 1] / zs).astype(np.int64), z
+
+    return project

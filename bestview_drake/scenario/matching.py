@@ -49,7 +49,21 @@ class MatcherConfig:
         normal_tilt_deg: the scene normals' neighbourhood is widened (beyond normal_radius_rel x d)
             until the depth noise tilts a fitted plane by less than this; 0 = never widened.
         min_found_score: a best pose scoring less than this is no match (`Match.found` false; its
-            pose and score are still reported). Never found with score 0.
+            pose and score are still reported). Never found with score 0. The minimum of
+            evidence of the found decision (`perception.found`), with found_min_samples.
+        found_min_samples: ... and at least this many of the samples the view is predicted to
+            see at the pose lie on the scan.
+        found_min_unoccluded: ... and at least this share of what the view would see of the part
+            at the pose is not hidden by scan points in front of it.
+        found_min_support: ... and at least this share of them (the score relative to what the
+            view can see).
+        found_max_through: ... and the sensor saw through at most this share of them (free space).
+        found_min_silhouette: ... and at least this share of the silhouette the view sees lies on
+            a depth edge of the scan.
+        found_edge_rel: the smallest depth step that is an edge for the silhouette test, x d
+            (at least twice the inlier tolerance).
+            The found_* shares were chosen on simulated and real positives and negatives
+            (bench/found/results.md: the twin's suite scenes and the LM-O frame).
         min_constraint: a pose whose matched points pin it down less than this (the smallest
             eigenvalue of their point-to-plane information, see `score.pose_constraint`) scores 0.
         roi_radius_rel: radius of the optional region of interest, a sphere around the nominal part
@@ -84,6 +98,12 @@ class MatcherConfig:
     normal_tilt_deg: float = 5.0
     min_constraint: float = 0.005
     min_found_score: float = 0.05
+    found_min_samples: int = 30
+    found_min_unoccluded: float = 0.10
+    found_min_support: float = 0.70
+    found_max_through: float = 0.14
+    found_min_silhouette: float = 0.25
+    found_edge_rel: float = 0.05
     roi_radius_rel: float = 0.75
     nominal_distance_m: float = 0.03
     nominal_angle_deg: float = 30.0
@@ -117,6 +137,10 @@ def check_matching(config: MatcherConfig, where: Where) -> None:
     need("normal_tilt_deg", 0 <= config.normal_tilt_deg < 45, "an angle in [0, 45) degrees (0 = off)")
     need("nominal_distance_m", 0 < config.nominal_distance_m <= 1, "a distance in (0, 1] metres")
     need("min_found_score", 0 <= config.min_found_score < 1, "a score in [0, 1)")
+    need("found_min_samples", config.found_min_samples >= 0, "an integer >= 0")
+    for name in ("found_min_unoccluded", "found_min_support", "found_max_through", "found_min_silhouette"):
+        need(name, 0 <= getattr(config, name) <= 1, "a share in [0, 1]")
+    need("found_edge_rel", 0 < config.found_edge_rel <= 1, "a fraction of the model diameter in (0, 1]")
     need("min_constraint", 0 <= config.min_constraint < 1, "a value in [0, 1)")
     need("seed", config.seed >= 0, "an integer >= 0")
 
