@@ -309,7 +309,7 @@ def report(rows: list[dict], command: str, minutes: float) -> str:
              f"Thresholds (the MatcherConfig defaults): score >= {c.min_found_score}, supported samples >= "
              f"{c.found_min_samples}, unoccluded >= {c.found_min_unoccluded:g}, support >= {c.found_min_support:g}, "
              f"seen through <= {c.found_max_through:g}, silhouette >= {c.found_min_silhouette:g} (an edge: a depth step "
-             f"of {c.found_edge_rel:g} d, at least twice the inlier tolerance). Negatives exclude the twins (a refined "
+             f"of {c.found_edge_rel:g} d, at least the inlier tolerance; within the tolerance: a continuous surface). Negatives exclude the twins (a refined "
              "pose within 0.1 d of a near-symmetry's: the margin's job).", "", rates(rows, c), "",
              "## How the thresholds were chosen", "",
              "`choose`: over a grid of the four shares (unoccluded, support, seen through, silhouette), the thresholds "

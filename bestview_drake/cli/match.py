@@ -144,7 +144,8 @@ def run_match(args: argparse.Namespace) -> int:
     X_CP[:3, 3] /= scale
     record = {**_poses(match, X_CP), "units": units, "found": match.found, "score": match.score,
               "score_visible": match.score_visible, "votes": match.votes, "hypotheses": match.hypotheses,
-              "time_s": match.time_s, "setup_time_s": setup_s, "backend": match.backend}
+              "time_s": match.time_s, "setup_time_s": setup_s, "backend": match.backend,
+              "evidence": None if match.evidence is None else match.evidence.words()}
     if X_nominal is not None:
         record["nominal"] = scaled(X_nominal, 1 / scale).tolist()
     if args.json:
@@ -156,6 +157,8 @@ def run_match(args: argparse.Namespace) -> int:
         print(f"score {match.score:.3f} (visible fraction {match.score_visible:.3f}), votes {match.votes:g}, "
               f"{match.hypotheses} hypotheses, match {match.time_s:.2f} s "
               f"(backend {match.backend}; model loaded or trained in {setup_s:.2f} s)")
+        if match.evidence is not None:
+            print(f"evidence: {match.evidence.words()}")
         if not match.found:
             print(_not_found(config, X_nominal is not None))
     return 0 if match.found else 1
@@ -354,6 +357,8 @@ def _run_bop_match(args: argparse.Namespace, config: MatcherConfig) -> int:
               f"match {match.time_s:.2f} s (backend {match.backend}); against the ground truth: "
               f"{record['metric']} {1000 * error:.1f} mm, {'correct' if correct else 'wrong'} "
               f"(< 0.1 d = {100 * model_bop.diameter_m:.1f} mm)")
+        if match.evidence is not None:
+            print(f"evidence: {match.evidence.words()}")
         if not match.found:
             print(_not_found(config, X_nominal is not None))
     return 0 if match.found else 1

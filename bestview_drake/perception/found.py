@@ -116,7 +116,7 @@ def found_evidence(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, con
     visible = visible_from(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m, tolerance) & square
     matched = surface_matches(X_CP, model, scene, scene.tree_Q, config)
     through = seen_through(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m, 2 * tolerance) & visible
-    jump_m = max(config.found_edge_rel * model.diameter_m, 2 * tolerance)
+    jump_m = max(config.found_edge_rel * model.diameter_m, tolerance)
     good, bad = silhouette_edges(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m, tolerance, jump_m)
     return FoundEvidence(int(visible.sum()), int((matched & visible).sum()), int(through.sum()), good, bad,
                          float(score), int(unhidden.sum()))

@@ -128,7 +128,7 @@ def _zbuffers(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.nda
 
 
 def silhouette_edges(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.ndarray, pixel_m: float,
-                     tolerance_m: float, jump_m: float) -> tuple[int, int]:
+                     tolerance_m: float, jump_m: float, continuous_m: float | None = None) -> tuple[int, int]:
     """The model's silhouette at a pose against the scene's depth edges: (supported, contradicted).
 
     The model's front-facing points and the scene are splatted into z-buffers of square pixels of
@@ -138,18 +138,21 @@ def silhouette_edges(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV:
     one and two steps away (outward along each free 4-neighbour direction): a part really there
     ends at a depth edge, so that depth is more than jump_m behind the model's edge, or there is
     no data (a shadow, or nothing in the crop): supported; the scan's surface going on within
-    jump_m of the model's edge depth is a silhouette drawn on a continuous surface: contradicted;
-    a scene point in front beyond it (another object's edge) says nothing.
+    continuous_m (default tolerance_m: the noise) of the model's edge depth is a silhouette drawn
+    on a continuous surface: contradicted; a step between the two, or a scene point in front
+    beyond it (another object's edge), says nothing.
 
     Args:
         p_CM, n_CM: (M, 3) model points and unit normals in C; p_CQ (N, 3) the scene; p_CV (3,) the viewpoint.
         pixel_m: z-buffer pixel size at the model's distance.
         tolerance_m: depth tolerance of the occlusion test.
         jump_m: the smallest depth step that is an edge.
+        continuous_m: the largest depth step that is no edge (default tolerance_m).
 
     Returns:
         (supported, contradicted) silhouette pixel counts.
     """
+    continuous_m = tolerance_m if continuous_m is None else continuous_m
     front = np.einsum("ij,ij->i", n_CM, p_CV - p_CM) > 0
     if not front.any() or not len(p_CQ):
         return 0, 0
@@ -179,9 +182,10 @@ def silhouette_edges(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV:
             continue
         beyond = np.minimum(np.roll(scene, (-dv, -du), axis=(0, 1)),
                             np.where(out2, np.roll(scene, (-2 * dv, -2 * du), axis=(0, 1)), np.inf))
-        jump = beyond - model
+        with np.errstate(invalid="ignore"):  # inf - inf outside the model: not an edge anyway
+            jump = beyond - model
         good = edge & (jump > jump_m)
-        bad = edge & (np.abs(jump) <= jump_m)
+        bad = edge & (np.abs(jump) <= continuous_m)
         best = np.where(good, 1, np.where(bad & (best < 1), 0, best))
     supported = int((best == 1).sum())
     contradicted = int((best == 0).sum())

@@ -61,7 +61,7 @@ class MatcherConfig:
         found_min_silhouette: ... and at least this share of the silhouette the view sees lies on
             a depth edge of the scan.
         found_edge_rel: the smallest depth step that is an edge for the silhouette test, x d
-            (at least twice the inlier tolerance).
+            (at least the inlier tolerance; a step within the tolerance is a continuous surface).
             The found_* shares were chosen on simulated and real positives and negatives
             (bench/found/results.md: the twin's suite scenes and the LM-O frame).
         min_constraint: a pose whose matched points pin it down less than this (the smallest
@@ -102,7 +102,7 @@ class MatcherConfig:
     found_min_unoccluded: float = 0.10
     found_min_support: float = 0.70
     found_max_through: float = 0.14
-    found_min_silhouette: float = 0.25
+    found_min_silhouette: float = 0.35
     found_edge_rel: float = 0.05
     roi_radius_rel: float = 0.75
     nominal_distance_m: float = 0.03
