@@ -35,6 +35,7 @@ bench: venv $(SIM_VENV)/.installed
 	$(BIN)/python bench/calibration/bench_calibration.py --trials 100 --out bench/calibration/results.md
 	$(BIN)/python bench/speed/run.py --out bench/speed/results.md
 	$(BIN)/python bench/inspection/bench_inspection.py --trials 9 --workers 2 --out bench/inspection/results.md
+	$(BIN)/python bench/inspection/agreement.py --workers 1 --out bench/inspection/agreement.md
 	$(BIN)/python bench/reconstruction/run.py --out bench/reconstruction/results.md
 	$(BIN)/python bench/suite/check.py --out bench/suite
 	$(BIN)/python bench/suite/run.py --out bench/suite/results.md --seeds 10

@@ -93,7 +93,12 @@ def agreement(path: Path, phi_deg: float, theta_deg: float) -> dict:
         online_mm, online_deg = verdict.deviation.distance_mm, verdict.deviation.angle_deg
         row["from"] = "verdict"
     elif verdict.attempts and verdict.attempts[-1].X_WP_estimated:
-        online_m, online_deg = pose_error(np.asarray(verdict.attempts[-1].X_WP_estimated, dtype=float), X_WPn)
+        from scipy.spatial.transform import Rotation
+
+        x = np.asarray(verdict.attempts[-1].X_WP_estimated, dtype=float)  # [x, y, z, qx, qy, qz, qw]
+        X_WPe = np.eye(4)
+        X_WPe[:3, :3], X_WPe[:3, 3] = Rotation.from_quat(x[3:]).as_matrix(), x[:3]
+        online_m, online_deg = pose_error(X_WPe, X_WPn)
         online_mm = 1000 * online_m
         row["from"] = "attempt"
     else:

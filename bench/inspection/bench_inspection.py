@@ -22,6 +22,8 @@ deterministic, for any worker count. Coverage: the share of the trials with a de
 3-sigma intervals (the distance's and the angle's) both hold the true deviation; the interval
 column gives their median half-widths (3 sigma).
 
+At each level the scenario states its sensor's priors (`STATED`: the defaults at none and
+realistic; at severe an uncalibrated cell, 1 % depth scale, 2.5 mm / 0.4 deg sensor pose).
 The inspection runs with the scenario's settings but without the mapping (no OctoMap: the motion
 is planned on the CAD, RRT-Connect; the truth files' unknown boxes are left out, they are the
 mapping's test) on a hand-made plan of each scene's best views (`SCENES`). The twin executes the
@@ -88,6 +90,15 @@ SCENES = {
         [(46.6463, -86.0521, 0.467), (49.7968, -79.5071, 0.466), (48.9412, -84.2431, 0.462)]),
 }
 ROOT = Path(__file__).resolve().parents[2]
+
+#: What the cell's scenario states of its sensor at each error level (`inspection.fixture`: the
+#: priors the deviation carries where the registration cannot measure the error), as the cell's
+#: commissioning would: none and realistic, the defaults (a calibrated D400 and hand-eye
+#: calibration: 0.3 %, 1 mm / 0.2 deg per axis); severe, an uncalibrated cell (the depth scale 1 %,
+#: within the D400's 2 % at 2 m; the sensor pose 2.5 mm / 0.4 deg per axis: the 3 mm / 0.5 deg
+#: mounting and the joints' 1 mrad). The pipeline reads only the scenario, never the twin's level.
+STATED = {"none": {}, "realistic": {},
+          "severe": dict(depth_scale_sigma=0.01, sensor_pose_sigma_mm=2.5, sensor_pose_sigma_deg=0.4)}
 
 
 def case_of(trial: int) -> str:
@@ -195,6 +206,7 @@ def run_trial(task: tuple[str, str, int]) -> dict:
     seed = 1 + 1000 * LEVELS.index(level) + 100_000 * list(SCENES).index(name) + trial
     truth, true_mm, true_deg = truth_of(scene, level, case, seed)
     config, tol = scene.config, scene.config.tolerance
+    config = dataclasses.replace(config, fixture=dataclasses.replace(config.fixture, **STATED[level]))
     start = time.perf_counter()
     cell = SimCell(real_cell(scene.scenario, truth), config.motion.resolution_rad, config.motion.speed_rad_s)
     verdict = inspect(scene.scenario, scene.views, cell.robot, cell.camera, config=config, scene=scene.scene,
