@@ -4,7 +4,8 @@ error level none against the plan's pose error at the same view, on every suite 
     .venv/bin/python bench/inspection/agreement.py --workers 2 --out bench/inspection/agreement.md
 
 Per scene (scenes/demo.yaml and every scenes/suite/*.yaml but suite.yaml): the view is the
-reachable one of bench/suite/checks.csv with the most part pixels (a rule, no choice by hand).
+reachable one of bench/suite/checks.csv with the most part pixels (a rule, no choice by hand;
+the next one where the plan's checker does not reach it).
 Offline: the plan's evaluation of that view (`offline.evaluator.ViewWorker`: render, D400
 effects, the world cloud, the matcher), its pose error against the nominal pose (views.csv's
 translation_error_mm, rotation_error_deg). Online: the inspection of the twin at error level none
@@ -43,20 +44,20 @@ def scene_paths() -> list[Path]:
     return [ROOT / "scenes" / "demo.yaml"] + suite
 
 
-def best_view(name: str) -> tuple[float, float] | None:
-    """The reachable view of bench/suite/checks.csv with the most part pixels (None: not listed)."""
-    best = None
+def best_views(name: str) -> list[tuple[float, float]]:
+    """The reachable views of bench/suite/checks.csv, the most part pixels first (empty: not listed)."""
+    views = []
     with open(ROOT / "bench" / "suite" / "checks.csv") as f:
         for row in csv.DictReader(f):
             if row["scene"] == name and row["reachable"] == "1":
-                pixels = int(row["part_pixels"])
-                if best is None or pixels > best[0]:
-                    best = (pixels, float(row["phi_deg"]), float(row["theta_deg"]))
-    return None if best is None else best[1:]
+                views.append((-int(row["part_pixels"]), float(row["phi_deg"]), float(row["theta_deg"])))
+    return [v[1:] for v in sorted(views)]
 
 
-def agreement(path: Path, phi_deg: float, theta_deg: float) -> dict:
-    """The plan's pose error and the online deviation at one view (module docstring)."""
+def agreement(path: Path, phi_deg: float, theta_deg: float, alternatives=()) -> dict:
+    """The plan's pose error and the online deviation at one view (module docstring); the first of
+    `alternatives` (phi, theta) that the checker reaches when that view is not (checks.csv's answer
+    was another station's)."""
     from bestview_drake.geometry.poses import pose_error
     from bestview_drake.offline.evaluator import ViewTask, ViewWorker
     from bestview_drake.online.manual_plan import write_manual_plan
@@ -68,11 +69,18 @@ def agreement(path: Path, phi_deg: float, theta_deg: float) -> dict:
     from bestview_drake.twin.cell import real_cell
     from bestview_drake.twin.sim import SimCell
     from bestview_drake.twin.truth import ErrorsConfig, TruthConfig
+    from bestview_drake.views import view_sphere
 
     scenario = load_scenario(path)
+    sphere = view_sphere(scenario)
     config = dataclasses.replace(scenario.inspection, scan=dataclasses.replace(scenario.inspection.scan, waypoints=[]))
     scenario = dataclasses.replace(scenario, inspection=config)
     checker = reachability_checker(scenario)
+    view = next((v for v in [(phi_deg, theta_deg), *alternatives] if checker.check(sphere.sensor_pose(
+        np.radians(v[0]), np.radians(v[1]))).reachable), None)
+    if view is None:
+        return dict(scene=path.stem, phi_deg=phi_deg, theta_deg=theta_deg, status="no view reachable now")
+    phi_deg, theta_deg = view
     with tempfile.TemporaryDirectory(prefix="agreement_") as plan_dir:
         write_manual_plan(scenario, [(phi_deg, theta_deg, 1.0)], plan_dir, checker)
         views = load_plan(plan_dir)
@@ -109,11 +117,12 @@ def agreement(path: Path, phi_deg: float, theta_deg: float) -> dict:
 
 def _task(path: Path) -> dict:
     logging.getLogger("bestview_drake").setLevel(logging.ERROR)
-    view = best_view(path.stem)
-    if view is None:
-        view = (55.0, -116.0)  # the demo's view (tests/test_online_inspection.py)
+    views = best_views(path.stem) or [(55.0, -116.0)]  # the demo's view (tests/test_online_inspection.py)
     start = time.perf_counter()
-    row = agreement(path, *view)
+    try:
+        row = agreement(path, *views[0], alternatives=views[1:20])
+    except Exception as error:  # noqa: BLE001 (one scene's failure is a row of the table)
+        row = dict(scene=path.stem, phi_deg=views[0][0], theta_deg=views[0][1], status=f"error: {error}")
     row["seconds"] = time.perf_counter() - start
     return row
 
