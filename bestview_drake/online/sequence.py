@@ -299,8 +299,10 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
                 # (a flipped or turned part whose mis-fit scores above min_score): a deviation.
                 what = (f"the free search's pose fits better (score {free.score:.3f} against the nominal search's "
                         f"{match.score:.3f})")
-                if not free.margin > 0:
+                if not free.margin > 0 and not (twins and twin_at(free.X_CP) is not None):
                     return unpinned(view, measurement, free, what)
+                # At a twin of the nominal pose (a six-bolt flange turned 60 deg) a margin this small
+                # is a view that cannot tell: `judgement` passes it over, never a fail.
                 judged = judgement(view, measurement, free.X_CP, free.score, what, free.margin)
             else:
                 judged = judgement(view, measurement, match.X_CP, match.score, f"score {match.score:.3f}",
