@@ -238,7 +238,9 @@ def view_ruling(measurement, facts: PartFacts, config, estimate: Callable, absen
             # (a flipped or turned part whose mis-fit scores above min_score): a deviation.
             what = (f"the free search's pose fits better (score {free.score:.3f} against the nominal search's "
                     f"{match.score:.3f})")
-            if not free.margin > 0:
+            # At a twin of the nominal pose (a six-bolt flange turned 60 deg) a margin this small is
+            # a view that cannot tell (`_judgement` passes it over), never a fail.
+            if not free.margin > 0 and _twin_at(facts, config, free.X_CP) is None:
                 return _unpinned(measurement, free, what)
             return _judgement(measurement, facts, config, estimate, free.X_CP, free.score, what, free.margin)
         return _judgement(measurement, facts, config, estimate, match.X_CP, match.score, f"score {match.score:.3f}",
@@ -299,8 +301,7 @@ def _judgement(measurement, facts: PartFacts, config, estimate: Callable, X_WP: 
     fixture-referenced one judged when the fixture constrained the correction; TWIN (the next
     view) when the match's margin cannot tell the part from a twin (`twins.told_apart`)."""
     tol, twins = config.tolerance, facts.to_tell
-    turned = next((t for t in twins if within_tolerance(deviation(facts.X_WP_nominal @ t.S, X_WP), tol.translation_mm,
-                                                        tol.rotation_deg)), None)
+    turned = _twin_at(facts, config, X_WP)
     if twins and not told_apart(margin, twins):
         twin = turned or min(twins, key=lambda t: t.telling)
         detail = (f"this view cannot tell the part from its {twin.angle_deg:.0f} deg twin about {twin.axis_words()} "
@@ -324,6 +325,14 @@ def _judgement(measurement, facts: PartFacts, config, estimate: Callable, X_WP: 
                   X_WP_estimated=pose_list(X_WP if fixture is not None else measured.X_WP_base),
                   twin="" if turned is None else turned.words())
     return Ruling(MATCHED, detail, pose_list(X_WP), status, reason, score, judged=judged)
+
+
+def _twin_at(facts: PartFacts, config, X_WP: np.ndarray):
+    """The twin (not exact) whose pose X_WPn S the estimate X_WP (4, 4) is at, within the
+    tolerances; None if none."""
+    tol = config.tolerance
+    return next((t for t in facts.to_tell if within_tolerance(deviation(facts.X_WP_nominal @ t.S, X_WP),
+                                                              tol.translation_mm, tol.rotation_deg)), None)
 
 
 def _from_nominal(X_WPe: np.ndarray, covariance, p_Wc, facts: PartFacts, config) -> Deviation:
