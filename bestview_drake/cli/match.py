@@ -23,8 +23,9 @@ symmetric object, against 0.1 d).
 --nominal POSE searches near a known nominal pose of the part instead of the whole scan (the
 inspection case, `perception.matcher.match_near`): the part is "found" only with its centre within
 --nominal-distance-mm (default 30) and its rotation within --nominal-angle-deg (default 30) of the
-nominal, else `found: false`, `X_CP: null` (the best pose rejected is `X_CP_rejected`) and exit 1. POSE is X_CP, the part in the scan frame (the camera frame
-for --depth and --bop), translation in the scene's units (metres for --depth and --bop), as either
+nominal, else `found: false`, `X_CP: null` (the best pose rejected is `X_CP_rejected`) and exit 1.
+POSE is X_CP, the part in the scan frame (the camera frame for --depth and --bop), translation in the
+scene's units (metres for --depth and --bop), as either
 six numbers `X Y Z ROLL PITCH YAW` (angles in degrees; R = Rz(yaw) Ry(pitch) Rx(roll), Drake's
 RollPitchYaw), or one JSON or YAML file holding a 4 x 4 matrix (a list of 4 rows), or a mapping with
 the key X_CP (what `bestview match --json` prints: one match's pose is the next one's nominal).
@@ -71,7 +72,8 @@ def add_match_parser(subparsers) -> argparse.ArgumentParser:
     """Adds `match` to the CLI's subparsers; returns its parser."""
     parser = subparsers.add_parser("match", help="find a part in a scan: its pose, score and the time",
                                    description=__doc__.split("\n\n")[0])
-    parser.add_argument("--model", type=Path, help="the part's mesh (OBJ, STL, PLY, glTF) or PLY point cloud; with --bop: the BOP model")
+    parser.add_argument("--model", type=Path,
+                        help="the part's mesh (OBJ, STL, PLY, glTF) or PLY point cloud; with --bop: the BOP model")
     parser.add_argument("--model-units", choices=tuple(_UNITS), default="m", help="units of the mesh (default m)")
     scan = parser.add_mutually_exclusive_group(required=True)
     scan.add_argument("--scene", type=Path, help="the scan as a PLY point cloud")
@@ -177,8 +179,8 @@ def find(model, p_CQ: np.ndarray, n_CQ: np.ndarray | None, p_CV: np.ndarray | No
 
 def _not_found(config: MatcherConfig, nominal: bool) -> str:
     if nominal:
-        return (f"not found: no pose within {1000 * config.nominal_distance_m:g} mm and {config.nominal_angle_deg:g} deg "
-                "of the nominal fits the scan")
+        return (f"not found: no pose within {1000 * config.nominal_distance_m:g} mm and "
+                f"{config.nominal_angle_deg:g} deg of the nominal fits the scan")
     return "no pose found: the scan is empty or holds nothing like the part"
 
 
@@ -200,13 +202,15 @@ def load_nominal(values: list[str]) -> np.ndarray:
         try:
             numbers = [float(v) for v in values]
         except ValueError:
-            raise MatchingError(f"--nominal: expected six numbers X Y Z ROLL PITCH YAW, got {' '.join(values)}") from None
+            raise MatchingError(f"--nominal: expected six numbers X Y Z ROLL PITCH YAW, "
+                                f"got {' '.join(values)}") from None
         X = np.eye(4)
         X[:3, :3] = Rotation.from_euler("xyz", numbers[3:], degrees=True).as_matrix()
         X[:3, 3] = numbers[:3]
         return _checked_pose(X, "--nominal")
     if len(values) != 1:
-        raise MatchingError(f"--nominal: expected a pose file or six numbers X Y Z ROLL PITCH YAW, got {len(values)} values")
+        raise MatchingError(f"--nominal: expected a pose file or six numbers X Y Z ROLL PITCH YAW, "
+                            f"got {len(values)} values")
     import yaml
 
     path = Path(values[0])
@@ -216,7 +220,8 @@ def load_nominal(values: list[str]) -> np.ndarray:
         raise MatchingError(f"--nominal: cannot read {path} as JSON or YAML: {e}") from None
     if isinstance(data, dict) and "X_CP" in data:
         if data["X_CP"] is None:
-            raise MatchingError(f"--nominal: {path}: X_CP is null (the match it records found no pose): expected a pose")
+            raise MatchingError(f"--nominal: {path}: X_CP is null (the match it records found no pose): "
+                                "expected a pose")
         data = data["X_CP"]
     try:
         X = np.asarray(data, dtype=float)
@@ -266,8 +271,8 @@ def check_scan_count(count: int | None, path: Path) -> None:
     """Raises PointCloudError when a scan holds more than MAX_SCAN_POINTS points (None: unknown)."""
     if count is not None and count > MAX_SCAN_POINTS:
         raise PointCloudError(f"--scene {path} holds {count:,} points: more than the {MAX_SCAN_POINTS:,} pixels of a "
-                              f"depth image ({LARGEST_IMAGE[0]} x {LARGEST_IMAGE[1]}, the largest preset's), so not one "
-                              "camera's scan; voxelize or crop it first")
+                              f"depth image ({LARGEST_IMAGE[0]} x {LARGEST_IMAGE[1]}, the largest preset's), so "
+                              "not one camera's scan; voxelize or crop it first")
 
 
 def ply_vertex_count(path: Path) -> int | None:
@@ -292,8 +297,9 @@ def _check_depth_scale(p_CQ: np.ndarray, path: Path, depth_scale: float) -> None
     low, high = PLAUSIBLE_SCAN_M
     size = _scan_size_m(p_CQ, 1.0, f"--depth {path}")
     if not (low <= size <= high or size == 0.0):
-        raise PointCloudError(f"--depth {path} is {size:.4g} m across with --depth-scale {depth_scale:g}: expected a scan "
-                              f"{low} m to {high:g} m across; a PNG holding millimetres needs --depth-scale 0.001")
+        raise PointCloudError(f"--depth {path} is {size:.4g} m across with --depth-scale {depth_scale:g}: expected "
+                              f"a scan {low} m to {high:g} m across; a PNG holding millimetres needs "
+                              "--depth-scale 0.001")
 
 
 def _scan_size_m(p_CQ: np.ndarray, scale: float, what: str) -> float:

@@ -124,7 +124,8 @@ def found_evidence(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, con
 
 def decide(evidence: FoundEvidence, config: MatcherConfig) -> bool:
     """Whether the evidence says the part is at the pose: enough evidence (score >=
-    min_found_score, above 0, supported >= found_min_samples, unoccluded >= found_min_unoccluded), support >= found_min_support,
+    min_found_score, above 0, supported >= found_min_samples, unoccluded >= found_min_unoccluded),
+    support >= found_min_support,
     free space <= found_max_through, silhouette >= found_min_silhouette."""
     return bool(evidence.score > 0 and evidence.score >= config.min_found_score
                 and evidence.supported >= config.found_min_samples

@@ -7,10 +7,10 @@ refined pose hypotheses, scores each (`score.score_pose`, HALCON-like) and keeps
 hypothesis, and "not found" when no refined pose lies within the limits. A match is `found` when
 its best pose passes the calibrated decision of `found.py` (what the view can see of it on the
 scan, free space, the silhouette against the depth edges; never found with score 0).
-The backends (`backends.make_backend`, each a `backends.base.Backend`): ours, "ppf" (point pair features after Drost et al. 2010
-with the improvements of Vidal et al. 2018, and point-to-plane ICP); "opencv" (OpenCV's
-`cv2.ppf_match_3d`, Drost's method, and its ICP); "fpfh" (Open3D's FPFH features, RANSAC and our
-ICP). All are scored alike, so their scores compare.
+The backends (`backends.make_backend`, each a `backends.base.Backend`): ours, "ppf" (point pair
+features after Drost et al. 2010 with the improvements of Vidal et al. 2018, and point-to-plane ICP);
+"opencv" (OpenCV's `cv2.ppf_match_3d`, Drost's method, and its ICP); "fpfh" (Open3D's FPFH features,
+RANSAC and our ICP). All are scored alike, so their scores compare.
 
 Frames: P is the part's (mesh) frame, C the frame the scene cloud is given in (the camera frame
 of a scan, or the world).
