@@ -61,8 +61,9 @@ def test_the_online_deviation_of_a_correct_part_is_the_plans_pose_error_at_that_
     deviation of a correctly mounted part equals the plan's pose error at the view within 0.1 mm
     and 0.05 deg. Here the demo; every suite scene: bench/inspection/agreement.md."""
     from bestview_drake.geometry.poses import pose_error
-    from bestview_drake.offline.evaluator import ViewTask, ViewWorker
-    from bestview_drake.online.sequence import inspect, part_model
+    from bestview_drake.offline.view_pipeline import ViewTask, ViewWorker
+    from bestview_drake.online.sequence import inspect
+    from bestview_drake.perception.model import part_model
     from bestview_drake.scenario import pose
     from bestview_drake.twin.cell import real_cell
     from bestview_drake.twin.sim import SimCell

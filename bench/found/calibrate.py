@@ -31,6 +31,7 @@ offset, 5 mm / 5 deg as bench/realdata/run.py):
 from __future__ import annotations
 
 import argparse
+import functools
 import csv
 import dataclasses
 import logging
@@ -115,10 +116,13 @@ def label(X, X_true, model, symmetric: bool = False) -> tuple[str, float]:
     return "wrong", error
 
 
-def sim_task(task: tuple[str, str, int]) -> list[dict]:
-    """One scene, level and seed: the part present (two views), then absent."""
+def sim_task(task: tuple[str, str, int], kinds: tuple[str, ...] = ("present", "absent")) -> list[dict]:
+    """One scene, level and seed: the part present (two views), then absent; with "mounted", the
+    part mounted 2-5 mm / 1-3 deg off its nominal pose (bench/inspection's wrong mountings: the
+    nominal search's match of such a part is a positive the inspection must find, to measure it)."""
     import bench_inspection as B
     from pydrake.common.schema import Transform
+    from pydrake.math import RigidTransform
 
     from bestview_drake.online.measure import Measurer
     from bestview_drake.perception import metrics
@@ -138,9 +142,10 @@ def sim_task(task: tuple[str, str, int]) -> list[dict]:
     views = [v for v in scene.views if scene.checker.check(v.X_WS).reachable][:2]
     rows = []
     rng = np.random.default_rng([seed, 23, B.LEVELS.index(level), list(B.SCENES).index(name)])
-    for present in (True, False):
-        truth = TruthConfig(errors=ErrorsConfig(level=level), seed=seed, part_present=present,
-                            part_X_WP=Transform(scenario.part.X_WP))
+    for present in [k for k in (True, False, "mounted") if {True: "present", False: "absent"}.get(k, k) in kinds]:
+        X_WPt = X_WPn @ B.wrong_offset(rng).GetAsMatrix4() if present == "mounted" else X_WPn
+        truth = TruthConfig(errors=ErrorsConfig(level=level), seed=seed, part_present=bool(present),
+                            part_X_WP=Transform(RigidTransform(X_WPt)))
         cell = SimCell(real_cell(scenario, truth), scene.config.motion.resolution_rad, scene.config.motion.speed_rad_s)
         for k, view in enumerate(views):
             cell.place(scene.checker.check(view.X_WS).q)
@@ -153,8 +158,13 @@ def sim_task(task: tuple[str, str, int]) -> list[dict]:
                     if row:
                         rows.append(row)
                 continue
-            X_true = X_WPn  # the part at its nominal place in the assembly (the corrected cloud's frame)
+            X_true = X_WPt  # where the part is in the assembly (the corrected cloud's frame)
             kind, error = label(m.match.X_CP, X_true, model)
+            if present == "mounted":
+                row = match_row(m.match, config, kind="mounted", positive=kind == "converged", error_rel=error, **common)
+                if row:
+                    rows.append(row)
+                continue
             row = match_row(m.match, config, kind="present" if kind != "twin" else "present-twin",
                             positive=kind == "converged", error_rel=error, **common)
             if row:
@@ -172,7 +182,7 @@ def sim_task(task: tuple[str, str, int]) -> list[dict]:
 def real_rows(bop_dir: Path, seeds: int) -> list[dict]:
     import run as R
 
-    from bestview_drake.cli.match import depth_to_points
+    from bestview_drake.geometry.pinhole import backproject as depth_to_points
     from bestview_drake.io import bop
     from bestview_drake.perception import metrics
     from bestview_drake.perception.backends import make_backend
@@ -353,6 +363,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--from-csv", type=Path, default=None, help="report an earlier run's evidence.csv again")
+    parser.add_argument("--kinds", nargs="*", default=["present", "absent", "mounted"],
+                        help="the simulated trials (present: with the wrong-pose refinements; absent; mounted)")
+    parser.add_argument("--append", action="store_true", help="add the rows to --out's evidence.csv (no real frames)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
@@ -366,12 +379,14 @@ def main(argv: list[str] | None = None) -> int:
         rows = []
         with ProcessPoolExecutor(args.workers) as pool:
             future = pool.submit(real_rows, args.bop, args.seeds) if args.bop else None
-            for task, result in zip(tasks, pool.map(sim_task, tasks)):
+            for task, result in zip(tasks, pool.map(functools.partial(sim_task, kinds=tuple(args.kinds)), tasks)):
                 _log.info("sim %s done", task)
                 rows += result
             if future is not None:
                 rows += future.result()
         args.out.parent.mkdir(parents=True, exist_ok=True)
+        if args.append:
+            rows = read_csv(args.out.parent / "evidence.csv") + rows
         with open(args.out.parent / "evidence.csv", "w", newline="") as f:
             writer = csv.DictWriter(f, FIELDS)
             writer.writeheader()

@@ -6,7 +6,7 @@ error level none against the plan's pose error at the same view, on every suite 
 Per scene (scenes/demo.yaml and every scenes/suite/*.yaml but suite.yaml): the view is the
 reachable one of bench/suite/checks.csv with the most part pixels (a rule, no choice by hand;
 the next one where the plan's checker does not reach it).
-Offline: the plan's evaluation of that view (`offline.evaluator.ViewWorker`: render, D400
+Offline: the plan's evaluation of that view (`offline.view_pipeline.ViewWorker`: render, D400
 effects, the world cloud, the matcher), its pose error against the nominal pose (views.csv's
 translation_error_mm, rotation_error_deg). Online: the inspection of the twin at error level none
 (`twin.cell.real_cell`, the part at its nominal pose, the scenario's seed: the same cell and noise)
@@ -59,11 +59,12 @@ def agreement(path: Path, phi_deg: float, theta_deg: float, alternatives=()) -> 
     `alternatives` (phi, theta) that the checker reaches when that view is not (checks.csv's answer
     was another station's)."""
     from bestview_drake.geometry.poses import pose_error
-    from bestview_drake.offline.evaluator import ViewTask, ViewWorker
+    from bestview_drake.offline.view_pipeline import ViewTask, ViewWorker
     from bestview_drake.online.manual_plan import write_manual_plan
     from bestview_drake.online.planning_scene import PlanningScene
     from bestview_drake.online.reader import load_plan
-    from bestview_drake.online.sequence import inspect, part_model
+    from bestview_drake.online.sequence import inspect
+    from bestview_drake.perception.model import part_model
     from bestview_drake.planning.reachability import reachability_checker
     from bestview_drake.scenario import load_scenario, pose
     from bestview_drake.twin.cell import real_cell

@@ -99,9 +99,9 @@ class MatcherConfig:
     min_constraint: float = 0.005
     min_found_score: float = 0.05
     found_min_samples: int = 30
-    found_min_unoccluded: float = 0.10
-    found_min_support: float = 0.70
-    found_max_through: float = 0.14
+    found_min_unoccluded: float = 0.15
+    found_min_support: float = 0.50
+    found_max_through: float = 0.10
     found_min_silhouette: float = 0.35
     found_edge_rel: float = 0.05
     roi_radius_rel: float = 0.75
