@@ -91,21 +91,7 @@ def _zbuffers(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.nda
     none = np.full(len(p_CM), np.inf)
     if not front.any():
         return front, none, none, none
-    axis = p_CM.mean(axis=0) - p_CV
-    distance = np.linalg.norm(axis)
-    z_axis = axis / distance
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z_axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x_axis = np.cross(helper, z_axis)
-    x_axis /= np.linalg.norm(x_axis)
-    R_VC = np.stack([x_axis, np.cross(z_axis, x_axis), z_axis])
-    focal = distance / pixel_m
-
-    def project(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        q = (p - p_CV) @ R_VC.T
-        ahead = q[:, 2] > 1e-6
-        z = np.where(ahead, q[:, 2], np.inf)
-        return np.floor(focal * q[:, 0] / z).astype(np.int64), np.floor(focal * q[:, 1] / z).astype(np.int64), z
-
+    project = _projector(p_CM, p_CV, pixel_m)
     u_m, v_m, z_m = project(p_CM)
     front &= np.isfinite(z_m)
     if not front.any():

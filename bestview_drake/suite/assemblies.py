@@ -39,6 +39,7 @@ import numpy as np
 import trimesh
 
 from bestview_drake.demo_scene import box_piece, concatenate, save_obj, union
+from bestview_drake.suite.generate import CELL_YAML
 from bestview_drake.suite.parts import pin_connector, to_trimesh
 
 _log = logging.getLogger(__name__)
@@ -172,20 +173,7 @@ view_sphere:          # closer than the demo's 0.5 m: the parts are small
   radius: 0.4
   phi_deg: [5.0, 90.0]
   theta_deg: [-150.0, 150.0]
-sensor:
-  preset: D415
-  X_ES: {{translation: [-0.02, 0.0, 0.05285]}}
-  noise: {{enabled: true, sigma_disparity_px: 0.08}}
-robot:
-  X_WB: {{translation: [0.0, 0.0, 0.0]}}
-  q_home: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]
-reachability:
-  position_tolerance_m: 0.001
-  orientation_tolerance_deg: 0.5
-  min_distance_m: 0.01
-  restarts: 3
-seed: 0
-"""
+{CELL_YAML}"""
 
 
 def truth_text(assembly: Assembly, wrong: bool) -> str:

@@ -45,6 +45,25 @@ SUITE_DIR = SCENES_DIR / "suite"
 SUITE_FILE = SUITE_DIR / "suite.yaml"
 
 
+#: The cell every generated scenario shares (the D415 on the flange, the Panda at the origin, the
+#: reachability settings): the end of `scenario_yaml`'s and of `suite.assemblies`' YAML.
+CELL_YAML = """\
+sensor:
+  preset: D415
+  X_ES: {translation: [-0.02, 0.0, 0.05285]}
+  noise: {enabled: true, sigma_disparity_px: 0.08}
+robot:
+  X_WB: {translation: [0.0, 0.0, 0.0]}
+  q_home: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]
+reachability:
+  position_tolerance_m: 0.001
+  orientation_tolerance_deg: 0.5
+  min_distance_m: 0.01
+  restarts: 3
+seed: 0
+"""
+
+
 class SuiteError(BestviewError):
     """The suite file is invalid."""
 
@@ -248,20 +267,7 @@ view_sphere:
   radius: 0.5
   phi_deg: [5.0, 90.0]
   theta_deg: [-150.0, 150.0]
-sensor:
-  preset: D415
-  X_ES: {{translation: [-0.02, 0.0, 0.05285]}}
-  noise: {{enabled: true, sigma_disparity_px: 0.08}}
-robot:
-  X_WB: {{translation: [0.0, 0.0, 0.0]}}
-  q_home: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]
-reachability:
-  position_tolerance_m: 0.001
-  orientation_tolerance_deg: 0.5
-  min_distance_m: 0.01
-  restarts: 3
-seed: 0
-"""
+{CELL_YAML}"""
 
 
 def truth_text(scene: Scene) -> str:
