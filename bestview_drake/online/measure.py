@@ -303,8 +303,7 @@ class Measurer:
         self._fixture_tree = cKDTree(self.fixture.p_WF) if self.fixture is not None and len(self.fixture.p_WF) else None
         self._telling = telling_sets(model, scenario.matching)
         tolerance = scenario.inspection.tolerance
-        radius_m = float(np.max(np.linalg.norm(model.p_PD - model.p_PO, axis=1)))
-        self._envelope_m = 1e-3 * tolerance.translation_mm + radius_m * np.radians(tolerance.rotation_deg)
+        self._envelope_m = 1e-3 * tolerance.translation_mm + model.radius_m * np.radians(tolerance.rotation_deg)
 
     def measure(self, p_RQ: np.ndarray, X_RS: np.ndarray, min_score: float = 0.0) -> Measurement:
         """Measures one scan: p_RQ (N, 3) in the reported world, from the reported sensor pose X_RS

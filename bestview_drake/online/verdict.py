@@ -181,8 +181,7 @@ class PartFacts:
 def part_facts(measurer, model, matching) -> PartFacts:
     """The facts of a `measure.Measurer`'s part (`model`, a SurfaceModel; `matching`, the
     scenario's MatcherConfig)."""
-    radius_m = float(np.max(np.linalg.norm(model.p_PD - model.p_PO, axis=1)))
-    return PartFacts(measurer.X_WP_nominal, tuple(measurer.twins), radius_m, model.diameter_m, model.p_PO,
+    return PartFacts(measurer.X_WP_nominal, tuple(measurer.twins), model.radius_m, model.diameter_m, model.p_PO,
                      matching.min_constraint)
 
 

@@ -69,6 +69,11 @@ class SurfaceModel:
     tree_D: cKDTree = field(repr=False, compare=False)
     symmetries: tuple = field(default=(), repr=False, compare=False)
 
+    @property
+    def radius_m(self) -> float:
+        """The largest distance of a dense sample from the centre p_PO, metres."""
+        return float(np.max(np.linalg.norm(self.p_PD - self.p_PO, axis=1)))
+
 
 def model_diameter(mesh: trimesh.Trimesh) -> float:
     """The largest distance between two vertices of the mesh (those of its convex hull), metres."""

@@ -76,7 +76,7 @@ def nominal_of(model: SurfaceModel, X_CP_nominal: np.ndarray, config: MatcherCon
 def near_roi(model: SurfaceModel, nominal: Nominal) -> Roi:
     """The crop of the nominal search: the part's bounding radius about p_PO plus the search
     distance, around the nominal centre."""
-    radius = float(np.max(np.linalg.norm(model.p_PD - model.p_PO, axis=1)))
+    radius = model.radius_m
     return Roi(apply(nominal.X_CP, model.p_PO[None])[0], radius + nominal.distance_m)
 
 

@@ -157,7 +157,6 @@ def silhouette_edges(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV:
     np.minimum.at(scene, (v_q[inside] + half, u_q[inside] + half), z_q[inside])
     np.minimum.at(model, (v_m + half, u_m + half), z_m)
     mask = np.isfinite(model)
-    supported = contradicted = 0
     tested = mask & ~(scene < model - tolerance_m)
     best = np.full((size, size), -1)  # per silhouette pixel: 1 supported, 0 contradicted, -1 neither
     for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
