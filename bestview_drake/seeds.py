@@ -8,11 +8,13 @@ import numpy as np
 from bestview_drake.errors import BestviewError
 
 
-def rng_for_image(seed: int, image: np.ndarray) -> np.random.Generator:
+def rng_for_image(seed: int, image: np.ndarray, draw: int = 0) -> np.random.Generator:
     """A generator seeded by `seed` (a non-negative integer) and the image's bytes (dtype
-    included): one seed gives different, reproducible noise for different images."""
+    included): one seed gives different, reproducible noise for different images. `draw` > 0
+    gives the same image another, reproducible noise (draw 0 is the seed's own)."""
     # The buffer of a C-contiguous array holds the bytes of tobytes(), without the copy.
-    return np.random.default_rng([check_seed(seed), zlib.crc32(np.ascontiguousarray(image))])
+    entropy = [check_seed(seed), zlib.crc32(np.ascontiguousarray(image))]
+    return np.random.default_rng(entropy + [check_seed(draw)] if draw else entropy)
 
 
 def check_seed(seed: int) -> int:

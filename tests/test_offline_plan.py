@@ -43,7 +43,14 @@ def test_bo_run_renders_only_reachable_views(demo_yaml, tmp_path, count_matches)
     records = load_views_csv(result.csv)
     reachable = [r for r in records if r.reach == 1]
     assert result.summary["evaluations"] == 7 == len(reachable)
-    assert len(count_matches) == 7  # one scan per reachable view, none for the unreachable ones
+    # One scan per reachable view, none for the unreachable ones, and the re-scored top views'
+    # fresh draws (planner.rescore_views x rescore_draws, offline/rescore.py).
+    planner = scenario.planner
+    rescored = [r for r in records if r.objective_draws > 0]
+    assert len(rescored) == min(planner.rescore_views, sum(r.correct and r.objective > 0 for r in reachable)) > 0
+    assert all(r.objective_draws == planner.rescore_draws + 1 for r in rescored)
+    assert result.summary["rescore_evaluations"] == len(rescored) * planner.rescore_draws
+    assert len(count_matches) == 7 + result.summary["rescore_evaluations"]
     # Each scan came from a reachable view's pose (the IK meets it within its 1 mm tolerance).
     targets = np.array([[r.x, r.y, r.z] for r in reachable])
     for p_WS in count_matches:

@@ -86,7 +86,8 @@ def test_views_file_without_the_found_column_still_loads(tmp_path):
     old = load_views_csv(tmp_path / "old.csv")
     assert [r.found for r in old] == [-1, -1]
     optional = header[keep:]
-    assert set(optional) == {"found", "roll_deg", "radius_m", "margin", "objective", *DETECTABLE_COLUMNS}
+    assert set(optional) == {"found", "roll_deg", "radius_m", "margin", "objective", *DETECTABLE_COLUMNS, "telling",
+                             "margin_sigma", "objective_mean", "objective_sd", "objective_draws"}
     same = lambda rs: [dataclasses.replace(r, **{k: 0 for k in optional}) for r in rs]  # noqa: E731
     assert same(old) == same(load_views_csv(path))
 

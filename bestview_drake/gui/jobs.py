@@ -113,8 +113,8 @@ class CountingPool:
         self.workers = self._pool.workers
         self._counter = counter
 
-    def evaluate(self, views) -> list:
-        results = self._pool.evaluate(views)
+    def evaluate(self, views, draws=None) -> list:
+        results = self._pool.evaluate(views, draws)
         with self._counter.get_lock():
             self._counter.value += len(views)
         return results

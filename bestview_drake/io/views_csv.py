@@ -9,7 +9,12 @@ unknown, a file written before the column; a file without it still loads). Rows 
 score, best first; unreachable views have score 0 and empty errors. Files are written atomically.
 
 `margin` is the matcher's score margin over the best pose far from its answer; `objective` is
-what the planner optimizes (`objective`).
+what the planner optimizes (`objective`). `telling` (the telling samples on the scan, a
+near-symmetric part only) and `margin_sigma` (the margin's noise) are what the objective's scale
+comes from (`offline.evaluation.Outcome.objective_score`). `objective_mean`, `objective_sd` and
+`objective_draws`: the objective over the view's first draw and `objective_draws - 1` fresh noise
+draws, for the top views re-scored before ranking (`offline.rescore`; 0 draws: not re-scored).
+Rows are ranked by the expected objective (`expected_objective`).
 
 `detectable_{x,y,z}_mm` and `detectable_{rx,ry,rz}_deg`: the smallest mounting error the view
 can detect along and about each axis of the part frame (`offline.evaluation.detectable_errors`: 3 sigma
@@ -64,6 +69,11 @@ class ViewRecord:
     detectable_rx_deg: float = math.nan
     detectable_ry_deg: float = math.nan
     detectable_rz_deg: float = math.nan
+    telling: float = math.nan
+    margin_sigma: float = math.nan
+    objective_mean: float = math.nan
+    objective_sd: float = math.nan
+    objective_draws: int = 0
 
 
 #: The detectable-error columns, in the order `evaluation.detectable_errors` gives its values.
@@ -74,7 +84,8 @@ COLUMNS = [f.name for f in fields(ViewRecord)]
 _TYPES = {f.name: f.type for f in fields(ViewRecord)}
 # Columns added after the first files were written: a file without them loads with the default.
 _OPTIONAL = {"found": -1, "roll_deg": 0.0, "radius_m": math.nan, "margin": math.nan, "objective": math.nan,
-             **{name: math.nan for name in DETECTABLE_COLUMNS}}
+             **{name: math.nan for name in DETECTABLE_COLUMNS}, "telling": math.nan, "margin_sigma": math.nan,
+             "objective_mean": math.nan, "objective_sd": math.nan, "objective_draws": 0}
 
 def objective(record: ViewRecord) -> float:
     """The score the planner optimizes: the `objective` column (the score of a correct match,
@@ -85,9 +96,16 @@ def objective(record: ViewRecord) -> float:
     return record.score if record.correct else 0.0
 
 
+def expected_objective(record: ViewRecord) -> float:
+    """The objective as a view gives it on average: the mean over its noise draws where it was
+    re-scored (`objective_mean`, `offline.rescore`), else its one draw (`objective`)."""
+    return record.objective_mean if record.objective_draws > 0 else objective(record)
+
+
 def ranked(records: list[ViewRecord]) -> list[ViewRecord]:
-    """Best first: correct matches by objective, then the rest by score, unreachable views last."""
-    return sorted(records, key=lambda r: (-r.reach, -r.correct, -objective(r), -r.score, r.iteration))
+    """Best first: correct matches by expected objective, then the rest by score, unreachable
+    views last."""
+    return sorted(records, key=lambda r: (-r.reach, -r.correct, -expected_objective(r), -r.score, r.iteration))
 
 
 def save_views_csv(path: str | Path, records: list[ViewRecord]) -> Path:

@@ -14,7 +14,7 @@ import logging
 from pathlib import Path
 
 from bestview_drake.errors import BestviewError
-from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective
+from bestview_drake.io.views_csv import ViewRecord, expected_objective, load_views_csv, objective
 
 _log = logging.getLogger(__name__)
 
@@ -38,8 +38,9 @@ def cell_key(scenario) -> str:
 
 
 def best_correct(records: list[ViewRecord]) -> ViewRecord | None:
+    """The correct view of the best expected objective (`views_csv.expected_objective`)."""
     correct = [r for r in records if r.reach == 1 and r.correct]
-    return max(correct, key=objective) if correct else None
+    return max(correct, key=expected_objective) if correct else None
 
 
 def evaluations_to_reach(records: list[ViewRecord], target: float, thesis_mode: bool = False) -> int | None:
@@ -118,9 +119,9 @@ def compare_runs(runs: list[Path]) -> str:
         if best is None:
             cells += ["-", "-", "0"]
         else:
-            cells += [f"{best.phi_deg:.1f}", f"{best.theta_deg:.1f}", f"{objective(best):.3f}"]
+            cells += [f"{best.phi_deg:.1f}", f"{best.theta_deg:.1f}", f"{expected_objective(best):.3f}"]
         cells += [str(summary["evaluations"]), f"{summary['wall_time_s']:.1f}"]
-        score = objective(best) if best else 0.0
+        score = expected_objective(best) if best else 0.0
         cells += [f"{score / ref_score:.3f}" if ref_score else "-",
                   f"{summary['wall_time_s'] / ref_time:.3f}" if ref_time else "-"]
         for fraction in (0.95, 0.99):

@@ -49,6 +49,10 @@ class Outcome:
         margin: the matcher's score margin over the best pose far from its answer (`Match.margin`).
         min_margin: the margin below which the view cannot tell the part from its twin (a
             symmetry flip): the objective is scaled down by margin / min_margin (0: no scaling).
+        telling: the share of the telling samples on the scan (`Match.telling`; NaN: the part has
+            no near-symmetry).
+        margin_sigma: the margin's noise (`Match.margin_sigma`; NaN: not known).
+        margin_sigmas: how many of margin_sigma a margin must reach to tell for sure.
     """
 
     score: float
@@ -60,22 +64,38 @@ class Outcome:
     found: bool = True
     margin: float = math.nan
     min_margin: float = 0.0
+    telling: float = math.nan
+    margin_sigma: float = math.nan
+    margin_sigmas: float = 2.0
 
     @property
     def objective_score(self) -> float:
         """The score that counts: the matcher's score if the match is correct, else 0; scaled
-        down where the margin is under min_margin (a view that sees the part but cannot tell it
-        from a flipped one is not a good inspection view)."""
+        down where the view cannot tell the part from a flipped one (not a good inspection view).
+
+        For a near-symmetric part (`telling` known) the scale is a count and a test: the telling
+        samples on the scan over min_margin (how much of the telling feature the view shows: it
+        varies smoothly from view to view, where a difference of two fits jumps by its noise),
+        times the margin's significance, margin / (margin_sigmas x margin_sigma), each clipped to
+        [0, 1]. Otherwise the margin over min_margin, clipped.
+        """
         if not self.correct:
             return 0.0
-        if self.min_margin > 0 and math.isfinite(self.margin):
-            return self.score * min(1.0, max(0.0, self.margin / self.min_margin))
-        return self.score
+        if self.min_margin <= 0 or not math.isfinite(self.margin):
+            return self.score
+        if math.isfinite(self.telling):
+            shown = min(1.0, max(0.0, self.telling / self.min_margin))
+            sure = 1.0
+            if math.isfinite(self.margin_sigma) and self.margin_sigmas > 0:
+                sure = min(1.0, max(0.0, self.margin / (self.margin_sigmas * self.margin_sigma)))
+            return self.score * shown * sure
+        return self.score * min(1.0, max(0.0, self.margin / self.min_margin))
 
 
 def judge(X_WP_est: np.ndarray, score: float, match_time_s: float, X_WP_true: np.ndarray, p_PM: np.ndarray,
           diameter_m: float, correct_add_rel: float, found: bool | None = None, margin: float = math.nan,
-          min_margin: float = 0.0) -> Outcome:
+          min_margin: float = 0.0, telling: float = math.nan, margin_sigma: float = math.nan,
+          margin_sigmas: float = 2.0) -> Outcome:
     """Judges an estimated part pose (4x4) against the true one (4x4), with model points p_PM (N, 3).
 
     `found`: whether the matcher returned a pose (`Match.found`); None infers it from the pose,
@@ -94,6 +114,9 @@ def judge(X_WP_est: np.ndarray, score: float, match_time_s: float, X_WP_true: np
         found=bool(found),
         margin=float(margin),
         min_margin=float(min_margin),
+        telling=float(telling),
+        margin_sigma=float(margin_sigma),
+        margin_sigmas=float(margin_sigmas),
     )
 
 
@@ -197,6 +220,8 @@ def view_record(view: View, outcome: Outcome | None, iteration: int, method: str
         roll_deg=math.degrees(view.roll), radius_m=float(view.rho),
         margin=outcome.margin if outcome else nan,
         objective=float(score),
+        telling=outcome.telling if outcome else nan,
+        margin_sigma=outcome.margin_sigma if outcome else nan,
         **({} if detectable is None else {name: float(v) for name, v in zip(DETECTABLE_COLUMNS, detectable)}),
     )
     return record, value

@@ -177,13 +177,16 @@ class BoPolicy:
     With reachability as a known constraint (default) unreachable candidates are checked, skipped
     and never enter the GP; in thesis mode they are evaluated without rendering and enter the GP
     with the cost of reach = -1, score = 0. `forecast(candidates) -> (n,)` gives each candidate's
-    forecast score (offline/proxy.py), or None for none.
+    forecast score (offline/proxy.py), or None for none. `score_of(costs) -> scores` enables the
+    early stop (`bo.nothing_better_left`; None: BO spends its whole budget).
     """
 
     name = "bo"
 
-    def __init__(self, sphere: ViewSphere, check, config: bo.BoConfig, seed: int, cache=None, forecast=None):
+    def __init__(self, sphere: ViewSphere, check, config: bo.BoConfig, seed: int, cache=None, forecast=None,
+                 score_of=None):
         self.config = config
+        self.score_of = score_of
         self.seed = seed
         self.candidates = bo.candidate_views(sphere.limits, config.candidates, sphere.roll_range, sphere.rho_range,
                                              roll=sphere.roll, rho=sphere.rho,
@@ -216,7 +219,7 @@ class BoPolicy:
         start, checking = time.perf_counter(), self.space.check_time_s
         proposals = bo.propose_batch(
             state, self.candidates, self.config, feasible, self.seed, size,
-            on_infeasible=lambda index, view: skipped.append(view), memory=self.memory,
+            on_infeasible=lambda index, view: skipped.append(view), memory=self.memory, score_of=self.score_of,
         )
         self.gp_time_s += time.perf_counter() - start - (self.space.check_time_s - checking)
         if not proposals:

@@ -19,7 +19,7 @@ import json
 import logging
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,8 +43,10 @@ from bestview_drake.offline.view_pipeline import (
 from bestview_drake.offline.policies import BoPolicy, grid_policy, random_policy
 from bestview_drake.offline.proxy import candidate_forecast
 from bestview_drake.offline.report import write_report
+from bestview_drake.offline.rescore import rescore
 from bestview_drake.offline.twins import twin_report
 from bestview_drake.offline.workers import LocalPool, check_workers
+from bestview_drake.optimization.costs import score_of_cost
 from bestview_drake.perception.model import part_model
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.planning.reachability_cache import cache_for
@@ -83,7 +85,8 @@ def make_policy(scenario: Scenario, method: str, check, seed: int, cache=None, m
             return candidate_forecast(scenario, model, p_WC, sphere.p_WC, planner.min_margin, assets)
 
         use_forecast = planner.bo.forecast and model is not None
-        return BoPolicy(sphere, check, planner.bo, seed, cache, forecast if use_forecast else None)
+        return BoPolicy(sphere, check, planner.bo, seed, cache, forecast if use_forecast else None,
+                        score_of=lambda costs: score_of_cost(costs, planner.cost))
     if method == "grid":
         return grid_policy(sphere, check, planner.grid_n_phi, planner.grid_n_theta, cache)
     if method == "random":
@@ -155,6 +158,7 @@ def _plan(scenario: Scenario, method: str, out_dir: Path, surface_from, progress
         search = _prepare(scenario, method, reachability_cache, assets)
         bar = _ProgressBar(search.budget, method) if progress else None
         run, recorder = _loop(search, pool, bar)
+        run = _rescore(search, pool, run, recorder)
     finally:
         if owned_pool is not None:
             owned_pool.close()
@@ -218,14 +222,21 @@ class _Recorder:
         self._X_WP_true = pose(search.scenario.part.X_WP).GetAsMatrix4()
         self.station = self.context = self.detectability = None  # set when the views are evaluated here
         self.detectable_time_s = 0.0
+        self.views = []
+
+    def outcome(self, match):
+        """The match judged against the part's true pose (`evaluation.judge`)."""
+        planner, model = self._search.scenario.planner, self._search.model
+        return judge(match.X_CP, match.score, match.time_s, self._X_WP_true, model.p_PD, model.diameter_m,
+                     planner.correct_add_rel, found=match.found, margin=match.margin, min_margin=planner.min_margin,
+                     telling=match.telling, margin_sigma=match.margin_sigma, margin_sigmas=planner.margin_sigmas)
 
     def __call__(self, view, match, iteration):
-        planner, model = self._search.scenario.planner, self._search.model
+        planner = self._search.scenario.planner
+        self.views.append(view)  # in the order of the run's records
         outcome = detectable = None
         if match is not None:
-            outcome = judge(match.X_CP, match.score, match.time_s, self._X_WP_true, model.p_PD, model.diameter_m,
-                            planner.correct_add_rel, found=match.found, margin=match.margin,
-                            min_margin=planner.min_margin)
+            outcome = self.outcome(match)
             if self._pool is None:
                 tic = time.perf_counter()
                 station_context = self.station.GetMyContextFromRoot(self.context)
@@ -269,6 +280,26 @@ def _loop(search: _Search, pool, bar):
     return controller.run_state(controller.GetMyContextFromRoot(simulator.get_context())).log, recorder
 
 
+def _rescore(search: _Search, pool, run, recorder: _Recorder):
+    """The run's log with its top views re-scored under fresh noise (`offline.rescore`), by the
+    pool's workers (or one here); the evaluations spent are `search.timings["rescored"]`."""
+    planner = search.scenario.planner
+    tic = time.perf_counter()
+    local = LocalPool(search.scenario, 1, search.assets) if pool is None else None
+    try:
+        def evaluate(views, draws):
+            return [r.match if r is not None else None for r in (pool or local).evaluate(views, draws)]
+
+        records, spent = rescore(run.records, recorder.views, evaluate,
+                                 lambda match: recorder.outcome(match).objective_score,
+                                 planner.rescore_views, planner.rescore_draws)
+    finally:
+        if local is not None:
+            local.close()
+    search.timings["rescore"], search.timings["rescored"] = time.perf_counter() - tic, spent
+    return replace(run, records=tuple(records))
+
+
 def _stage_times(search: _Search, run, recorder: _Recorder) -> dict:
     """Wall time per stage, seconds, summed over the workers."""
     policy = search.policy
@@ -279,6 +310,8 @@ def _stage_times(search: _Search, run, recorder: _Recorder) -> dict:
     stage_times.pop("check", None)
     if not search.pooled:
         stage_times["detectable"] = recorder.detectable_time_s
+    if search.timings.get("rescored"):
+        stage_times["rescore"] = search.timings["rescore"]
     if isinstance(policy, BoPolicy):
         stage_times["gp"] = policy.gp_time_s
         if policy.candidates.forecast is not None:
@@ -296,6 +329,7 @@ def _write_outputs(out_dir: Path, search: _Search, run, stage_times: dict, surfa
         tic = time.perf_counter()
         summary = _summary(scenario, method, records, run.evaluations, search.policy.space,
                            time.perf_counter() - start)
+        summary["rescore_evaluations"] = search.timings.get("rescored", 0)
         summary["twin"] = twin_report(scenario, records, search.model)
         write_report(tmp, records, summary, view_sphere(scenario).p_WC, surface)
         _write_scene_html(tmp / "scene.html", scenario, records, search.checker, meshcat, search.assets)
@@ -312,9 +346,10 @@ class _KeepsDetectable:
     def __init__(self, pool):
         self._pool, self.workers, self.detectable = pool, pool.workers, {}
 
-    def evaluate(self, views) -> list:
-        results = self._pool.evaluate(views)
-        self.detectable.update({r.index: r.detectable for r in results if r is not None})
+    def evaluate(self, views, draws=None) -> list:
+        results = self._pool.evaluate(views, draws)
+        if draws is None:  # a re-scored view's rows keep the detectable errors of its first draw
+            self.detectable.update({r.index: r.detectable for r in results if r is not None})
         return results
 
     def close(self) -> None:
@@ -377,6 +412,9 @@ def _summary(scenario: Scenario, method: str, records: list[ViewRecord], evaluat
         "best_view": None if best is None else {
             "phi_deg": best.phi_deg, "theta_deg": best.theta_deg, "score": best.score,
             "objective": objective(best), "margin": best.margin,
+            "objective_mean": best.objective_mean if best.objective_draws else None,
+            "objective_sd": best.objective_sd if best.objective_draws > 1 else None,
+            "objective_draws": best.objective_draws,
             "roll_deg": best.roll_deg, "radius_m": best.radius_m,
             "pose": {k: getattr(best, k) for k in ("x", "y", "z", "qx", "qy", "qz", "qw")},
             "translation_error_mm": best.translation_error_mm, "rotation_error_deg": best.rotation_error_deg,

@@ -167,11 +167,13 @@ def view_detectable(detectability: Detectability, station, station_context, matc
 
 @dataclass(frozen=True)
 class ViewTask:
-    """A view for a worker: candidate index, X_WS (4, 4), and its reachability if known."""
+    """A view for a worker: candidate index, X_WS (4, 4), its reachability if known, and the
+    depth noise's draw (0: the seed's own; k > 0: a fresh one, `D400DepthEffects.set_noise_draw`)."""
 
     index: int
     X_WS: np.ndarray
     reach: Reachability | None = None
+    draw: int = 0
 
 
 @dataclass(frozen=True)
@@ -209,6 +211,8 @@ class ViewWorker:
         self._diagram = owned(builder.Build())
         self._context = owned(self._diagram.CreateDefaultContext())
         self._q = self._diagram.GetInputPort("panda.position")
+        self._d400 = self._station.GetSubsystemByName("d400")
+        self._d400_context = self._d400.GetMyMutableContextFromRoot(self._context)
 
     def run(self, task: ViewTask) -> ViewResult:
         """Checks (when needed), renders and matches the task's view."""
@@ -220,6 +224,7 @@ class ViewWorker:
         match = detectable = None
         if reach.reachable:
             self._q.FixValue(self._context, reach.q)
+            self._d400.set_noise_draw(self._d400_context, task.draw)
             match, times = evaluate_stages(self._context, self._station, self._matcher)
             stages.update(times)
             start = time.perf_counter()

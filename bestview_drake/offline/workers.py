@@ -153,13 +153,14 @@ class LocalPool:
             raise WorkerLost("the worker processes could not start (their error is printed above)") from None
         self._started = []
 
-    def evaluate(self, views) -> list[ViewResult]:
-        """The results of the views, in order. Raises WorkerLost if a worker died.
+    def evaluate(self, views, draws=None) -> list[ViewResult]:
+        """The results of the views, in order, each with its noise draw (`draws`, one per view;
+        None: all 0, `ViewTask.draw`). Raises WorkerLost if a worker died.
 
         Every `workers`-th view (the first, then each N-th) is evaluated here, the others by the
         worker processes meanwhile.
         """
-        tasks = _tasks(views)
+        tasks = _tasks(views, draws)
         remote = [task for i, task in enumerate(tasks) if i % self.workers != 0]
         futures = [self._executor.submit(_run_task, task) for task in remote] if remote else []
         if self._local is None:
@@ -238,9 +239,9 @@ class RayPool:
         actor = ray.remote(num_cpus=1)(_RayViewWorker)
         self._actors = [actor.remote(text, scenario.source) for _ in range(self.workers)]
 
-    def evaluate(self, views) -> list[ViewResult]:
-        """The results of the views, in order (round-robin over the actors)."""
-        tasks = _tasks(views)
+    def evaluate(self, views, draws=None) -> list[ViewResult]:
+        """The results of the views, in order (round-robin over the actors); `draws` as `LocalPool`'s."""
+        tasks = _tasks(views, draws)
         ray = self._ray
         refs = [self._actors[i % self.workers].run.remote(task) for i, task in enumerate(tasks)]
         results, lost = [], []
@@ -259,8 +260,9 @@ class RayPool:
             self._ray.kill(actor)
 
 
-def _tasks(views) -> list[ViewTask]:
-    return [ViewTask(v.index, v.X_WS.GetAsMatrix4(), v.reach) for v in views]
+def _tasks(views, draws=None) -> list[ViewTask]:
+    draws = [0] * len(views) if draws is None else list(draws)
+    return [ViewTask(v.index, v.X_WS.GetAsMatrix4(), v.reach, int(k)) for v, k in zip(views, draws, strict=True)]
 
 
 class _RayViewWorker:

@@ -303,12 +303,14 @@ def propose_batch(
     size: int,
     on_infeasible: Callable[[int, object], None] | None = None,
     memory: FeasibilityMemory | None = None,
+    score_of: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> list[Proposal]:
     """Up to `size` views to evaluate together (kriging believer, see the module docstring).
 
     Each proposal's `state` is the state after choosing it (the design and the infeasible set
     updated); the last one's is the state to observe the batch into. Fewer than `size` when the
-    candidates run out.
+    candidates run out; none when BO stops early (`nothing_better_left`, with `score_of`, the
+    scores of costs: `costs.score_of_cost`; None: no early stop).
     """
     proposals: list[Proposal] = []
     pending: list[int] = []
@@ -324,6 +326,11 @@ def propose_batch(
             order = design
         else:
             order, gp = _acquisition_order(state, candidates, config, seed, excluded, pending, fantasies, gp)
+            if not pending and gp is not None and nothing_better_left(state, candidates, config, excluded, seed,
+                                                                      score_of):
+                _log.info("BO stops after %d views: the GP's upper bound (%.1f sigma) nowhere exceeds the best found",
+                          state.evaluations, config.stop_sigmas)
+                break
         chosen = None
         for index in order:
             if index in infeasible:
@@ -356,6 +363,44 @@ def propose_batch(
         last = proposals[-1]
         proposals[-1] = replace(last, state=replace(last.state, infeasible=frozenset(infeasible)))
     return proposals
+
+
+def nothing_better_left(state: BoState, candidates: Candidates, config: BoConfig, excluded: set, seed: int,
+                        score_of: Callable[[np.ndarray], np.ndarray] | None) -> bool:
+    """The early stop: whether, after at least `stop_after` views, no candidate left (not
+    observed, not known unreachable) has an upper bound above the best found.
+
+    The bound is in score units: a GP fitted to the observed views' scores (`score_of` their costs;
+    the cost's penalty below S_p spans tens of thousands where the scores that matter differ by
+    hundredths, and a GP of the costs bounds nothing), its mean plus `stop_sigmas` of its latent
+    standard deviation (the observation noise left out). The best found is the largest GP mean at
+    the views observed (their noise averaged out). Never with `stop_sigmas` 0 or no `score_of`.
+    """
+    if score_of is None or config.stop_sigmas <= 0 or state.evaluations < config.stop_after:
+        return False
+    remaining = np.array([i for i in range(len(candidates.d)) if i not in excluded], dtype=int)
+    if candidates.forecast is not None and config.design_forecast > 0:  # where the forecast allows a good view
+        remaining = remaining[candidates.forecast[remaining] >= config.design_forecast * np.max(candidates.forecast)]
+    if len(remaining) == 0:
+        return True
+    observed = list(state.observed)
+    y = np.asarray(score_of(np.asarray(state.costs, dtype=float)), dtype=float)
+    if np.ptp(y) <= 0:
+        return False
+    with threadpool_limits(limits=1, user_api="blas"):
+        gp = fit_gp(candidates.X[observed], y, seed, 0)
+        mu, sd = gp.predict(candidates.X[remaining], return_std=True)
+        best = float(np.max(gp.predict(candidates.X[observed])))
+    bound = float(np.max(mu + config.stop_sigmas * latent_sd(gp, sd)))
+    _log.debug("early stop after %d views: upper bound %.4f, best %.4f", state.evaluations, bound, best)
+    return bound <= best
+
+
+def latent_sd(gp, sd: np.ndarray) -> np.ndarray:
+    """The latent function's standard deviation from a `fit_gp` GP's predictive one (noise
+    included): the WhiteKernel's variance, in the targets' units, taken off."""
+    noise = float(gp.kernel_.k2.noise_level) * float(np.atleast_1d(gp._y_train_std)[0]) ** 2
+    return np.sqrt(np.maximum(np.asarray(sd, dtype=float) ** 2 - noise, 0.0))
 
 
 def _believed_cost(gp, candidates: Candidates, index: int, state: BoState) -> float:

@@ -13,6 +13,8 @@ The penalty term is non-zero only below S_p (it is -(K_p (S - S_p))^2), the boos
 """
 
 
+import numpy as np
+
 from bestview_drake.scenario.planner import CostConfig
 
 
@@ -40,3 +42,12 @@ def cost(reach: float, score: float, config: CostConfig) -> float:
     if config.function == "J2":
         return j2(reach, score, config)
     raise ValueError(f"cost function must be 'J1' or 'J2', got {config.function!r}")
+
+
+def score_of_cost(costs, config: CostConfig) -> np.ndarray:
+    """The scores (n,) of reachable views from their costs (n,): the inverse of `cost` at reach 0
+    (J1 and J2 rise strictly with the score), clipped to [0, 1]; an unreachable view's cost, below
+    every reachable one's, gives 0."""
+    grid = np.linspace(0.0, 1.0, 2001)
+    values = np.array([cost(0.0, s, config) for s in grid])
+    return np.interp(np.asarray(costs, dtype=float), values, grid, left=0.0, right=1.0)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 from dataclasses import dataclass
 
@@ -34,7 +35,7 @@ from bestview_drake.perception.noise import DepthNoise
 from bestview_drake.perception.nominal import Nominal, near_roi, nominal_of
 from bestview_drake.perception.refine import icp_target, refine_pose
 from bestview_drake.perception.scene import Roi, SceneCloud, prepare_scene
-from bestview_drake.perception.score import score_pose
+from bestview_drake.perception.score import score_pose, surface_matches
 from bestview_drake.scenario.matching import MatcherConfig
 
 _log = logging.getLogger(__name__)
@@ -61,6 +62,12 @@ class Match:
             hypothesis (its score at least `min_found_score` and above 0, what the view can see of
             it supported, free space and the silhouette); the pose and scores are reported either way.
         evidence: the `found.FoundEvidence` of the chosen pose (None when nothing was scored).
+        telling: for a near-symmetric part, the share of the model's dense samples that tell the
+            part from its twin (`SurfaceModel.telling_PD`, the fewest over the twins) lying on the
+            scan at the chosen pose: how much of the telling feature the view shows (a count, where
+            the margin is a difference of two fits); NaN for a part with no near-symmetry.
+        margin_sigma: the margin's noise, sqrt(discordant samples) / samples (`_telling_and_noise`);
+            NaN with no rival or nothing found.
     """
 
     X_CP: np.ndarray
@@ -73,6 +80,8 @@ class Match:
     margin: float = float("nan")
     found: bool = False
     evidence: FoundEvidence | None = None
+    telling: float = float("nan")
+    margin_sigma: float = float("nan")
 
 
 def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config: MatcherConfig,
@@ -98,19 +107,45 @@ def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config
     # The margin compares how much of the model each pose lays on the scene (matched / total,
     # before the score's constraint test: a twin explains the data as well or it does not).
     fit = lambda s: s.matched / s.total if s.total else 0.0  # noqa: E731
-    rivals = [fit(scores[i]) for i, h in enumerate(hypotheses)
+    rivals = [(fit(scores[i]), h.X_CP) for i, h in enumerate(hypotheses)
               if far_in_pose(h.X_CP, hypotheses[best].X_CP, model.diameter_m)]
     # The chosen pose's twins under the part's near-symmetries, refined as a hypothesis is (the
     # coarse ICP stages): what a backwards part would score.
     X_best = hypotheses[best].X_CP
     target = icp_target(model) if model.symmetries else None
-    rivals += [fit(score_pose(refine_pose(X_best @ S, model, scene, config, target, fine=False), model, scene,
-                              config, visibility=False)) for S in model.symmetries]
-    margin = fit(scores[best]) - max(rivals, default=0.0) if chosen.score > 0 else 0.0
+    for S in model.symmetries:
+        X_twin = refine_pose(X_best @ S, model, scene, config, target, fine=False)
+        rivals.append((fit(score_pose(X_twin, model, scene, config, visibility=False)), X_twin))
+    rival = max(rivals, key=lambda r: r[0], default=(0.0, None))
+    margin = fit(scores[best]) - rival[0] if chosen.score > 0 else 0.0
+    telling, margin_sigma = (_telling_and_noise(X_best, rival[1], model, scene, config) if chosen.score > 0
+                             else (0.0 if model.telling_PD else float("nan"), float("nan")))
     evidence = found_evidence(X_best, model, scene, config, chosen.score)
     return Match(X_best, chosen.score, chosen.score_visible, float(hypotheses[best].votes),
                  len(hypotheses), time.perf_counter() - start, backend.name, float(margin), decide(evidence, config),
-                 evidence)
+                 evidence, telling, margin_sigma)
+
+
+def _telling_and_noise(X_best: np.ndarray, X_rival: np.ndarray | None, model: SurfaceModel, scene: SceneCloud,
+                       config: MatcherConfig) -> tuple[float, float]:
+    """(`Match.telling`, `Match.margin_sigma`) of the chosen pose X_best (4, 4) against its best
+    rival X_rival (4, 4; None: no rival).
+
+    The margin is a difference of two fits: the model samples on the scan at the chosen pose and
+    not at the rival's (b), less those on it at the rival's and not at the chosen one (c), over
+    the samples. Under "the two explain the scan alike" each of the b + c discordant samples falls
+    either way: the difference's noise is sqrt(b + c) / total (McNemar's test). The telling share
+    is a count, not a difference: the samples that tell the part from its twin (`model.telling_PD`,
+    the fewest over the twins) on the scan at the chosen pose.
+    """
+    total = len(model.p_PD)
+    on_best = surface_matches(X_best, model, scene, scene.tree_Q, config)
+    telling = min((int(np.count_nonzero(on_best & mask)) / total for mask in model.telling_PD), default=float("nan"))
+    if X_rival is None:
+        return telling, float("nan")
+    on_rival = surface_matches(X_rival, model, scene, scene.tree_Q, config)
+    discordant = int(np.count_nonzero(on_best != on_rival))
+    return telling, math.sqrt(max(discordant, 1)) / total
 
 
 #: Two poses are "far" apart when they differ by more than this rotation or this fraction of the

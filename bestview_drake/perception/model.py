@@ -29,7 +29,7 @@ from bestview_drake.io.atomic import atomic_path
 from bestview_drake.paths import cache_dir as cache_root
 from bestview_drake.perception.ppf import PpfTable, train_ppf
 from bestview_drake.perception.sampling import sample_oriented
-from bestview_drake.perception.symmetry import near_symmetries
+from bestview_drake.perception.symmetry import near_symmetries, telling_samples
 from bestview_drake.scenario.matching import MatcherConfig
 from bestview_drake.sensing.hpr import sample_surface_uniform
 
@@ -55,6 +55,9 @@ class SurfaceModel:
         tree_D: KD-tree of p_PD.
         symmetries: the part's near-symmetries S (4, 4) in P (perception/symmetry.py), found
             when the model is loaded (not cached: they depend on the score's criteria too).
+        telling_PD: for each S of `symmetries`, the mask (D,) of the dense samples that tell the
+            part from its twin under S (`symmetry.telling_samples`): what a view must see of it to
+            tell the two apart.
     """
 
     diameter_m: float
@@ -68,6 +71,7 @@ class SurfaceModel:
     train_time_s: float
     tree_D: cKDTree = field(repr=False, compare=False)
     symmetries: tuple = field(default=(), repr=False, compare=False)
+    telling_PD: tuple = field(default=(), repr=False, compare=False)
 
     @property
     def radius_m(self) -> float:
@@ -177,8 +181,10 @@ def cached_model(key: str, build, config: MatcherConfig, cache_dir: Path | None 
 def with_symmetries(model: SurfaceModel, config: MatcherConfig) -> SurfaceModel:
     """The model with its near-symmetries found under the score's criteria (a sample is on the
     surface within a sampling step: the samples lie that far apart)."""
-    found = near_symmetries(model.p_PM, model.n_PM, symmetry_distance_m(model, config), config.score_normal_deg)
-    return dataclasses.replace(model, symmetries=tuple(found))
+    distance_m = symmetry_distance_m(model, config)
+    found = near_symmetries(model.p_PM, model.n_PM, distance_m, config.score_normal_deg)
+    telling = tuple(telling_samples(model.p_PD, model.n_PD, S, distance_m, config.score_normal_deg) for S in found)
+    return dataclasses.replace(model, symmetries=tuple(found), telling_PD=telling)
 
 
 def symmetry_distance_m(model: SurfaceModel, config: MatcherConfig) -> float:

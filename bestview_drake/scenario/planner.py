@@ -76,6 +76,10 @@ class BoConfig:
             of the `local_best` best views observed (everywhere, if none is left there).
         local_radius: the trust region's radius in candidate spacings.
         local_best: how many of the best views observed the trust region surrounds.
+        stop_sigmas: the early stop (`bo.nothing_better_left`): after `stop_after` views, BO
+            stops once no candidate's mean plus this many latent standard deviations exceeds the
+            best found (0: never stops early).
+        stop_after: the fewest views before an early stop.
     """
 
     initial_views: int = 10
@@ -96,6 +100,8 @@ class BoConfig:
     local_iterations: int = 10
     local_radius: float = 3.0
     local_best: int = 3
+    stop_sigmas: float = 2.0
+    stop_after: int = 20
 
     @property
     def budget(self) -> int:
@@ -121,6 +127,12 @@ class PlannerConfig:
             from it (a flipped part) by this much; below, the objective is scaled by margin /
             min_margin (a view that cannot tell the part from its twin is no inspection view).
             0 turns it off.
+        margin_sigmas: for a near-symmetric part, a margin counts fully only at this many of its
+            noise (`offline.evaluation.Outcome.objective_score`); 0: not tested.
+        rescore_views: before ranking, the top this many correct views (by their one draw) are
+            evaluated again with fresh depth noise (`offline.rescore`), every method alike: the
+            ranking compares expected objectives, not the largest of noisy draws; 0: none.
+        rescore_draws: the fresh noise draws of each re-scored view (its first draw counts too).
     """
 
     method: str = "bo"
@@ -132,6 +144,9 @@ class PlannerConfig:
     correct_add_rel: float = 0.1
     use_roi: bool = True
     min_margin: float = 0.02
+    margin_sigmas: float = 2.0
+    rescore_views: int = 3
+    rescore_draws: int = 4
 
 
 def check_planner(planner: PlannerConfig, where: Where) -> None:
@@ -146,6 +161,12 @@ def check_planner(planner: PlannerConfig, where: Where) -> None:
         fail(where, "correct_add_rel", "a fraction of the diameter in (0, 1]", planner.correct_add_rel)
     if not (finite(planner.min_margin) and 0 <= planner.min_margin < 1):
         fail(where, "min_margin", "a score margin in [0, 1) (0 = off)", planner.min_margin)
+    if not (finite(planner.margin_sigmas) and planner.margin_sigmas >= 0):
+        fail(where, "margin_sigmas", "a number of standard deviations >= 0 (0 = off)", planner.margin_sigmas)
+    for name in ("rescore_views", "rescore_draws"):
+        value = getattr(planner, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            fail(where, name, "an integer >= 0", value)
     check_cost(planner.cost, where.at("cost"))
     check_bo(planner.bo, where.at("bo"))
 
@@ -167,13 +188,13 @@ def check_bo(bo: BoConfig, where: Where) -> None:
         fail(where, "acquisition", f"one of {', '.join(ACQUISITIONS)}", bo.acquisition)
     if bo.initial_views < 1:
         fail(where, "initial_views", "an integer >= 1", bo.initial_views)
-    for name in ("iterations", "gp_restarts", "skip_neighbours", "batch_size", "local_iterations"):
+    for name in ("iterations", "gp_restarts", "skip_neighbours", "batch_size", "local_iterations", "stop_after"):
         if getattr(bo, name) < 0:
             fail(where, name, "an integer >= 0", getattr(bo, name))
     for name in ("candidates", "samples_per_direction", "local_best"):
         if getattr(bo, name) < 1:
             fail(where, name, "an integer >= 1", getattr(bo, name))
-    for name in ("alpha", "kappa", "xi"):
+    for name in ("alpha", "kappa", "xi", "stop_sigmas"):
         value = getattr(bo, name)
         if not (finite(value) and value >= 0):
             fail(where, name, "a number >= 0", value)

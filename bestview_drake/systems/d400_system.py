@@ -4,7 +4,7 @@ import logging
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F
 
 from bestview_drake.errors import BestviewError
@@ -18,7 +18,9 @@ class D400DepthEffects(LeafSystem):
     """Turns the ideal `depth_image` of an RgbdSensor into a D400-like `depth_image`.
 
     The noise is a function of the seed and of the input image (see `rng_for_image`), so the
-    system is stateless and an output is reproducible from its input alone.
+    system is stateless and an output is reproducible from its input alone. Its one numeric
+    parameter, the noise draw k (default 0; `set_noise_draw`), gives the same image a fresh,
+    reproducible noise for k > 0 (the planner re-scores a view so: `offline.rescore`).
 
     Args:
         camera_info: intrinsics and size of the depth image.
@@ -36,6 +38,7 @@ class D400DepthEffects(LeafSystem):
         self._size = (camera_info.width(), camera_info.height())
         self._effects = effects
         self._seed = check_seed(seed)
+        self.DeclareNumericParameter(BasicVector([0.0]))  # the noise draw
         model = AbstractValue.Make(ImageDepth32F(*self._size))
         self._depth_in = self.DeclareAbstractInputPort("depth_image", model)
         self._depth_out = self.DeclareAbstractOutputPort(
@@ -50,5 +53,10 @@ class D400DepthEffects(LeafSystem):
         # Written straight into the output image's (H, W, 1) buffer, which the cache keeps from one
         # evaluation to the next: no new image and no copy.
         out = output.get_mutable_value().mutable_data[:, :, 0]  # A view, C-contiguous.
-        apply_d400_effects(depth_m, self._K, self._effects, rng_for_image(self._seed, depth_m),
-                           out=out)
+        draw = int(context.get_numeric_parameter(0).GetAtIndex(0))
+        rng = rng_for_image(self._seed, depth_m, draw)
+        apply_d400_effects(depth_m, self._K, self._effects, rng, out=out)
+
+    def set_noise_draw(self, context, draw: int) -> None:
+        """Sets the noise draw (an integer >= 0; 0: the seed's own noise) in this system's context."""
+        context.get_mutable_numeric_parameter(0).SetAtIndex(0, float(check_seed(draw)))
