@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bestview_drake.io.views_csv import load_views_csv, objective
+from bestview_drake.io.views_csv import expected_objective, load_views_csv
 from bestview_drake.offline.batch import PlanJob, plan_batch
 from bestview_drake.offline.compare import best_correct, evaluations_to_reach
 
@@ -95,7 +95,8 @@ def _row(folder: Path) -> dict:
     best = best_correct(records)
     stages = summary.get("stage_time_s", {})
     rendered = sum(stages.get(k, 0.0) for k in ("render", "effects", "cloud", "match"))
-    return {"records": records, "best": objective(best) if best else 0.0, "wall": summary["wall_time_s"],
+    return {"records": records, "best": expected_objective(best) if best else 0.0, "wall": summary["wall_time_s"],
+            "best_sd": best.objective_sd if best and best.objective_draws > 1 else float("nan"),
             "evaluations": summary["evaluations"], "thesis": summary.get("thesis_mode", False),
             "per_view": rendered / summary["evaluations"] if summary["evaluations"] else float("nan")}
 
@@ -155,21 +156,25 @@ def main() -> int:
     run_missing(jobs, variants, args.runs, args.workers)
     wall = time.perf_counter() - start
 
-    lines = ["# The planner on the scene suite (issue 11)", "",
+    lines = ["# The planner on the scene suite (issues 11 and 26)", "",
              f"Command: `.venv/bin/python {' '.join(['bench/suite/run.py', *sys.argv[1:]])}` "
              f"({wall / 60:.0f} min for the plans not reused; {platform.machine()}, {os.cpu_count()} cores, "
              f"load average at the end {os.getloadavg()[0]:.1f}).", ""]
     if seeds_2d:
         lines += [
-            "BO: 10 initial views + 40 iterations, median over the seeds; % of the grid's best correct objective; "
+            "Every plan's best is its expected best: its top 3 correct views re-scored with 4 fresh depth-noise draws "
+            "each (offline/rescore.py), the best mean of 5 draws; 'noise sd' is the grid's best view's standard "
+            "deviation over its 5 draws. "
+            "BO: 10 initial views + 40 iterations at most (the early stop may end it sooner: 'BO views' is the median "
+            "of the views it evaluated), median over the seeds; % of the grid's expected best; "
             "evaluations until 95 % / 99 % of the grid's best (median over the seeds that got there); "
             "wall time as % of the grid's (one worker each), and both in seconds (BO: median over the seeds); "
             "a rendered view's render + effects + cloud + match, the mean over the grid's rendered views. The plans run "
             f"{args.workers} at a time, so the seconds include that sharing of the cores (and the load of other "
             "work on the machine when they ran).", "",
-            "| scene | grid best | BO median | BO worst - best | median % | worst % | evals to 95 % | evals to 99 % | wall % "
-            "| grid wall s | BO wall s (min - max) | s per view |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "| scene | grid best | noise sd | BO median | BO worst - best | median % | worst % | evals to 95 % | "
+            "evals to 99 % | BO views | wall % | grid wall s | BO wall s (min - max) | s per view |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
 
         medians, worsts, walls, per_views = [], [], [], []
         figure_rows = []
@@ -192,8 +197,10 @@ def main() -> int:
             worsts.append(np.min(pct))
             figure_rows.append((scene.stem, g, np.median(scores), scores.min(), scores.max()))
             walls.append(wall_pct)
-            lines.append(f"| {scene.stem} | {g:.3f} | {np.median(scores):.3f} | {scores.min():.3f} - {scores.max():.3f} | "
-                         f"{np.median(pct):.1f} | {np.min(pct):.1f} | {reach[0]} | {reach[1]} | {wall_pct:.0f} | "
+            views = np.median([r["evaluations"] for r in runs])
+            lines.append(f"| {scene.stem} | {g:.3f} | {grid['best_sd']:.4f} | {np.median(scores):.3f} | "
+                         f"{scores.min():.3f} - {scores.max():.3f} | "
+                         f"{np.median(pct):.1f} | {np.min(pct):.1f} | {reach[0]} | {reach[1]} | {views:.0f} | {wall_pct:.0f} | "
                          f"{grid['wall']:.1f} | {np.median(bo_walls):.1f} ({bo_walls.min():.1f} - {bo_walls.max():.1f}) | "
                          f"{grid['per_view']:.3f} |")
         lines += ["", f"Over the {len(scenes)} scenes: median of the per-scene medians {np.nanmedian(medians):.1f} %, "
