@@ -2,6 +2,7 @@
 near-symmetric objective's scale, the McNemar noise of a margin and BO's early stop."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -64,19 +65,26 @@ def test_rescoring_ranks_by_the_mean_of_the_draws_not_the_luckiest_draw():
     assert out[0].objective_draws == 5 and out[0].objective_mean == pytest.approx((0.5 + 4 * 0.3) / 5)
     assert out[1].objective_mean == pytest.approx(0.45) and out[1].objective_sd == pytest.approx(0.0)
     assert out[3].objective_draws == 0 and expected_objective(out[3]) == 0.20
+    # The re-scored views first (by their means), then the others by their one draw.
     assert [r.iteration for r in ranked(out)] == [1, 0, 3, 2]
+    lucky = replace(out[3], objective=0.40, score=0.40)  # one draw above view 0's mean, never re-scored
+    assert [r.iteration for r in ranked([*out[:3], lucky])] == [1, 0, 3, 2]
     assert rescore(records, views, evaluate, lambda v: v, count=2, draws=0) == (records, 0)
 
 
-def test_a_near_symmetric_objective_scales_with_the_telling_samples_seen_and_the_margin_s_noise():
+def test_a_near_symmetric_objective_scales_with_the_telling_samples_seen_and_the_margin_s_sign():
     base = dict(score=0.4, correct=True, translation_error_mm=0, rotation_error_deg=0, add_mm=0, match_time_s=0,
-                min_margin=0.02, margin_sigmas=2.0)
+                min_margin=0.02)
     # No near-symmetry: the margin over min_margin, as before.
     assert Outcome(**base, margin=0.01).objective_score == pytest.approx(0.2)
-    # Half the telling share shown, the margin far above its noise: half the score.
+    # Half the telling share shown, the margin ten sigma above 0: half the score.
     assert Outcome(**base, margin=0.01, telling=0.01, margin_sigma=0.001).objective_score == pytest.approx(0.2)
-    # The same view with a margin of one sigma only: a further half.
-    assert Outcome(**base, margin=0.001, telling=0.01, margin_sigma=0.001).objective_score == pytest.approx(0.1)
+    # The same view with a margin of one sigma: P(|N(0, 1)| < 1) = 0.683 of it.
+    assert Outcome(**base, margin=0.001, telling=0.01, margin_sigma=0.001).objective_score == pytest.approx(
+        0.2 * 0.6827, rel=1e-3)
+    # Flat where a view tells clearly: a margin of 3 or 6 sigma moves the objective by 0.3 %.
+    clear = [Outcome(**base, margin=m, telling=0.01, margin_sigma=0.001).objective_score for m in (0.003, 0.006)]
+    assert clear[1] / clear[0] == pytest.approx(1.0027, abs=1e-3)
     # A twin that fits better, and a wrong match, give nothing.
     assert Outcome(**base, margin=-0.002, telling=0.03, margin_sigma=0.001).objective_score == 0.0
     assert Outcome(**{**base, "correct": False}, margin=0.1, telling=0.03, margin_sigma=0.001).objective_score == 0.0

@@ -103,9 +103,11 @@ def expected_objective(record: ViewRecord) -> float:
 
 
 def ranked(records: list[ViewRecord]) -> list[ViewRecord]:
-    """Best first: correct matches by expected objective, then the rest by score, unreachable
-    views last."""
-    return sorted(records, key=lambda r: (-r.reach, -r.correct, -expected_objective(r), -r.score, r.iteration))
+    """Best first: correct matches, the re-scored ones first (by their mean: they are the top
+    views by one draw, and a view's one draw is an estimate biased up by its selection), each
+    group by expected objective; then the rest by score; unreachable views last."""
+    return sorted(records, key=lambda r: (-r.reach, -r.correct, -(r.objective_draws > 0), -expected_objective(r),
+                                          -r.score, r.iteration))
 
 
 def save_views_csv(path: str | Path, records: list[ViewRecord]) -> Path:

@@ -38,9 +38,10 @@ def cell_key(scenario) -> str:
 
 
 def best_correct(records: list[ViewRecord]) -> ViewRecord | None:
-    """The correct view of the best expected objective (`views_csv.expected_objective`)."""
+    """The best correct view as `views_csv.ranked` ranks them: of the re-scored views the best
+    mean (`views_csv.expected_objective`), else the best single draw."""
     correct = [r for r in records if r.reach == 1 and r.correct]
-    return max(correct, key=expected_objective) if correct else None
+    return max(correct, key=lambda r: (r.objective_draws > 0, expected_objective(r))) if correct else None
 
 
 def evaluations_to_reach(records: list[ViewRecord], target: float, thesis_mode: bool = False) -> int | None:

@@ -52,7 +52,6 @@ class Outcome:
         telling: the share of the telling samples on the scan (`Match.telling`; NaN: the part has
             no near-symmetry).
         margin_sigma: the margin's noise (`Match.margin_sigma`; NaN: not known).
-        margin_sigmas: how many of margin_sigma a margin must reach to tell for sure.
     """
 
     score: float
@@ -66,7 +65,6 @@ class Outcome:
     min_margin: float = 0.0
     telling: float = math.nan
     margin_sigma: float = math.nan
-    margin_sigmas: float = 2.0
 
     @property
     def objective_score(self) -> float:
@@ -74,10 +72,12 @@ class Outcome:
         down where the view cannot tell the part from a flipped one (not a good inspection view).
 
         For a near-symmetric part (`telling` known) the scale is a count and a test: the telling
-        samples on the scan over min_margin (how much of the telling feature the view shows: it
-        varies smoothly from view to view, where a difference of two fits jumps by its noise),
-        times the margin's significance, margin / (margin_sigmas x margin_sigma), each clipped to
-        [0, 1]. Otherwise the margin over min_margin, clipped.
+        samples on the scan over min_margin, clipped to [0, 1] (how much of the telling feature
+        the view shows: it varies smoothly from view to view, where a difference of two fits jumps
+        by its noise), times the probability that the margin's sign is not noise,
+        P(|N(0, 1)| < z) = erf(z / sqrt 2) with z = margin / margin_sigma (0 for z <= 0; 0.95 at
+        z = 2): flat where a view tells clearly, so the margin's noise stays out of the objective.
+        Otherwise the margin over min_margin, clipped.
         """
         if not self.correct:
             return 0.0
@@ -86,16 +86,17 @@ class Outcome:
         if math.isfinite(self.telling):
             shown = min(1.0, max(0.0, self.telling / self.min_margin))
             sure = 1.0
-            if math.isfinite(self.margin_sigma) and self.margin_sigmas > 0:
-                sure = min(1.0, max(0.0, self.margin / (self.margin_sigmas * self.margin_sigma)))
+            if math.isfinite(self.margin_sigma) and self.margin_sigma > 0:
+                sure = math.erf(max(0.0, self.margin / self.margin_sigma) / math.sqrt(2.0))
+            elif self.margin <= 0:
+                sure = 0.0
             return self.score * shown * sure
         return self.score * min(1.0, max(0.0, self.margin / self.min_margin))
 
 
 def judge(X_WP_est: np.ndarray, score: float, match_time_s: float, X_WP_true: np.ndarray, p_PM: np.ndarray,
           diameter_m: float, correct_add_rel: float, found: bool | None = None, margin: float = math.nan,
-          min_margin: float = 0.0, telling: float = math.nan, margin_sigma: float = math.nan,
-          margin_sigmas: float = 2.0) -> Outcome:
+          min_margin: float = 0.0, telling: float = math.nan, margin_sigma: float = math.nan) -> Outcome:
     """Judges an estimated part pose (4x4) against the true one (4x4), with model points p_PM (N, 3).
 
     `found`: whether the matcher returned a pose (`Match.found`); None infers it from the pose,
@@ -116,7 +117,6 @@ def judge(X_WP_est: np.ndarray, score: float, match_time_s: float, X_WP_true: np
         min_margin=float(min_margin),
         telling=float(telling),
         margin_sigma=float(margin_sigma),
-        margin_sigmas=float(margin_sigmas),
     )
 
 

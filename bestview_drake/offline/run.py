@@ -229,7 +229,7 @@ class _Recorder:
         planner, model = self._search.scenario.planner, self._search.model
         return judge(match.X_CP, match.score, match.time_s, self._X_WP_true, model.p_PD, model.diameter_m,
                      planner.correct_add_rel, found=match.found, margin=match.margin, min_margin=planner.min_margin,
-                     telling=match.telling, margin_sigma=match.margin_sigma, margin_sigmas=planner.margin_sigmas)
+                     telling=match.telling, margin_sigma=match.margin_sigma)
 
     def __call__(self, view, match, iteration):
         planner = self._search.scenario.planner

@@ -127,8 +127,6 @@ class PlannerConfig:
             from it (a flipped part) by this much; below, the objective is scaled by margin /
             min_margin (a view that cannot tell the part from its twin is no inspection view).
             0 turns it off.
-        margin_sigmas: for a near-symmetric part, a margin counts fully only at this many of its
-            noise (`offline.evaluation.Outcome.objective_score`); 0: not tested.
         rescore_views: before ranking, the top this many correct views (by their one draw) are
             evaluated again with fresh depth noise (`offline.rescore`), every method alike: the
             ranking compares expected objectives, not the largest of noisy draws; 0: none.
@@ -144,7 +142,6 @@ class PlannerConfig:
     correct_add_rel: float = 0.1
     use_roi: bool = True
     min_margin: float = 0.02
-    margin_sigmas: float = 2.0
     rescore_views: int = 3
     rescore_draws: int = 4
 
@@ -161,8 +158,6 @@ def check_planner(planner: PlannerConfig, where: Where) -> None:
         fail(where, "correct_add_rel", "a fraction of the diameter in (0, 1]", planner.correct_add_rel)
     if not (finite(planner.min_margin) and 0 <= planner.min_margin < 1):
         fail(where, "min_margin", "a score margin in [0, 1) (0 = off)", planner.min_margin)
-    if not (finite(planner.margin_sigmas) and planner.margin_sigmas >= 0):
-        fail(where, "margin_sigmas", "a number of standard deviations >= 0 (0 = off)", planner.margin_sigmas)
     for name in ("rescore_views", "rescore_draws"):
         value = getattr(planner, name)
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
