@@ -4,6 +4,7 @@ It starts no server: scene.html is written without one. `--meshcat` draws the pl
 Meshcat too and serves it until Ctrl-C.
 
 Exit status: 0 planned, 1 no view reachable (one line: the reasons counted), 2 for an input error.
+A scenario with more than one part (`parts:`) is planned as an assembly (`cli/plan_assembly.py`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import time
 from pathlib import Path
 
 from bestview_drake.cli.args import add_parallel_options, finite_float, nonnegative_int, port, workers
+from bestview_drake.cli.plan_assembly import add_assembly_options, check_one_part_options, run_assembly_plan
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import check_output_dir, output_lock
 from bestview_drake.scenario.planner import COST_FUNCTIONS, METHODS
@@ -40,6 +42,7 @@ def add_plan_parser(commands) -> argparse.ArgumentParser:
     plan.add_argument("--port", type=port, default=None,
                       help="with --meshcat: its port (default: first free of 7000-7099)")
     add_parallel_options(plan)
+    add_assembly_options(plan)
     plan.add_argument("--no-reach-cache", dest="reach_cache", action="store_false",
                       help="check every view's reachability anew (default: answers are kept in the cache folder "
                            "by the scenario's content and reused)")
@@ -61,6 +64,9 @@ def run_plan(args: argparse.Namespace) -> int:
                           "planner.bo.alpha": args.alpha, "planner.bo.thesis_mode": True if args.thesis else None,
                           "seed": args.seed})
     scenario = load_scenario(args.scenario, [overlay], "the command line")
+    if len(scenario.parts) > 1:  # an assembly: cli/plan_assembly.py
+        return run_assembly_plan(args, scenario)
+    check_one_part_options(args, len(scenario.parts))
     planner = scenario.planner
     count = workers(args)
     meshcat = _meshcat(args.port) if args.meshcat else None

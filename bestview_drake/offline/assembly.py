@@ -104,20 +104,38 @@ def check_overlaps(scenario: Scenario) -> None:
 def part_candidates(scenario: Scenario, phi_count: int, theta_count: int) -> tuple[list[RigidTransform], list[int]]:
     """Sensor poses X_WS on each part's view sphere, a phi x theta grid each; and the part each
     pose was made for."""
-    poses, owners = [], []
+    grid = candidate_grid(scenario, phi_count, theta_count)
+    return [c.X_WS for c in grid], [c.owner for c in grid]
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A candidate view: the sensor pose X_WS, the part whose view sphere it lies on (its index)
+    and its angles on that sphere, degrees."""
+
+    X_WS: RigidTransform
+    owner: int
+    phi_deg: float
+    theta_deg: float
+
+
+def candidate_grid(scenario: Scenario, phi_count: int, theta_count: int) -> list[Candidate]:
+    """`part_candidates` with each candidate's part and angles: part by part, phi then theta."""
+    grid = []
     for index in range(len(scenario.parts)):
         sphere = view_sphere(part_scenario(scenario, index))
         limits = sphere.limits
         for phi in np.linspace(limits.phi_min, limits.phi_max, phi_count):
             for theta in np.linspace(limits.theta_min, limits.theta_max, theta_count):
-                poses.append(sphere.sensor_pose(float(phi), float(theta)))
-                owners.append(index)
-    return poses, owners
+                grid.append(Candidate(sphere.sensor_pose(float(phi), float(theta)), index, float(np.degrees(phi)),
+                                      float(np.degrees(theta))))
+    return grid
 
 
 @dataclass
 class EvaluationStats:
-    """What the candidates cost: views checked and rendered, matches run, seconds per stage."""
+    """What the candidates cost: views checked and rendered, matches run, seconds per stage, and
+    why each unreachable candidate is (`unreachable`: candidate index -> the reachability check's reason)."""
 
     candidates: int = 0
     reachable: int = 0
@@ -125,6 +143,7 @@ class EvaluationStats:
     matches: int = 0
     time_s: dict = dataclasses.field(default_factory=lambda: {"check": 0.0, "render": 0.0, "match": 0.0,
                                                                 "detectable": 0.0})
+    unreachable: dict = dataclasses.field(default_factory=dict)
 
 
 class AssemblyEvaluator:
@@ -262,6 +281,7 @@ def evaluate_candidates(evaluator: AssemblyEvaluator, poses: list[RigidTransform
         reach = evaluator.checker.check(X_WS)
         stats.time_s["check"] += time.perf_counter() - start
         if not reach.reachable:
+            stats.unreachable[i] = reach.reason or "unreachable"
             continue
         stats.reachable += 1
         q[i] = reach.q

@@ -100,10 +100,19 @@ class CycleConfig:
 
 @dataclass
 class AssemblyConfig:
-    """The assembly's plan (issue 27). Fields: `cover` (CoverConfig), `cycle` (CycleConfig)."""
+    """The assembly's plan (issue 27).
+
+    Fields:
+        cover: when a view judges a part (CoverConfig); cycle: what a view costs (CycleConfig).
+        grid_n_phi, grid_n_theta: the candidates of `bestview plan`: a phi x theta grid on each
+            part's view sphere (`offline.assembly.candidate_grid`; each candidate is rendered once
+            and judged for every part it sees, so the cost grows as parts x phi x theta).
+    """
 
     cover: CoverConfig = field(default_factory=CoverConfig)
     cycle: CycleConfig = field(default_factory=CycleConfig)
+    grid_n_phi: int = 3
+    grid_n_theta: int = 5
 
 
 def check_parts(parts: list[AssemblyPartConfig], where: Where, taken: typing.Iterable[str] = ()) -> None:
@@ -146,6 +155,9 @@ def check_assembly(config: AssemblyConfig, where: Where) -> None:
             fail(at, name, "a time in [0, 60] seconds", value)
     if not (finite(cycle.speed_factor) and 0 < cycle.speed_factor <= 1):
         fail(at, "speed_factor", "a fraction in (0, 1]", cycle.speed_factor)
+    for name in ("grid_n_phi", "grid_n_theta"):
+        if not 1 <= getattr(config, name) <= 100:
+            fail(where, name, "an integer in [1, 100]", getattr(config, name))
     if not 1 <= cycle.exact_max_views <= 16:
         fail(at, "exact_max_views", "an integer in [1, 16] (Held-Karp's time grows as 2^n n^2)", cycle.exact_max_views)
 

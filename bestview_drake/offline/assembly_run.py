@@ -1,0 +1,360 @@
+"""`bestview plan` on an assembly: candidates around every part, each rendered once and judged for
+every part it sees, the fewest verdict-grade views by set cover, their route from home and back,
+and the plan's files (issue 27).
+
+    result = plan_assembly_run(scenario, out_dir, cycle_budget_s=None)
+    result.summary, result.parts (one row per part), result.plan (`planning.assembly_plan.AssemblyPlan`)
+
+Steps:
+
+1. the candidates: a `assembly.grid_n_phi` x `assembly.grid_n_theta` grid on each part's view
+   sphere (`offline.assembly.candidate_grid`; deterministic, the scenario's seed drives the
+   sensor noise);
+2. each reachable candidate rendered once, every part it sees matched and judged
+   (`offline.assembly.AssemblyEvaluator`);
+3. the plan (`planning.assembly_plan.plan_assembly`): the verdict-grade views, their exact set
+   cover (greedy beyond `assembly.cover.exact_max_candidates`), the route through them from home
+   over collision-free transitions (`AssemblyEvaluator.clear_path`) timed by ruckig, its cycle;
+   the naive plan (each part's best view in the listed order) for comparison;
+4. the files, written into `out_dir` at once (`io.atomic.atomic_dir`):
+   - `assembly_plan.csv`: one row per stop in route order, then the way home: the candidate, its
+     sensor pose X_WS (x y z metres, qx qy qz qw, the candidate's pose; q its IK solution), the
+     parts matched there first and those it could rescan, its motion, settle, capture and match
+     seconds and the cumulative time at the stop's end;
+   - `parts.csv`: one row per part: the stop that judges it, its objective there against its best,
+     its detectable errors against its tolerance, or "no verdict-grade view" and why
+     (`no_view_reason`);
+   - `summary.json`: the views chosen, the set cover's method and its lower bound (the LP
+     relaxation's optimum rounded up: the chosen count is optimal when they meet), the cycle and
+     its breakdown, the naive plan's cycle, the evaluations spent and the time.
+
+A part no view judges is named (`parts.csv`, `summary.json`'s `unjudged`); the others are still
+planned. A cycle budget (`cycle_budget_s`) shorter than one view is an input error
+(`CycleBudgetError`): before any work when it is under the settle and capture of one stop, after
+the plan when it is under the plan's cheapest stop (its way from home and back, settle, capture
+and match).
+
+Units: metres, seconds, mm and degrees as the column names say; joint angles radians.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bestview_drake.errors import BestviewError
+from bestview_drake.io.atomic import atomic_dir, write_text_atomic
+from bestview_drake.offline.assembly import AssemblyEvaluator, EvaluationStats, candidate_grid, evaluate_candidates
+from bestview_drake.planning.assembly_plan import AssemblyPlan, PartFigures, naive_plan, plan_assembly
+from bestview_drake.scenario import Scenario
+from bestview_drake.scenario.assembly import CycleConfig
+from bestview_drake.station.arms import ARMS
+
+_log = logging.getLogger(__name__)
+
+#: The files the plan writes.
+PLAN_CSV, PARTS_CSV, SUMMARY_JSON = "assembly_plan.csv", "parts.csv", "summary.json"
+#: parts.csv's status of a part no candidate judges.
+NO_VIEW = "no verdict-grade view"
+
+
+class CycleBudgetError(BestviewError):
+    """A cycle budget shorter than one view of the plan."""
+
+
+@dataclass(frozen=True)
+class AssemblyRunResult:
+    """What `plan_assembly_run` made and where it wrote it."""
+
+    plan: AssemblyPlan
+    summary: dict
+    parts: list[dict]
+    stops: list[dict]
+    plan_csv: Path
+    parts_csv: Path
+    summary_json: Path
+
+
+def check_cycle_budget(budget_s: float | None, cycle: CycleConfig) -> None:
+    """Refuses, before any work, a budget under one stop's settle and capture (a view costs at
+    least those, besides its motion and match)."""
+    if budget_s is None:
+        return
+    least = cycle.settle_s + cycle.capture_s
+    if not (math.isfinite(budget_s) and budget_s > 0) or budget_s < least:
+        raise CycleBudgetError(f"--cycle-budget-s {budget_s:g}: shorter than one view; expected at least the settle "
+                               f"and capture of one stop, {least:.2f} s (assembly.cycle.settle_s + capture_s), "
+                               "plus its motion and match")
+
+
+def plan_assembly_run(scenario: Scenario, out_dir: Path, *, cycle_budget_s: float | None = None) -> AssemblyRunResult:
+    """Plans the assembly of `scenario` and writes its files into `out_dir` (module docstring).
+
+    Raises:
+        CycleBudgetError: `cycle_budget_s` shorter than one view (nothing written).
+        ScenarioError: parts that overlap in the CAD (`offline.assembly.check_overlaps`).
+    """
+    config = scenario.assembly
+    check_cycle_budget(cycle_budget_s, config.cycle)
+    start = time.perf_counter()
+    evaluator = AssemblyEvaluator(scenario)
+    setup_s = time.perf_counter() - start
+    grid = candidate_grid(scenario, config.grid_n_phi, config.grid_n_theta)
+    _log.info("%d parts, %d candidates (%d x %d per part): evaluating", len(scenario.parts), len(grid),
+              config.grid_n_phi, config.grid_n_theta)
+    figures, q, _, stats = evaluate_candidates(evaluator, [c.X_WS for c in grid])
+    evaluation_s = time.perf_counter() - start - setup_s
+    arm = ARMS[scenario.robot.model]
+    q_home = np.asarray(scenario.robot.q_home, dtype=float)
+    tolerance_mm, tolerance_deg = evaluator.tolerances()
+    cycle, cover = config.cycle, config.cover
+    timing = dict(speed_factor=cycle.speed_factor, settle_s=cycle.settle_s, capture_s=cycle.capture_s,
+                  match_s=cycle.match_s, path_between=evaluator.clear_path())
+    plan_start = time.perf_counter()
+    q = _without_way_from_home(figures, q, q_home, stats, timing["path_between"], tolerance_mm, tolerance_deg,
+                               cover, scenario.planner.min_margin)
+    plan = plan_assembly(figures, q, q_home, arm, tolerance_mm, tolerance_deg,
+                         objective_fraction=cover.objective_fraction, error_fraction=cover.error_fraction,
+                         min_margin=scenario.planner.min_margin, exact_max_candidates=cover.exact_max_candidates,
+                         exact_max_views=cycle.exact_max_views, **timing)
+    plan_s = time.perf_counter() - plan_start
+    _check_budget_against_plan(cycle_budget_s, plan)
+    naive_views, naive_cycle = naive_plan(figures, q, q_home, arm, **timing)
+    names = [p.name for p in scenario.parts]
+    stops = _stop_rows(plan, grid, q, q_home, names, evaluator.checker.sensor_pose_at(q_home))
+    parts = _part_rows(plan, figures, q, grid, stats, names, tolerance_mm, tolerance_deg, cover.objective_fraction,
+                       cover.error_fraction, scenario.planner.min_margin)
+    summary = _summary(scenario, plan, grid, stats, names, naive_views, naive_cycle, cycle_budget_s,
+                       {"setup_s": setup_s, "evaluation_s": evaluation_s, "plan_s": plan_s,
+                        "wall_s": time.perf_counter() - start})
+    out_dir = Path(out_dir)
+    with atomic_dir(out_dir) as tmp:
+        write_text_atomic(tmp / PLAN_CSV, _csv(stops))
+        write_text_atomic(tmp / PARTS_CSV, _csv(parts))
+        write_text_atomic(tmp / SUMMARY_JSON, json.dumps(_finite(summary), indent=2, allow_nan=False) + "\n")
+    return AssemblyRunResult(plan, summary, parts, stops, out_dir / PLAN_CSV, out_dir / PARTS_CSV,
+                             out_dir / SUMMARY_JSON)
+
+
+#: The reason a reachable candidate is dropped when the arm has no clear way to it from home.
+NO_WAY_FROM_HOME = "no clear path from home"
+
+
+def _without_way_from_home(figures, q, q_home, stats, path_between, tolerance_mm, tolerance_deg, cover,
+                           min_margin) -> np.ndarray:
+    """q with the rows made NaN (unreachable) of the verdict-grade candidates the arm cannot reach
+    from home by a clear path (`path_between`): a route through them could not close."""
+    from bestview_drake.planning.assembly_plan import grade_matrix
+
+    q = np.array(q, dtype=float)
+    reachable = np.all(np.isfinite(q), axis=1)
+    covers = grade_matrix(figures, reachable, tolerance_mm, tolerance_deg, cover.objective_fraction,
+                          cover.error_fraction, min_margin)
+    for i in np.flatnonzero(covers.any(axis=1)):
+        if path_between(q_home, q[i]) is None:
+            q[i] = np.nan
+            stats.unreachable[int(i)] = NO_WAY_FROM_HOME
+    return q
+
+
+def cheapest_stop_s(plan: AssemblyPlan) -> float:
+    """The shortest cycle of one stop of the plan alone: from home to it and back, its settle,
+    capture and match, seconds (inf for a plan without views)."""
+    best = math.inf
+    for view in plan.cycle.views:
+        alone = plan.times[0, view.node] + plan.times[view.node, 0] + view.settle_s + view.capture_s + view.match_s
+        best = min(best, float(alone))
+    return best
+
+
+def _check_budget_against_plan(budget_s: float | None, plan: AssemblyPlan) -> None:
+    if budget_s is None or not plan.cycle.views:
+        return
+    least = cheapest_stop_s(plan)
+    if budget_s < least:
+        raise CycleBudgetError(f"--cycle-budget-s {budget_s:g}: shorter than one view; expected at least {least:.2f} s, "
+                               "the plan's cheapest view alone (from home and back, settle, capture, match)")
+
+
+def _stop_rows(plan: AssemblyPlan, grid, q: np.ndarray, q_home: np.ndarray, names: list[str], X_WS_home) -> list[dict]:
+    """assembly_plan.csv's rows: each stop in route order, then home."""
+    rows, end = [], 0.0
+    timed = plan.cycle.as_rows()
+    for k, (view, row) in enumerate(zip(plan.views, timed)):
+        matched = plan.matched_at[k]
+        rescans = [n for n in range(len(names)) if plan.covers[view, n] and n not in matched]
+        end += row["total_s"]
+        rows.append({"stop": row["stop"], "view": view, "made_for": names[grid[view].owner],
+                     "phi_deg": grid[view].phi_deg, "theta_deg": grid[view].theta_deg,
+                     **_pose_columns(grid[view].X_WS), **_q_columns(q[view]),
+                     "judges": ";".join(names[n] for n in matched), "rescans": ";".join(names[n] for n in rescans),
+                     **{key: row[key] for key in ("motion_s", "settle_s", "capture_s", "match_s", "total_s")},
+                     "cumulative_s": end})
+    home = timed[-1]
+    end += home["total_s"]
+    rows.append({"stop": home["stop"], "view": "home", "made_for": "", "phi_deg": "", "theta_deg": "",
+                 **_pose_columns(X_WS_home), **_q_columns(q_home), "judges": "", "rescans": "",
+                 **{key: home[key] for key in ("motion_s", "settle_s", "capture_s", "match_s", "total_s")},
+                 "cumulative_s": end})
+    return rows
+
+
+def _pose_columns(X_WS) -> dict:
+    p = X_WS.translation()
+    quaternion = X_WS.rotation().ToQuaternion()
+    return {"x": p[0], "y": p[1], "z": p[2], "qx": quaternion.x(), "qy": quaternion.y(), "qz": quaternion.z(),
+            "qw": quaternion.w()}
+
+
+def _q_columns(q: np.ndarray) -> dict:
+    return {f"q{i}": float(value) for i, value in enumerate(q)}
+
+
+def no_view_reason(part: int, figures: PartFigures, reachable: np.ndarray, grid, stats: EvaluationStats,
+                   tolerance_mm: float, tolerance_deg: float, objective_fraction: float, error_fraction: float,
+                   min_margin: float) -> str:
+    """Why no candidate is verdict-grade for `part`, in words: the first condition of
+    `optimization.set_cover.verdict_grade` that no reachable candidate meets."""
+    own = [i for i, c in enumerate(grid) if c.owner == part]
+    own_reachable = [i for i in own if reachable[i]]
+    objective = np.asarray(figures.objective, float)[:, part]
+    seen = reachable & np.isfinite(objective)
+    if not seen.any():
+        if not own_reachable:
+            reasons: dict[str, int] = {}
+            for i in own:
+                reason = stats.unreachable.get(i, "unreachable")
+                reasons[reason] = reasons.get(reason, 0) + 1
+            counted = ", ".join(f"{n} {r}" for r, n in sorted(reasons.items(), key=lambda item: -item[1]))
+            return f"unreachable: none of the {len(own)} views around it is reachable ({counted}) and no other view sees it"
+        return (f"not seen: {len(own_reachable)} of the {len(own)} views around it are reachable, but none sees "
+                "enough of it to match")
+    correct = seen & (np.nan_to_num(objective, nan=0.0) > 0)
+    if not correct.any():
+        return f"no correct match: seen by {int(seen.sum())} views, none matched it at its nominal pose"
+    margin = np.asarray(figures.margin, float)[:, part]
+    told = correct & (np.nan_to_num(margin, nan=-np.inf) >= min_margin)
+    if not told.any():
+        return (f"twin not told apart: {int(correct.sum())} views match it, the best margin "
+                f"{float(np.nanmax(margin[correct])):.3f} under planner.min_margin {min_margin:g}")
+    near = told & (objective >= objective_fraction * np.nanmax(objective[correct]))
+    mm = np.asarray(figures.detectable_mm, float)[near, part]
+    deg = np.asarray(figures.detectable_deg, float)[near, part]
+    views = f"of the {int(near.sum())} views that match it within {objective_fraction:g} of its best objective"
+    if not np.isfinite(mm).any() and not np.isfinite(deg).any():
+        return f"errors not detectable: {views}, none pins its pose down (the points seen leave a direction free)"
+    return (f"errors not detectable: {views}, the smallest detectable errors are "
+            f"{float(np.nanmin(mm)):.2f} mm and {float(np.nanmin(deg)):.2f} deg; expected under "
+            f"{error_fraction:g} x its tolerance ({error_fraction * tolerance_mm:.2f} mm, "
+            f"{error_fraction * tolerance_deg:.2f} deg) in one view")
+
+
+def _part_rows(plan: AssemblyPlan, figures: PartFigures, q: np.ndarray, grid, stats: EvaluationStats,
+               names: list[str], tolerance_mm: np.ndarray, tolerance_deg: np.ndarray, objective_fraction: float,
+               error_fraction: float, min_margin: float) -> list[dict]:
+    """parts.csv's rows, one per part in the scenario's order."""
+    reachable = np.all(np.isfinite(q), axis=1)
+    objective = np.where(reachable[:, None], np.asarray(figures.objective, float), np.nan)
+    stop_of = {view: k + 1 for k, view in enumerate(plan.views)}
+    rows = []
+    for n, name in enumerate(names):
+        judged = plan.judged_by[n]
+        best = np.nanmax(objective[:, n]) if np.isfinite(objective[:, n]).any() else math.nan
+        row = {"part": name, "status": "judged" if judged else NO_VIEW, "stop": "", "view": "",
+               "rescan_views": "", "objective": "", "best_objective": best,
+               "verdict_grade_views": int(plan.covers[:, n].sum()), "detectable_mm": "", "detectable_deg": "",
+               "tolerance_mm": tolerance_mm[n], "tolerance_deg": tolerance_deg[n], "margin": "", "reason": ""}
+        if judged:
+            view = judged[0]
+            row.update(stop=stop_of[view], view=view, rescan_views=";".join(str(v) for v in judged[1:]),
+                       objective=figures.objective[view, n], detectable_mm=figures.detectable_mm[view, n],
+                       detectable_deg=figures.detectable_deg[view, n], margin=figures.margin[view, n])
+        else:
+            row["reason"] = no_view_reason(n, figures, reachable, grid, stats, float(tolerance_mm[n]),
+                                           float(tolerance_deg[n]), objective_fraction, error_fraction, min_margin)
+        rows.append(row)
+    return rows
+
+
+def cover_lower_bound(covers: np.ndarray) -> int:
+    """A lower bound on the fewest candidates that cover every coverable part: the LP relaxation's
+    optimum of the set cover, rounded up (HiGHS through `scipy.optimize.linprog`)."""
+    from scipy.optimize import linprog
+
+    covers = np.asarray(covers, dtype=bool)
+    covers = covers[:, covers.any(axis=0)]
+    covers = covers[covers.any(axis=1)]
+    if covers.size == 0:
+        return 0
+    result = linprog(np.ones(len(covers)), A_ub=-covers.T.astype(float), b_ub=-np.ones(covers.shape[1]),
+                     bounds=(0, 1), method="highs")
+    if result.status != 0:
+        raise RuntimeError(f"HiGHS could not solve the set cover's LP relaxation: {result.message}")
+    return int(math.ceil(result.fun - 1e-6))
+
+
+def _summary(scenario: Scenario, plan: AssemblyPlan, grid, stats: EvaluationStats, names: list[str], naive_views,
+             naive_cycle, budget_s: float | None, times: dict) -> dict:
+    cycle = plan.cycle
+    breakdown = {"motion_s": cycle.motion_s, "settle_s": sum(v.settle_s for v in cycle.views),
+                 "capture_s": sum(v.capture_s for v in cycle.views), "match_s": sum(v.match_s for v in cycle.views)}
+    config = scenario.assembly
+    return {
+        "scenario": scenario.source,
+        "seed": scenario.seed,
+        "parts": names,
+        "views_chosen": len(plan.views),
+        "views": list(plan.views),
+        "route": ["home", *plan.views, "home"],
+        "route_method": plan.route.method,
+        "unjudged": [names[n] for n in plan.unjudged],
+        "judged_by": {names[n]: list(plan.judged_by[n]) for n in range(len(names))},
+        "set_cover": {"method": plan.cover.method, "optimal": plan.cover.method == "milp",
+                      "lower_bound": cover_lower_bound(plan.covers), "views": len(plan.cover.chosen)},
+        "cycle_s": cycle.total_s,
+        "cycle_breakdown_s": breakdown,
+        "return_s": cycle.return_s,
+        "cycle_budget_s": budget_s,
+        "within_budget": None if budget_s is None else bool(cycle.total_s <= budget_s),
+        "naive": {"views": list(naive_views), "cycle_s": naive_cycle.total_s},
+        "evaluations": {"candidates": len(grid), "grid": [config.grid_n_phi, config.grid_n_theta],
+                        "reachable": stats.reachable, "renders": stats.renders, "matches": stats.matches,
+                        "stage_time_s": stats.time_s},
+        "time_s": times,
+    }
+
+
+def _csv(rows: list[dict]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({key: _cell(value) for key, value in row.items()})
+    return buffer.getvalue()
+
+
+def _cell(value) -> str:
+    if isinstance(value, (float, np.floating)):
+        return "" if not math.isfinite(value) else f"{float(value):.6g}"
+    return str(value)
+
+
+def _finite(value):
+    """A JSON-ready copy: numpy scalars as Python's, a NaN or an infinity as null."""
+    if isinstance(value, dict):
+        return {key: _finite(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(item) for item in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
