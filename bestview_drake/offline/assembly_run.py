@@ -252,9 +252,16 @@ def no_view_reason(part: int, figures: PartFigures, reachable: np.ndarray, grid,
     if not np.isfinite(mm).any() and not np.isfinite(deg).any():
         return f"errors not detectable: {views}, none pins its pose down (the points seen leave a direction free)"
     return (f"errors not detectable: {views}, the smallest detectable errors are "
-            f"{float(np.nanmin(mm)):.2f} mm and {float(np.nanmin(deg)):.2f} deg; expected under "
+            f"{_bound(np.nanmin(mm), 'mm')} and {_bound(np.nanmin(deg), 'deg')}; expected under "
             f"{error_fraction:g} x its tolerance ({error_fraction * tolerance_mm:.2f} mm, "
             f"{error_fraction * tolerance_deg:.2f} deg) in one view")
+
+
+def _bound(value: float, unit: str) -> str:
+    """A detectable error in words: its value, or "unbounded" (a direction the points seen leave free)."""
+    if math.isfinite(value):
+        return f"{float(value):.2f} {unit}"
+    return f"unbounded in {'translation' if unit == 'mm' else 'rotation'} (a direction the points seen leave free)"
 
 
 def _part_rows(plan: AssemblyPlan, figures: PartFigures, q: np.ndarray, grid, stats: EvaluationStats,
