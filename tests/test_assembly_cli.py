@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from bestview_drake.cli import main
+from bestview_drake.errors import ScenarioError
 from bestview_drake.offline.assembly_run import NO_VIEW, cheapest_stop_s, check_cycle_budget, CycleBudgetError
 from bestview_drake.offline.assembly_run import _check_budget_against_plan
 from bestview_drake.paths import SCENES_DIR
@@ -130,6 +131,16 @@ def test_a_budget_shorter_than_one_view_is_refused_before_any_work(tmp_path, cap
     assert main(["plan", str(BRACKET), "--out", str(tmp_path / "out"), "--cycle-budget-s", "0.2"]) == 2
     _one_line(capsys, "--cycle-budget-s 0.2", "shorter than one view", "0.40 s")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_budget_in_the_scenario_is_checked_as_the_flag_is(tmp_path):
+    path = _copy(tmp_path, "budget.yaml")
+    path.write_text(path.read_text() + "assembly: {cycle: {budget_s: 0.35}}\n")
+    with pytest.raises(ScenarioError, match=r"assembly\.cycle\.budget_s: expected null or seconds of at least one "
+                                            r"view's settle and capture \(0\.40 s\), got 0\.35"):
+        load_scenario(path)
+    path.write_text(path.read_text().replace("budget_s: 0.35", "budget_s: 12.5"))
+    assert load_scenario(path).assembly.cycle.budget_s == 12.5
 
 
 def test_one_part_options_on_an_assembly_and_back_are_one_line(tmp_path, capsys):

@@ -33,8 +33,8 @@ def add_assembly_options(plan: argparse.ArgumentParser) -> None:
     group.add_argument("--grid-theta", type=positive_int, default=None,
                        help="candidates: this many azimuths per polar angle (default: assembly.grid_n_theta)")
     group.add_argument("--cycle-budget-s", type=positive_float, default=None,
-                       help="the cycle time the route must fit, seconds (exit 1 when it does not; shorter than "
-                            "one view: an input error)")
+                       help="the cycle time the route must fit, seconds (default: the scenario's "
+                            "assembly.cycle.budget_s; exit 1 when it does not; shorter than one view: an input error)")
 
 
 def check_one_part_options(args: argparse.Namespace, parts: int) -> None:
@@ -47,7 +47,7 @@ def check_one_part_options(args: argparse.Namespace, parts: int) -> None:
 def run_assembly_plan(args: argparse.Namespace, scenario) -> int:
     """Plans the assembly of the loaded `scenario` into `args.out`; prints the plan; the exit status."""
     from bestview_drake.io.atomic import output_lock
-    from bestview_drake.offline.assembly_run import plan_assembly_run
+    from bestview_drake.offline.assembly_run import check_cycle_budget, plan_assembly_run
     from bestview_drake.scenario import apply_overlay, overlay_of
 
     parts = len(scenario.parts)
@@ -58,21 +58,26 @@ def run_assembly_plan(args: argparse.Namespace, scenario) -> int:
     if args.method not in (None, "grid"):
         raise BestviewError(f"--method {args.method}: an assembly ({args.scenario}, {parts} parts) is planned over a "
                             "grid of candidates per part; expected --method grid or none")
-    overlay = overlay_of({"assembly.grid_n_phi": args.grid_phi, "assembly.grid_n_theta": args.grid_theta})
+    check_cycle_budget(args.cycle_budget_s, scenario.assembly.cycle)  # the flag named, before any work
+    overlay = overlay_of({"assembly.grid_n_phi": args.grid_phi, "assembly.grid_n_theta": args.grid_theta,
+                          "assembly.cycle.budget_s": args.cycle_budget_s})
     if overlay:
         scenario = apply_overlay(scenario, overlay, "the command line")
     with output_lock(args.out):
-        result = plan_assembly_run(scenario, args.out, cycle_budget_s=args.cycle_budget_s)
+        result = plan_assembly_run(scenario, args.out)
     s = result.summary
     cover = s["set_cover"]
     breakdown = s["cycle_breakdown_s"]
-    print(f"{len(s['parts'])} parts, {len(s['parts']) - len(s['unjudged'])} judged by {s['views_chosen']} views "
+    views = s["views_chosen"]
+    print(f"{len(s['parts'])} parts, {len(s['parts']) - len(s['unjudged'])} judged by {views} "
+          f"view{'' if views == 1 else 's'} "
           f"({cover['method']}{', optimal' if cover['optimal'] else ''}; lower bound {cover['lower_bound']}): "
           f"route {' -> '.join(map(str, s['route']))}")
     print(f"cycle {s['cycle_s']:.2f} s: motion {breakdown['motion_s']:.2f}, settle {breakdown['settle_s']:.2f}, "
           f"capture {breakdown['capture_s']:.2f}, match {breakdown['match_s']:.2f} (naive plan: "
           f"{_seconds(s['naive']['cycle_s'])}); {s['evaluations']['candidates']} candidates, "
-          f"{s['evaluations']['renders']} renders, {s['evaluations']['matches']} matches in {s['time_s']['wall_s']:.1f} s")
+          f"{s['evaluations']['renders']} renders, {s['evaluations']['matches']} matches in "
+          f"{s['time_s']['wall_s']:.1f} s")
     print(f"plan: {result.plan_csv}; parts: {result.parts_csv}; summary: {result.summary_json}")
     status = 0
     unjudged = [row for row in result.parts if row["reason"]]
@@ -82,8 +87,8 @@ def run_assembly_plan(args: argparse.Namespace, scenario) -> int:
               + f"; the other parts are planned ({result.parts_csv})", file=sys.stderr)
         status = 1
     if s["within_budget"] is False:
-        print(f"bestview: {args.scenario}: the cycle {s['cycle_s']:.2f} s exceeds --cycle-budget-s "
-              f"{args.cycle_budget_s:g}; {result.plan_csv} times each stop", file=sys.stderr)
+        print(f"bestview: {args.scenario}: the cycle {s['cycle_s']:.2f} s exceeds its budget "
+              f"{s['cycle_budget_s']:g} s; {result.plan_csv} times each stop", file=sys.stderr)
         status = 1
     return status
 

@@ -2,7 +2,7 @@
 every part it sees, the fewest verdict-grade views by set cover, their route from home and back,
 and the plan's files (issue 27).
 
-    result = plan_assembly_run(scenario, out_dir, cycle_budget_s=None)
+    result = plan_assembly_run(scenario, out_dir)        # the budget: assembly.cycle.budget_s
     result.summary, result.parts (one row per part), result.plan (`planning.assembly_plan.AssemblyPlan`)
 
 Steps:
@@ -29,7 +29,7 @@ Steps:
      its breakdown, the naive plan's cycle, the evaluations spent and the time.
 
 A part no view judges is named (`parts.csv`, `summary.json`'s `unjudged`); the others are still
-planned. A cycle budget (`cycle_budget_s`) shorter than one view is an input error
+planned. A cycle budget (`assembly.cycle.budget_s`) shorter than one view is an input error
 (`CycleBudgetError`): before any work when it is under the settle and capture of one stop, after
 the plan when it is under the plan's cheapest stop (its way from home and back, settle, capture
 and match).
@@ -55,7 +55,7 @@ from bestview_drake.io.atomic import atomic_dir, write_text_atomic
 from bestview_drake.offline.assembly import AssemblyEvaluator, EvaluationStats, candidate_grid, evaluate_candidates
 from bestview_drake.planning.assembly_plan import AssemblyPlan, PartFigures, naive_plan, plan_assembly
 from bestview_drake.scenario import Scenario
-from bestview_drake.scenario.assembly import CycleConfig
+from bestview_drake.scenario.assembly import CycleConfig, least_budget_s
 from bestview_drake.station.arms import ARMS
 
 _log = logging.getLogger(__name__)
@@ -83,27 +83,30 @@ class AssemblyRunResult:
     summary_json: Path
 
 
-def check_cycle_budget(budget_s: float | None, cycle: CycleConfig) -> None:
-    """Refuses, before any work, a budget under one stop's settle and capture (a view costs at
-    least those, besides its motion and match)."""
+def check_cycle_budget(budget_s: float | None, cycle: CycleConfig, flag: str = "--cycle-budget-s") -> None:
+    """Refuses, before any work, a budget under one stop's settle and capture
+    (`scenario.assembly.least_budget_s`), naming `flag`."""
     if budget_s is None:
         return
-    least = cycle.settle_s + cycle.capture_s
-    if not (math.isfinite(budget_s) and budget_s > 0) or budget_s < least:
-        raise CycleBudgetError(f"--cycle-budget-s {budget_s:g}: shorter than one view; expected at least the settle "
+    least = least_budget_s(cycle)
+    if not (math.isfinite(budget_s) and budget_s >= least):
+        raise CycleBudgetError(f"{flag} {budget_s:g}: shorter than one view; expected at least the settle "
                                f"and capture of one stop, {least:.2f} s (assembly.cycle.settle_s + capture_s), "
                                "plus its motion and match")
 
 
-def plan_assembly_run(scenario: Scenario, out_dir: Path, *, cycle_budget_s: float | None = None) -> AssemblyRunResult:
-    """Plans the assembly of `scenario` and writes its files into `out_dir` (module docstring).
+def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
+    """Plans the assembly of `scenario` and writes its files into `out_dir` (module docstring);
+    its cycle budget is `assembly.cycle.budget_s` (checked at loading against one stop's settle
+    and capture).
 
     Raises:
-        CycleBudgetError: `cycle_budget_s` shorter than one view (nothing written).
+        CycleBudgetError: the budget shorter than the plan's cheapest view (nothing written).
         ScenarioError: parts that overlap in the CAD (`offline.assembly.check_overlaps`).
     """
     config = scenario.assembly
-    check_cycle_budget(cycle_budget_s, config.cycle)
+    cycle_budget_s = config.cycle.budget_s
+    check_cycle_budget(cycle_budget_s, config.cycle, "assembly.cycle.budget_s")
     start = time.perf_counter()
     evaluator = AssemblyEvaluator(scenario)
     setup_s = time.perf_counter() - start
@@ -180,8 +183,9 @@ def _check_budget_against_plan(budget_s: float | None, plan: AssemblyPlan) -> No
         return
     least = cheapest_stop_s(plan)
     if budget_s < least:
-        raise CycleBudgetError(f"--cycle-budget-s {budget_s:g}: shorter than one view; expected at least {least:.2f} s, "
-                               "the plan's cheapest view alone (from home and back, settle, capture, match)")
+        raise CycleBudgetError(f"the cycle budget {budget_s:g} s (--cycle-budget-s, assembly.cycle.budget_s): shorter "
+                               f"than one view; expected at least {least:.2f} s, the plan's cheapest view alone (from "
+                               "home and back, settle, capture, match)")
 
 
 def _stop_rows(plan: AssemblyPlan, grid, q: np.ndarray, q_home: np.ndarray, names: list[str], X_WS_home) -> list[dict]:
@@ -234,27 +238,32 @@ def no_view_reason(part: int, figures: PartFigures, reachable: np.ndarray, grid,
                 reason = stats.unreachable.get(i, "unreachable")
                 reasons[reason] = reasons.get(reason, 0) + 1
             counted = ", ".join(f"{n} {r}" for r, n in sorted(reasons.items(), key=lambda item: -item[1]))
-            return f"unreachable: none of the {len(own)} views around it is reachable ({counted}) and no other view sees it"
+            return (f"unreachable: none of the {len(own)} views around it is reachable ({counted}) and no other "
+                    "view sees it")
         return (f"not seen: {len(own_reachable)} of the {len(own)} views around it are reachable, but none sees "
                 "enough of it to match")
     correct = seen & (np.nan_to_num(objective, nan=0.0) > 0)
     if not correct.any():
-        return f"no correct match: seen by {int(seen.sum())} views, none matched it at its nominal pose"
+        return f"no correct match: seen by {_views(int(seen.sum()))}, none matched it at its nominal pose"
     margin = np.asarray(figures.margin, float)[:, part]
     told = correct & (np.nan_to_num(margin, nan=-np.inf) >= min_margin)
     if not told.any():
-        return (f"twin not told apart: {int(correct.sum())} views match it, the best margin "
+        return (f"twin not told apart: {_views(int(correct.sum()))} match it, the best margin "
                 f"{float(np.nanmax(margin[correct])):.3f} under planner.min_margin {min_margin:g}")
     near = told & (objective >= objective_fraction * np.nanmax(objective[correct]))
     mm = np.asarray(figures.detectable_mm, float)[near, part]
     deg = np.asarray(figures.detectable_deg, float)[near, part]
-    views = f"of the {int(near.sum())} views that match it within {objective_fraction:g} of its best objective"
+    views = f"of the {_views(int(near.sum()))} that match it within {objective_fraction:g} of its best objective"
     if not np.isfinite(mm).any() and not np.isfinite(deg).any():
         return f"errors not detectable: {views}, none pins its pose down (the points seen leave a direction free)"
     return (f"errors not detectable: {views}, the smallest detectable errors are "
             f"{_bound(np.nanmin(mm), 'mm')} and {_bound(np.nanmin(deg), 'deg')}; expected under "
             f"{error_fraction:g} x its tolerance ({error_fraction * tolerance_mm:.2f} mm, "
             f"{error_fraction * tolerance_deg:.2f} deg) in one view")
+
+
+def _views(count: int) -> str:
+    return f"{count} view{'' if count == 1 else 's'}"
 
 
 def _bound(value: float, unit: str) -> str:

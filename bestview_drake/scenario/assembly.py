@@ -89,6 +89,9 @@ class CycleConfig:
             uses, in (0, 1].
         exact_max_views: routes through up to this many views are ordered exactly (Held-Karp
             dynamic programming); beyond, by OR-Tools' routing solver (guided local search).
+        budget_s: the cycle time the route must fit (`bestview plan --cycle-budget-s`); null: none.
+            Shorter than one view is an input error: under one stop's settle and capture here
+            (`least_budget_s`), under the plan's cheapest view alone once planned.
     """
 
     settle_s: float = 0.3
@@ -96,6 +99,7 @@ class CycleConfig:
     match_s: float = 0.1
     speed_factor: float = 0.5
     exact_max_views: int = 12
+    budget_s: typing.Optional[float] = None
 
 
 @dataclass
@@ -158,8 +162,18 @@ def check_assembly(config: AssemblyConfig, where: Where) -> None:
     for name in ("grid_n_phi", "grid_n_theta"):
         if not 1 <= getattr(config, name) <= 100:
             fail(where, name, "an integer in [1, 100]", getattr(config, name))
+    if cycle.budget_s is not None and not (finite(cycle.budget_s) and cycle.budget_s >= least_budget_s(cycle)):
+        least = least_budget_s(cycle)
+        fail(at, "budget_s", f"null or seconds of at least one view's settle and capture ({least:.2f} s)",
+             cycle.budget_s)
     if not 1 <= cycle.exact_max_views <= 16:
         fail(at, "exact_max_views", "an integer in [1, 16] (Held-Karp's time grows as 2^n n^2)", cycle.exact_max_views)
+
+
+def least_budget_s(cycle: CycleConfig) -> float:
+    """The least cycle budget, seconds: one stop's settle and capture (a view costs at least those,
+    besides its motion and its match)."""
+    return cycle.settle_s + cycle.capture_s
 
 
 def part_tolerance(part: AssemblyPartConfig, default: ToleranceConfig) -> ToleranceConfig:
