@@ -171,3 +171,26 @@ def test_a_budget_under_the_plans_cheapest_view_is_refused():
     check_cycle_budget(0.4, CycleConfig())  # settle 0.3 + capture 0.1
     with pytest.raises(CycleBudgetError):
         check_cycle_budget(0.39, CycleConfig())
+
+
+def test_views_the_arm_cannot_reach_from_home_are_dropped_until_every_graded_one_can():
+    from bestview_drake.offline.assembly import EvaluationStats
+    from bestview_drake.offline.assembly_run import NO_WAY_FROM_HOME, _without_way_from_home
+    from bestview_drake.scenario.assembly import CoverConfig
+
+    objective = np.array([[1.0], [0.7], [0.75], [0.5]])  # only view 0 within 0.8 of the best, at first
+    small = np.full((4, 1), 0.1)
+    figures = PartFigures(objective, small, small, np.full((4, 1), 0.05), small)
+    q = np.zeros((4, 7)) + np.arange(4)[:, None]
+    blocked = {0.0, 2.0}  # no clear way from home to views 0 and 2
+
+    def path_between(a, b):
+        return None if float(b[0]) in blocked else np.vstack([a, b])
+
+    stats = EvaluationStats()
+    kept_figures, kept = _without_way_from_home(figures, q, np.full(7, -1.0), stats, path_between, np.array([2.0]),
+                                  np.array([1.0]), CoverConfig(), 0.02)
+    # without view 0, views 1 and 2 come within 0.8 of the best (0.75); view 2 is blocked too
+    assert np.isnan(kept[[0, 2]]).all() and np.isfinite(kept[[1, 3]]).all()
+    assert stats.unreachable == {0: NO_WAY_FROM_HOME, 2: NO_WAY_FROM_HOME}
+    assert np.isnan(kept_figures.objective[[0, 2], 0]).all() and kept_figures.objective[1, 0] == 0.7

@@ -40,6 +40,7 @@ Units: metres, seconds, mm and degrees as the column names say; joint angles rad
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import logging
@@ -122,8 +123,8 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
     timing = dict(speed_factor=cycle.speed_factor, settle_s=cycle.settle_s, capture_s=cycle.capture_s,
                   match_s=cycle.match_s, path_between=evaluator.clear_path())
     plan_start = time.perf_counter()
-    q = _without_way_from_home(figures, q, q_home, stats, timing["path_between"], tolerance_mm, tolerance_deg,
-                               cover, scenario.planner.min_margin)
+    figures, q = _without_way_from_home(figures, q, q_home, stats, timing["path_between"], tolerance_mm,
+                                        tolerance_deg, cover, scenario.planner.min_margin)
     plan = plan_assembly(figures, q, q_home, arm, tolerance_mm, tolerance_deg,
                          objective_fraction=cover.objective_fraction, error_fraction=cover.error_fraction,
                          min_margin=scenario.planner.min_margin, exact_max_candidates=cover.exact_max_candidates,
@@ -152,20 +153,33 @@ NO_WAY_FROM_HOME = "no clear path from home"
 
 
 def _without_way_from_home(figures, q, q_home, stats, path_between, tolerance_mm, tolerance_deg, cover,
-                           min_margin) -> np.ndarray:
-    """q with the rows made NaN (unreachable) of the verdict-grade candidates the arm cannot reach
-    from home by a clear path (`path_between`): a route through them could not close."""
+                           min_margin) -> tuple[PartFigures, np.ndarray]:
+    """The figures and q with the rows made NaN (unreachable, as the IK's) of the verdict-grade
+    candidates the arm cannot reach from home by a clear path (`path_between`): a route through
+    them could not close. Dropping a part's best view lowers the bar of its others
+    (`objective_fraction` of its best), so the grading is repeated until every verdict-grade
+    candidate has its way from home."""
     from bestview_drake.planning.assembly_plan import grade_matrix
 
     q = np.array(q, dtype=float)
-    reachable = np.all(np.isfinite(q), axis=1)
-    covers = grade_matrix(figures, reachable, tolerance_mm, tolerance_deg, cover.objective_fraction,
-                          cover.error_fraction, min_margin)
-    for i in np.flatnonzero(covers.any(axis=1)):
-        if path_between(q_home, q[i]) is None:
-            q[i] = np.nan
-            stats.unreachable[int(i)] = NO_WAY_FROM_HOME
-    return q
+    arrays = {f.name: np.array(getattr(figures, f.name), dtype=float) for f in dataclasses.fields(figures)}
+    cleared: set[int] = set()
+    while True:
+        reachable = np.all(np.isfinite(q), axis=1)
+        covers = grade_matrix(PartFigures(**arrays), reachable, tolerance_mm, tolerance_deg, cover.objective_fraction,
+                              cover.error_fraction, min_margin)
+        dropped = False
+        for i in (int(i) for i in np.flatnonzero(covers.any(axis=1)) if int(i) not in cleared):
+            if path_between(q_home, q[i]) is None:
+                q[i] = np.nan
+                for values in arrays.values():
+                    values[i] = np.nan
+                stats.unreachable[i] = NO_WAY_FROM_HOME
+                dropped = True
+            else:
+                cleared.add(i)
+        if not dropped:
+            return PartFigures(**arrays), q
 
 
 def cheapest_stop_s(plan: AssemblyPlan) -> float:
