@@ -89,6 +89,9 @@ class CycleConfig:
             uses, in (0, 1].
         exact_max_views: routes through up to this many views are ordered exactly (Held-Karp
             dynamic programming); beyond, by OR-Tools' routing solver (guided local search).
+        budget_s: the cycle time the route must fit (`bestview plan --cycle-budget-s`); null: none.
+            Shorter than one view is an input error: under one stop's settle and capture here
+            (`least_budget_s`), under the plan's cheapest view alone once planned.
     """
 
     settle_s: float = 0.3
@@ -96,14 +99,24 @@ class CycleConfig:
     match_s: float = 0.1
     speed_factor: float = 0.5
     exact_max_views: int = 12
+    budget_s: typing.Optional[float] = None
 
 
 @dataclass
 class AssemblyConfig:
-    """The assembly's plan (issue 27). Fields: `cover` (CoverConfig), `cycle` (CycleConfig)."""
+    """The assembly's plan (issue 27).
+
+    Fields:
+        cover: when a view judges a part (CoverConfig); cycle: what a view costs (CycleConfig).
+        grid_n_phi, grid_n_theta: the candidates of `bestview plan`: a phi x theta grid on each
+            part's view sphere (`offline.assembly.candidate_grid`; each candidate is rendered once
+            and judged for every part it sees, so the cost grows as parts x phi x theta).
+    """
 
     cover: CoverConfig = field(default_factory=CoverConfig)
     cycle: CycleConfig = field(default_factory=CycleConfig)
+    grid_n_phi: int = 3
+    grid_n_theta: int = 5
 
 
 def check_parts(parts: list[AssemblyPartConfig], where: Where, taken: typing.Iterable[str] = ()) -> None:
@@ -146,8 +159,21 @@ def check_assembly(config: AssemblyConfig, where: Where) -> None:
             fail(at, name, "a time in [0, 60] seconds", value)
     if not (finite(cycle.speed_factor) and 0 < cycle.speed_factor <= 1):
         fail(at, "speed_factor", "a fraction in (0, 1]", cycle.speed_factor)
+    for name in ("grid_n_phi", "grid_n_theta"):
+        if not 1 <= getattr(config, name) <= 100:
+            fail(where, name, "an integer in [1, 100]", getattr(config, name))
+    if cycle.budget_s is not None and not (finite(cycle.budget_s) and cycle.budget_s >= least_budget_s(cycle)):
+        least = least_budget_s(cycle)
+        fail(at, "budget_s", f"null or seconds of at least one view's settle and capture ({least:.2f} s)",
+             cycle.budget_s)
     if not 1 <= cycle.exact_max_views <= 16:
         fail(at, "exact_max_views", "an integer in [1, 16] (Held-Karp's time grows as 2^n n^2)", cycle.exact_max_views)
+
+
+def least_budget_s(cycle: CycleConfig) -> float:
+    """The least cycle budget, seconds: one stop's settle and capture (a view costs at least those,
+    besides its motion and its match)."""
+    return cycle.settle_s + cycle.capture_s
 
 
 def part_tolerance(part: AssemblyPartConfig, default: ToleranceConfig) -> ToleranceConfig:
