@@ -77,3 +77,82 @@ def test_the_telling_samples_of_a_keyed_cylinder_are_its_keyway_and_the_forecast
     told = seen_fraction(p_PM[telling], n_PM[telling], cameras, np.zeros(3), triangles, np.radians(30), (0.1, 2.0))
     assert abs(plain[0] - plain[1]) < 0.05
     assert told[0] > 0.2 and told[0] > 4 * told[1]
+
+
+def _stereo_cell():
+    """A camera 1 m above a floor (normals +z), looking down, its right imager B = 55 mm along +x_S
+    (= +x_W), and a bar 0.5 m above the floor over x in [0, 0.02] m: it hides x in [0, 0.04] from
+    the left imager and x in [-0.055, -0.015] from the right one alone (similar triangles)."""
+    B = 0.055
+    x = np.linspace(-0.2, 0.2, 401)
+    p_WM = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    n_WM = np.tile([0.0, 0.0, 1.0], (len(x), 1))
+    R_WS = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # x_S = +x, z_S = down
+    p_WC = np.array([[0.0, 0.0, 1.0]])
+    bar = trimesh.creation.box(extents=(0.08, 1.0, 0.01))
+    bar.apply_translation((0.04, 0.0, 0.5))
+    floor = trimesh.creation.box(extents=(2.0, 2.0, 0.01))
+    floor.apply_translation((0.0, 0.0, -0.0051))
+    return B, p_WM, n_WM, R_WS, p_WC, [(bar.vertices, bar.faces), (floor.vertices, floor.faces)]
+
+
+def test_a_point_only_the_right_imager_cannot_see_is_forecast_unseen():
+    from bestview_drake.sensing.view_proxy import seen_mask
+
+    B, p_WM, n_WM, R_WS, p_WC, triangles = _stereo_cell()
+    x = p_WM[:, 0]
+    p_WI = p_WC + B * R_WS[:, 0]  # the right imager: B along x_S
+    left = seen_mask(p_WM, n_WM, p_WC, np.zeros(3), triangles, np.radians(30), (0.1, 10.0))[0]
+    both = seen_mask(p_WM, n_WM, p_WC, np.zeros(3), triangles, np.radians(30), (0.1, 10.0), p_WI=p_WI)[0]
+    right_shadow = (x > -0.055 + 2e-3) & (x < -2e-3)
+    left_hidden = (x > 2e-3) & (x < 0.16 - 2e-3)
+    assert right_shadow.sum() > 30
+    assert left[right_shadow].all() and not both[right_shadow].any()  # the shadow: left sees, right not
+    assert not left[left_hidden].any() and not both[left_hidden].any()
+    clear = (x < -0.06) | (x > 0.17)
+    assert left[clear].all() and both[clear].all()
+
+
+def test_the_forecast_shadow_is_where_the_d400_effects_put_it():
+    """The ideal depth of the same cell, ray cast pixel by pixel, through `occlusion_shadow` with the
+    D400's own second imager (`second_imager_p_SR`): the samples it blanks are those the stereo
+    forecast calls unseen and the left imager alone sees."""
+    import open3d as o3d
+
+    from bestview_drake.sensing.d400 import D400Effects, occlusion_shadow, second_imager_p_SR
+    from bestview_drake.sensing.view_proxy import seen_mask
+
+    B, p_WM, n_WM, R_WS, p_WC, triangles = _stereo_cell()
+    W, H, f = 400, 5, 800.0
+    effects = D400Effects(fx_px=f, baseline_m=B, depth_min_m=0.1, depth_max_m=10.0)
+    p_WI = p_WC + R_WS @ second_imager_p_SR(effects)
+    scene = o3d.t.geometry.RaycastingScene()
+    for vertices, faces in triangles:
+        scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32)))
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    r_S = np.stack([(u - W / 2) / f, (v - H // 2) / f, np.ones_like(u, dtype=float)], axis=-1).reshape(-1, 3)
+    d_W = (R_WS @ (r_S / np.linalg.norm(r_S, axis=1, keepdims=True)).T).T
+    rays = np.concatenate([np.broadcast_to(p_WC, d_W.shape), d_W], axis=1).astype(np.float32)
+    t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+    depth = (t / np.linalg.norm(r_S, axis=1)).reshape(H, W)
+    shadow = occlusion_shadow(depth, f, B)[H // 2]
+    left = seen_mask(p_WM, n_WM, p_WC, np.zeros(3), triangles, np.radians(30), (0.1, 10.0))[0]
+    both = seen_mask(p_WM, n_WM, p_WC, np.zeros(3), triangles, np.radians(30), (0.1, 10.0), p_WI=p_WI)[0]
+    p_SM = (R_WS.T @ (p_WM - p_WC[0]).T).T
+    column = np.round(f * p_SM[:, 0] / p_SM[:, 2] + W / 2).astype(int)
+    inside = (column >= 0) & (column < W) & left
+    forecast_shadow = left & ~both
+    assert shadow[column[inside]].sum() > 30 and forecast_shadow.sum() > 30
+    agree = shadow[column[inside]] == forecast_shadow[inside]
+    assert agree.mean() > 0.97  # the two differ at most at the shadow's two edges (a pixel each)
+
+
+def test_the_look_at_rotations_are_the_view_spheres(demo_yaml):
+    from bestview_drake.offline.proxy import look_at_rotations
+    from bestview_drake.geometry.viewpoints import sensor_pose
+
+    p_WT = np.array([0.4, -0.1, 0.2])
+    views = [(0.3, -2.0), (1.2, 0.5), (1.5, 3.0)]
+    X = [sensor_pose(a, b, p_WT, 0.5, 0.7) for a, b in views]
+    R = look_at_rotations(np.array([x.translation() for x in X]), p_WT, 0.7)
+    np.testing.assert_allclose(R, np.array([x.rotation().matrix() for x in X]), atol=1e-9)

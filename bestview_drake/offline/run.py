@@ -78,9 +78,11 @@ def make_policy(scenario: Scenario, method: str, check, seed: int, cache=None, m
     planner = scenario.planner
     if method == "bo":
         def forecast(candidates):
-            p_WC = np.array([sphere.sensor_pose(a, b, r, rho).translation() for a, b, r, rho
-                             in zip(candidates.phi, candidates.theta, candidates.roll, candidates.rho)])
-            return candidate_forecast(scenario, model, p_WC, sphere.p_WC, planner.min_margin, assets)
+            X_WS = [sphere.sensor_pose(a, b, r, rho) for a, b, r, rho
+                    in zip(candidates.phi, candidates.theta, candidates.roll, candidates.rho)]
+            p_WC = np.array([X.translation() for X in X_WS])
+            R_WS = np.array([X.rotation().matrix() for X in X_WS])  # the roll places the second imager
+            return candidate_forecast(scenario, model, p_WC, sphere.p_WC, planner.min_margin, assets, R_WS=R_WS)
 
         use_forecast = planner.bo.forecast and model is not None
         return BoPolicy(sphere, check, planner.bo, seed, cache, forecast if use_forecast else None)

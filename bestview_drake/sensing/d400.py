@@ -462,10 +462,19 @@ def apply_d400_effects(depth_m: np.ndarray, K: np.ndarray, effects: D400Effects,
     return out
 
 
+def second_imager_p_SR(effects: D400Effects) -> np.ndarray | None:
+    """p_SR (3,), metres: the right imager R in the frame S of the left (reference) imager, the
+    depth image's optical frame: B along +x, the geometry `occlusion_shadow` and the left band
+    assume (a point at left pixel u appears at u - f B / z in the right image). None when the
+    shadows are off: what the right imager cannot see then still gets depth. The view forecast
+    (sensing/view_proxy.py) casts its rays to this point too."""
+    return np.array([effects.baseline_m, 0.0, 0.0]) if effects.shadows else None
+
+
 def occlusion_shadow(depth_m: np.ndarray, fx_px: float, baseline_m: float) -> np.ndarray:
     """(H, W) bool: the pixels of the left (reference) imager that the right imager cannot see.
 
-    The right imager sits at +B along x, so a point at left pixel u with disparity d = f B / z
+    The right imager sits at +B along x (`second_imager_p_SR`), so a point at left pixel u with disparity d = f B / z
     appears at x_r = u - d in the right image. A closer surface to its right hides it when it
     reaches over that column: min over u' > u of (u' - d(u')) < u - d(u) (a right-to-left running
     minimum along each row, compiled). Pixels without depth (0, NaN, +inf) hide nothing and are not

@@ -6,7 +6,11 @@ For a camera at p_WC looking at the view sphere's centre, a sample point M of th
   (the D400 drops grazing returns, sensing/d400.py);
 - it lies inside the camera's field of view and depth range;
 - the segment from M to the camera crosses no surface of the cell (scene, part, extra models):
-  one ray per (sample, camera) pair, cast with Open3D's RaycastingScene (Embree).
+  one ray per (sample, camera) pair, cast with Open3D's RaycastingScene (Embree);
+- the segment from M to each of the sensor's other imagers (`p_WI`: the D400's right imager,
+  `d400.second_imager_p_SR`) crosses none either: a stereo camera measures only what both its
+  imagers see, so a point the right imager cannot see lies in an occlusion shadow
+  (`d400.occlusion_shadow`) and gets no depth.
 The forecast is the seen fraction of all the part's samples, like the matcher's score is a
 fraction of the whole model, in [0, 1]. It ignores the robot (its own links rarely hide the part
 from the flange camera) and the sensor's noise; it costs about a millisecond per view for
@@ -25,16 +29,16 @@ import numpy as np
 def seen_fraction(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np.ndarray,
                   triangles_W: list[tuple[np.ndarray, np.ndarray]], half_fov_rad: float,
                   depth_range_m: tuple[float, float], max_incidence_deg: float = 75.0,
-                  chunk: int = 200_000) -> np.ndarray:
+                  chunk: int = 200_000, p_WI: np.ndarray | None = None) -> np.ndarray:
     """The fraction (V,) of the part's samples each camera sees (`seen_mask`'s mean)."""
     return seen_mask(p_WM, n_WM, p_WC, p_WT, triangles_W, half_fov_rad, depth_range_m, max_incidence_deg,
-                     chunk).mean(axis=1)
+                     chunk, p_WI).mean(axis=1)
 
 
 def seen_mask(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np.ndarray,
               triangles_W: list[tuple[np.ndarray, np.ndarray]], half_fov_rad: float,
               depth_range_m: tuple[float, float], max_incidence_deg: float = 75.0,
-              chunk: int = 200_000) -> np.ndarray:
+              chunk: int = 200_000, p_WI: np.ndarray | None = None) -> np.ndarray:
     """Which of the part's samples each camera sees: a mask (V, M).
 
     Args:
@@ -47,6 +51,8 @@ def seen_mask(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np.nda
         depth_range_m: (near, far) along the optical axis.
         max_incidence_deg: a sample seen more obliquely than this counts as unseen.
         chunk: rays cast per call (bounds the memory).
+        p_WI: (V, 3) or (V, K, 3) the positions of the camera's other imagers (the D400's right
+            one), each of which must see the sample unblocked too; None: the camera alone.
     """
     import open3d as o3d
 
@@ -69,14 +75,32 @@ def seen_mask(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np.nda
     in_cone = along > distance * np.cos(half_fov_rad)
     in_range = (along >= depth_range_m[0]) & (along <= depth_range_m[1])
     candidate = facing & in_cone & in_range
-    seen = np.zeros_like(candidate)
+    seen = candidate.copy()
     v_index, m_index = np.nonzero(candidate)
-    # Start each ray a little off the surface, towards the camera, so it does not hit its own face.
-    offset = 1e-4
-    for start in range(0, len(v_index), chunk):
-        v, m = v_index[start:start + chunk], m_index[start:start + chunk]
-        origins = p_WM[m] + offset * direction[v, m]
-        rays = np.concatenate([origins, direction[v, m]], axis=1).astype(np.float32)
-        hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
-        seen[v, m] = hit >= distance[v, m] - offset
+    seen[v_index, m_index] = _unblocked(scene, p_WM[m_index], p_WC[v_index], chunk)
+    if p_WI is not None:
+        p_WI = np.asarray(p_WI, dtype=np.float64).reshape(len(p_WC), -1, 3)
+        for k in range(p_WI.shape[1]):
+            v_index, m_index = np.nonzero(seen)
+            seen[v_index, m_index] = _unblocked(scene, p_WM[m_index], p_WI[v_index, k], chunk)
     return seen
+
+
+def _unblocked(scene, p_WM: np.ndarray, p_WE: np.ndarray, chunk: int) -> np.ndarray:
+    """(N,) bool: the segment from each sample p_WM (N, 3) to its eye p_WE (N, 3) crosses no surface.
+
+    Each ray starts a little off the surface, towards the eye, so it does not hit its own face.
+    """
+    import open3d as o3d
+
+    offset = 1e-4
+    to_eye = p_WE - p_WM
+    distance = np.linalg.norm(to_eye, axis=1)
+    direction = to_eye / np.maximum(distance, 1e-12)[:, None]
+    clear = np.zeros(len(p_WM), dtype=bool)
+    for start in range(0, len(p_WM), chunk):
+        part = slice(start, start + chunk)
+        rays = np.concatenate([p_WM[part] + offset * direction[part], direction[part]], axis=1).astype(np.float32)
+        hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+        clear[part] = hit >= distance[part] - offset
+    return clear
