@@ -62,16 +62,48 @@ def look_at_rotations(p_WC: np.ndarray, p_WT: np.ndarray, roll_rad: float) -> np
     return np.array([sensor_pose(a, b, np.zeros(3), 1.0, roll_rad).rotation().matrix() for a, b in zip(phi, theta)])
 
 
-def candidate_forecast(scenario: Scenario, model: SurfaceModel, p_WC: np.ndarray, p_WT: np.ndarray,
-                       min_margin: float = 0.0, assets: StationAssets | None = None, *,
-                       R_WS: np.ndarray | None = None, stereo: bool = True) -> np.ndarray:
-    """The forecast (V,) in [0, 1] of the objective from camera positions p_WC (V, 3) looking at p_WT.
+def forecast_samples(n: int) -> np.ndarray:
+    """The indices of the model's n samples the forecast casts: every k-th, at most MAX_SAMPLES."""
+    return np.arange(0, n, max(1, int(np.ceil(n / MAX_SAMPLES))))
+
+
+def samples_seen(scenario: Scenario, p_PM: np.ndarray, n_PM: np.ndarray, p_WC: np.ndarray, p_WT: np.ndarray,
+                 triangles: list[tuple[np.ndarray, np.ndarray]], *, R_WS: np.ndarray | None = None,
+                 stereo: bool = True) -> np.ndarray:
+    """(V, M) bool: which of the part's samples p_PM, n_PM (M, 3) (part frame, at the nominal X_WP)
+    the scenario's sensor at p_WC (V, 3) looking at p_WT sees (`sensing.view_proxy.seen_mask`).
 
     R_WS (V, 3, 3) are the sensors' orientations (their roll places the second imager); None:
     looking at p_WT at the scenario's `view_sphere.roll_deg` (`look_at_rotations`). With `stereo`
-    (and the D400's shadows on) a sample counts as seen only if the right imager sees it too;
-    False: the depth frame's imager alone (the forecast before issue 26, kept for
-    bench/forecast).
+    (and the D400's shadows on, `station.builder.d400_effects`) a sample counts as seen only if
+    the right imager (`d400.second_imager_p_SR`) sees it too; False: the depth frame's imager
+    alone (the forecast before issue 26, kept for bench/forecast).
+    """
+    X_WP = pose(scenario.part.X_WP)
+    camera = camera_model(scenario)
+    half_fov = min(np.arctan2(camera.width / 2, camera.K[0, 0]), np.arctan2(camera.height / 2, camera.K[1, 1]))
+    effects = d400_effects(scenario)
+    # The dropout's probability rises linearly from grazing_start_deg to grazing_full_deg: a cut at
+    # the middle keeps as many samples, in expectation, as the dropout does.
+    grazing = (effects.grazing_start_deg + effects.grazing_full_deg) / 2 if effects.grazing_dropout else 89.0
+    p_WC = np.atleast_2d(np.asarray(p_WC, dtype=float))
+    p_SR = second_imager_p_SR(effects) if stereo else None
+    p_WI = None
+    if p_SR is not None:
+        if R_WS is None:
+            R_WS = look_at_rotations(p_WC, p_WT, np.radians(scenario.view_sphere.roll_deg))
+        p_WI = p_WC + np.asarray(R_WS, dtype=float).reshape(-1, 3, 3) @ p_SR
+    p_WM = X_WP.multiply(np.asarray(p_PM, dtype=float).T).T
+    n_WM = (X_WP.rotation().matrix() @ np.asarray(n_PM, dtype=float).T).T
+    return seen_mask(p_WM, n_WM, p_WC, p_WT, triangles, half_fov, (camera.depth_min_m, camera.depth_max_m),
+                     max_incidence_deg=grazing, p_WI=p_WI)
+
+
+def candidate_forecast(scenario: Scenario, model: SurfaceModel, p_WC: np.ndarray, p_WT: np.ndarray,
+                       min_margin: float = 0.0, assets: StationAssets | None = None, *,
+                       R_WS: np.ndarray | None = None, stereo: bool = True) -> np.ndarray:
+    """The forecast (V,) in [0, 1] of the objective from camera positions p_WC (V, 3) looking at p_WT
+    with orientations R_WS (V, 3, 3) (None and `stereo`: see `samples_seen`).
 
     It is the part's seen fraction; for a near-symmetric part (`model.symmetries`) and a positive
     `min_margin` it is scaled as the objective is (offline/evaluation.py) by a forecast of the
@@ -80,25 +112,11 @@ def candidate_forecast(scenario: Scenario, model: SurfaceModel, p_WC: np.ndarray
     much of the part but not its keyway is forecast low, as it will score. The cell's surfaces
     are the station's files (`assets`; None: prepared here).
     """
-    X_WP = pose(scenario.part.X_WP)
-    camera = camera_model(scenario)
-    half_fov = min(np.arctan2(camera.width / 2, camera.K[0, 0]), np.arctan2(camera.height / 2, camera.K[1, 1]))
-    grazing = scenario.sensor.noise.grazing_start_deg if scenario.sensor.noise.enabled else 89.0
     triangles = cell_triangles(scenario, assets)
-    p_WC = np.atleast_2d(np.asarray(p_WC, dtype=float))
-    p_SR = second_imager_p_SR(d400_effects(scenario)) if stereo else None
-    p_WI = None
-    if p_SR is not None:
-        if R_WS is None:
-            R_WS = look_at_rotations(p_WC, p_WT, np.radians(scenario.view_sphere.roll_deg))
-        p_WI = p_WC + np.asarray(R_WS, dtype=float).reshape(-1, 3, 3) @ p_SR
 
     def seen(p_PM, n_PM):
-        step = max(1, int(np.ceil(len(p_PM) / MAX_SAMPLES)))
-        p_WM = X_WP.multiply(p_PM[::step].T).T
-        n_WM = (X_WP.rotation().matrix() @ n_PM[::step].T).T
-        return seen_mask(p_WM, n_WM, p_WC, p_WT, triangles, half_fov, (camera.depth_min_m, camera.depth_max_m),
-                         max_incidence_deg=grazing, p_WI=p_WI)
+        every = forecast_samples(len(p_PM))
+        return samples_seen(scenario, p_PM[every], n_PM[every], p_WC, p_WT, triangles, R_WS=R_WS, stereo=stereo)
 
     fraction = seen(model.p_PM, model.n_PM).mean(axis=1)
     if min_margin <= 0 or not model.symmetries:

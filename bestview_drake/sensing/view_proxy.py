@@ -25,20 +25,27 @@ from __future__ import annotations
 
 import numpy as np
 
+#: Rays start this far (metres) off their sample, along its normal: the matcher model's samples
+#: are voxel means of a dense sampling (perception/sampling.py) and lie up to 0.5 mm off the
+#: surface, most of them just inside it, where a ray started on the sample hits its own face at
+#: once (bench/forecast: 4 % of a tote view's samples were lost so with a 0.1 mm start along the
+#: ray). An occluder within 1 mm of the surface is no occluder at a D400's depth resolution.
+OFFSET_M = 1e-3
+
 
 def seen_fraction(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np.ndarray,
                   triangles_W: list[tuple[np.ndarray, np.ndarray]], half_fov_rad: float,
                   depth_range_m: tuple[float, float], max_incidence_deg: float = 75.0,
-                  chunk: int = 200_000, p_WI: np.ndarray | None = None) -> np.ndarray:
+                  chunk: int = 200_000, p_WI: np.ndarray | None = None, offset_m: float = OFFSET_M) -> np.ndarray:
     """The fraction (V,) of the part's samples each camera sees (`seen_mask`'s mean)."""
     return seen_mask(p_WM, n_WM, p_WC, p_WT, triangles_W, half_fov_rad, depth_range_m, max_incidence_deg,
-                     chunk, p_WI).mean(axis=1)
+                     chunk, p_WI, offset_m).mean(axis=1)
 
 
 def seen_mask(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np.ndarray,
               triangles_W: list[tuple[np.ndarray, np.ndarray]], half_fov_rad: float,
               depth_range_m: tuple[float, float], max_incidence_deg: float = 75.0,
-              chunk: int = 200_000, p_WI: np.ndarray | None = None) -> np.ndarray:
+              chunk: int = 200_000, p_WI: np.ndarray | None = None, offset_m: float = OFFSET_M) -> np.ndarray:
     """Which of the part's samples each camera sees: a mask (V, M).
 
     Args:
@@ -53,6 +60,8 @@ def seen_mask(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np.nda
         chunk: rays cast per call (bounds the memory).
         p_WI: (V, 3) or (V, K, 3) the positions of the camera's other imagers (the D400's right
             one), each of which must see the sample unblocked too; None: the camera alone.
+        offset_m: each ray starts this far off its sample along the normal, so that it does not
+            hit the face it lies on (`OFFSET_M`).
     """
     import open3d as o3d
 
@@ -77,30 +86,30 @@ def seen_mask(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np.nda
     candidate = facing & in_cone & in_range
     seen = candidate.copy()
     v_index, m_index = np.nonzero(candidate)
-    seen[v_index, m_index] = _unblocked(scene, p_WM[m_index], p_WC[v_index], chunk)
+    seen[v_index, m_index] = _unblocked(scene, p_WM[m_index], n_WM[m_index], p_WC[v_index], chunk, offset_m)
     if p_WI is not None:
         p_WI = np.asarray(p_WI, dtype=np.float64).reshape(len(p_WC), -1, 3)
         for k in range(p_WI.shape[1]):
             v_index, m_index = np.nonzero(seen)
-            seen[v_index, m_index] = _unblocked(scene, p_WM[m_index], p_WI[v_index, k], chunk)
+            seen[v_index, m_index] = _unblocked(scene, p_WM[m_index], n_WM[m_index], p_WI[v_index, k], chunk,
+                                                offset_m)
     return seen
 
 
-def _unblocked(scene, p_WM: np.ndarray, p_WE: np.ndarray, chunk: int) -> np.ndarray:
-    """(N,) bool: the segment from each sample p_WM (N, 3) to its eye p_WE (N, 3) crosses no surface.
-
-    Each ray starts a little off the surface, towards the eye, so it does not hit its own face.
-    """
+def _unblocked(scene, p_WM: np.ndarray, n_WM: np.ndarray, p_WE: np.ndarray, chunk: int,
+               offset_m: float) -> np.ndarray:
+    """(N,) bool: the segment to each eye p_WE (N, 3) from `offset_m` off its sample p_WM (N, 3)
+    along the normal n_WM (N, 3) crosses no surface."""
     import open3d as o3d
 
-    offset = 1e-4
-    to_eye = p_WE - p_WM
+    origin = p_WM + offset_m * n_WM
+    to_eye = p_WE - origin
     distance = np.linalg.norm(to_eye, axis=1)
     direction = to_eye / np.maximum(distance, 1e-12)[:, None]
     clear = np.zeros(len(p_WM), dtype=bool)
     for start in range(0, len(p_WM), chunk):
         part = slice(start, start + chunk)
-        rays = np.concatenate([p_WM[part] + offset * direction[part], direction[part]], axis=1).astype(np.float32)
+        rays = np.concatenate([origin[part], direction[part]], axis=1).astype(np.float32)
         hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
-        clear[part] = hit >= distance[part] - offset
+        clear[part] = hit >= distance[part] - 1e-5
     return clear
