@@ -43,6 +43,7 @@ from bestview_drake.offline.view_pipeline import (
 from bestview_drake.offline.policies import BoPolicy, grid_policy, random_policy
 from bestview_drake.offline.proxy import candidate_forecast
 from bestview_drake.offline.report import write_report
+from bestview_drake.offline.roll_rule import with_roll_rule
 from bestview_drake.offline.twins import twin_report
 from bestview_drake.offline.workers import LocalPool, check_workers
 from bestview_drake.perception.model import part_model
@@ -72,10 +73,13 @@ def make_policy(scenario: Scenario, method: str, check, seed: int, cache=None, m
     """The policy of a method ("bo", "grid", "random") for the scenario's sphere.
 
     BO with `planner.bo.forecast` gets each candidate's seen-fraction forecast (needs `model`; the
-    cell's surfaces from the station's files `assets`, None: prepared there).
+    cell's surfaces from the station's files `assets`, None: prepared there). BO and random search
+    roll too where the roll rule (offline/roll_rule.py, `planner.auto_roll`) opens it.
     """
     sphere = view_sphere(scenario)
     planner = scenario.planner
+    if method in ("bo", "random"):  # the grid stays 2-D
+        sphere = with_roll_rule(sphere, scenario, model, assets)
     if method == "bo":
         def forecast(candidates):
             X_WS = [sphere.sensor_pose(a, b, r, rho) for a, b, r, rho

@@ -121,6 +121,11 @@ class PlannerConfig:
             from it (a flipped part) by this much; below, the objective is scaled by margin /
             min_margin (a view that cannot tell the part from its twin is no inspection view).
             0 turns it off.
+        auto_roll: with the roll fixed (`view_sphere.roll_range_deg` empty), let the roll rule
+            (offline/roll_rule.py) open roll as a dimension of BO's and the random baseline's
+            search where the forecast says turning the D400's baseline shows more.
+        auto_roll_gain: the rule opens roll when the best forecast over its roll sweep beats the
+            best at the fixed roll by more than this fraction of it.
     """
 
     method: str = "bo"
@@ -132,6 +137,8 @@ class PlannerConfig:
     correct_add_rel: float = 0.1
     use_roi: bool = True
     min_margin: float = 0.02
+    auto_roll: bool = True
+    auto_roll_gain: float = 0.15
 
 
 def check_planner(planner: PlannerConfig, where: Where) -> None:
@@ -146,6 +153,8 @@ def check_planner(planner: PlannerConfig, where: Where) -> None:
         fail(where, "correct_add_rel", "a fraction of the diameter in (0, 1]", planner.correct_add_rel)
     if not (finite(planner.min_margin) and 0 <= planner.min_margin < 1):
         fail(where, "min_margin", "a score margin in [0, 1) (0 = off)", planner.min_margin)
+    if not (finite(planner.auto_roll_gain) and planner.auto_roll_gain >= 0):
+        fail(where, "auto_roll_gain", "a relative gain >= 0", planner.auto_roll_gain)
     check_cost(planner.cost, where.at("cost"))
     check_bo(planner.bo, where.at("bo"))
 
