@@ -130,12 +130,16 @@ def main() -> int:
         "",
         "## The rule's sweep",
         "",
+        "`at roll`: the roll of the sweep's best (on ties, the first of -90, -45, 0, 45, 90).",
+        "",
         "| scene | best forecast, roll 0 | best over the sweep | at roll (deg) | gain | roll opened |",
         "|---|---|---|---|---|---|",
         *[f"| {name} | {d.best_fixed:.3f} | {d.best_swept:.3f} | {d.best_roll_deg:.0f} | {d.gain:.2f} | "
           f"{'yes' if d.opened else 'no'} |" for name, d in table],
         "",
         f"## BO (50 views) with the rule (roll over +-90 deg) and without (roll 0), {args.seeds} seeds",
+        "",
+        "Wall times come from a 2-core machine shared with other work (load 7-11): they do not compare. The grid's best is bench/suite/results.md's (code 4dced31, 10 seeds' grid, the one-imager forecast does not enter it).",
         "",
         "| scene | grid's best (results.md) | arm | best objective per seed | median | best view's roll (deg) "
         "| median wall (s) |",
