@@ -131,6 +131,11 @@ class PlannerConfig:
             evaluated again with fresh depth noise (`offline.rescore`), every method alike: the
             ranking compares expected objectives, not the largest of noisy draws; 0: none.
         rescore_draws: the fresh noise draws of each re-scored view (its first draw counts too).
+        auto_roll: with the roll fixed (`view_sphere.roll_range_deg` empty), let the roll rule
+            (offline/roll_rule.py) open roll as a dimension of BO's and the random baseline's
+            search where the forecast says turning the D400's baseline shows more.
+        auto_roll_gain: the rule opens roll when the best forecast over its roll sweep beats the
+            best at the fixed roll by more than this fraction of it.
     """
 
     method: str = "bo"
@@ -144,6 +149,8 @@ class PlannerConfig:
     min_margin: float = 0.02
     rescore_views: int = 3
     rescore_draws: int = 4
+    auto_roll: bool = True
+    auto_roll_gain: float = 0.15
 
 
 def check_planner(planner: PlannerConfig, where: Where) -> None:
@@ -162,6 +169,8 @@ def check_planner(planner: PlannerConfig, where: Where) -> None:
         value = getattr(planner, name)
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             fail(where, name, "an integer >= 0", value)
+    if not (finite(planner.auto_roll_gain) and planner.auto_roll_gain >= 0):
+        fail(where, "auto_roll_gain", "a relative gain >= 0", planner.auto_roll_gain)
     check_cost(planner.cost, where.at("cost"))
     check_bo(planner.bo, where.at("bo"))
 
