@@ -27,6 +27,7 @@ from scipy.spatial import ConvexHull, cKDTree
 from bestview_drake.errors import MeshError
 from bestview_drake.io.atomic import atomic_path
 from bestview_drake.paths import cache_dir as cache_root
+from bestview_drake.perception.grid import PointGrid, point_grid
 from bestview_drake.perception.ppf import PpfTable, train_ppf
 from bestview_drake.perception.sampling import sample_oriented
 from bestview_drake.perception.symmetry import near_symmetries
@@ -37,6 +38,8 @@ _log = logging.getLogger(__name__)
 
 # Bumped whenever the model or the table changes, so that old caches are not reused.
 _FORMAT_VERSION = "1"
+#: The cells of the model's grid (`SurfaceModel.grid_D`), x d: about the ICP's finest distance.
+GRID_CELL_REL = 0.02
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,8 @@ class SurfaceModel:
         tree_D: KD-tree of p_PD.
         symmetries: the part's near-symmetries S (4, 4) in P (perception/symmetry.py), found
             when the model is loaded (not cached: they depend on the score's criteria too).
+        grid_D: p_PD and n_PD on a grid of cells of GRID_CELL_REL x d (`grid.point_grid`), made
+            here when not given: the ICP's closest points (`refine.py`).
     """
 
     diameter_m: float
@@ -68,6 +73,11 @@ class SurfaceModel:
     train_time_s: float
     tree_D: cKDTree = field(repr=False, compare=False)
     symmetries: tuple = field(default=(), repr=False, compare=False)
+    grid_D: PointGrid | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.grid_D is None and len(self.p_PD):
+            object.__setattr__(self, "grid_D", point_grid(self.p_PD, self.n_PD, GRID_CELL_REL * self.diameter_m))
 
     @property
     def radius_m(self) -> float:

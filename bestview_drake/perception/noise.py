@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -99,20 +100,75 @@ def _ray_fit_rms(q: np.ndarray, r: np.ndarray) -> np.ndarray:
     """(n,) the rms residual of the range r (n, k) fitted as a linear function of the direction q
     (n, k, 3; unit vectors) in each patch: the plane's fit along the rays, where the sensor errs (a
     principal-axes fit tilts towards the noise once it is as large as the patch is wide)."""
-    k = q.shape[1]
-    centre = q.mean(axis=1)
-    centre /= np.linalg.norm(centre, axis=1, keepdims=True)
-    helper = np.where(np.abs(centre[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
-    e_1 = np.cross(helper, centre)
-    e_1 /= np.linalg.norm(e_1, axis=1, keepdims=True)
-    e_2 = np.cross(centre, e_1)
-    dq = q - centre[:, None]
-    A = np.stack([np.ones(r.shape), np.einsum("nkj,nj->nk", dq, e_1), np.einsum("nkj,nj->nk", dq, e_2)], axis=2)
-    AtA = np.einsum("nki,nkj->nij", A, A) + 1e-18 * np.eye(3)
-    coefficients = np.linalg.solve(AtA, np.einsum("nki,nk->ni", A, r)[..., None])[..., 0]
-    residual = r - np.einsum("nki,ni->nk", A, coefficients)
-    # The residual's variance of a k-point fit of 3 parameters is (k - 3) / k of the noise's.
-    return np.sqrt(np.sum(residual**2, axis=1) / (k - 3))
+    return _ray_fit_kernel(np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(r, dtype=np.float64))
+
+
+@numba.njit(cache=True, nogil=True)
+def _ray_fit_kernel(q, r):
+    """`_ray_fit_rms`, compiled: per patch, the directions' mean c (normalized), two axes e_1, e_2
+    across it, the least-squares fit r = a + b (q - c) . e_1 + g (q - c) . e_2 (normal equations,
+    + 1e-18 I), and sqrt(sum residual^2 / (k - 3))."""
+    n, k = r.shape
+    out = np.empty(n)
+    A = np.empty((k, 3))
+    M = np.empty((3, 3))
+    v = np.empty(3)
+    x = np.empty(3)
+    for i in range(n):
+        c0 = c1 = c2 = 0.0
+        for j in range(k):
+            c0 += q[i, j, 0]
+            c1 += q[i, j, 1]
+            c2 += q[i, j, 2]
+        norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        c0, c1, c2 = c0 / norm, c1 / norm, c2 / norm
+        h0, h1, h2 = (0.0, 0.0, 1.0) if abs(c2) < 0.9 else (1.0, 0.0, 0.0)
+        a0, a1, a2 = h1 * c2 - h2 * c1, h2 * c0 - h0 * c2, h0 * c1 - h1 * c0
+        norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        a0, a1, a2 = a0 / norm, a1 / norm, a2 / norm
+        b0, b1, b2 = c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0
+        M[:] = 0.0
+        v[:] = 0.0
+        for j in range(k):
+            d0, d1, d2 = q[i, j, 0] - c0, q[i, j, 1] - c1, q[i, j, 2] - c2
+            A[j, 0], A[j, 1], A[j, 2] = 1.0, d0 * a0 + d1 * a1 + d2 * a2, d0 * b0 + d1 * b1 + d2 * b2
+            for u in range(3):
+                v[u] += A[j, u] * r[i, j]
+                for w in range(3):
+                    M[u, w] += A[j, u] * A[j, w]
+        for u in range(3):
+            M[u, u] += 1e-18
+        _solve3(M, v, x)
+        total = 0.0
+        for j in range(k):
+            e = r[i, j] - (A[j, 0] * x[0] + A[j, 1] * x[1] + A[j, 2] * x[2])
+            total += e * e
+        out[i] = math.sqrt(total / (k - 3))
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _solve3(M, v, x):
+    """x = M^-1 v for a (3, 3) M (changed in place) by Gaussian elimination with partial pivoting."""
+    for c in range(3):
+        pivot = c
+        for r in range(c + 1, 3):
+            if abs(M[r, c]) > abs(M[pivot, c]):
+                pivot = r
+        if pivot != c:
+            for k in range(3):
+                M[c, k], M[pivot, k] = M[pivot, k], M[c, k]
+            v[c], v[pivot] = v[pivot], v[c]
+        for r in range(c + 1, 3):
+            f = M[r, c] / M[c, c]
+            for k in range(c, 3):
+                M[r, k] -= f * M[c, k]
+            v[r] -= f * v[c]
+    for c in range(2, -1, -1):
+        total = v[c]
+        for k in range(c + 1, 3):
+            total -= M[c, k] * x[k]
+        x[c] = total / M[c, c]
 
 
 def inlier_distance_m(range_m, noise: DepthNoise, base_m: float, sigmas: float):

@@ -30,8 +30,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from bestview_drake.errors import PointCloudError
-from bestview_drake.perception.grid import cell_grid, column_runs, kernel_threads
-from bestview_drake.perception.noise import DepthNoise, measure_noise, normal_radius_m
+from bestview_drake.perception.grid import PointGrid, cell_grid, column_runs, kernel_threads, point_grid
+from bestview_drake.perception.noise import DepthNoise, inlier_distance_m, measure_noise, normal_radius_m
 from bestview_drake.perception.sampling import thin_by_normals
 from bestview_drake.scenario.matching import MatcherConfig
 
@@ -58,6 +58,8 @@ class SceneCloud:
         p_CV: (3,) the viewpoint.
         tree_Q: KD-tree of p_CQ, built once for the refinement and the scores.
         noise: the scan's depth noise (preset or measured; sigma 0 = none known).
+        grid_Q: p_CQ and n_CQ binned in cells of the inlier tolerance at the scene's farthest point
+            (`grid.point_grid`): the score's nearest-point lookups (`score.surface_matches`).
     """
 
     p_CQ: np.ndarray
@@ -67,6 +69,7 @@ class SceneCloud:
     p_CV: np.ndarray
     tree_Q: cKDTree = field(repr=False, compare=False)
     noise: DepthNoise = DepthNoise()
+    grid_Q: PointGrid | None = field(default=None, repr=False, compare=False)
 
     @property
     def empty(self) -> bool:
@@ -140,7 +143,12 @@ def prepare_scene(p_CQ: np.ndarray, n_CQ: np.ndarray | None, p_CV: np.ndarray, d
         n = estimate_normals(p, radius_m, p_CV, max(30, int(math.ceil(math.pi * (radius_m / spacing_m) ** 2))))
     p_fine, n_fine = check_cloud(p, n)
     p_sampled, n_sampled = thin_by_normals(p_fine, n_fine, config.sampling_rel * diameter_m)
-    return SceneCloud(p_fine, n_fine, p_sampled, n_sampled, p_CV, cKDTree(p_fine), noise)
+    grid = None
+    if len(p_fine):
+        range_m = float(np.max(np.linalg.norm(p_fine - p_CV, axis=1)))
+        grid = point_grid(p_fine, n_fine, float(inlier_distance_m(range_m, noise, config.score_distance_rel * diameter_m,
+                                                                  config.noise_sigmas)))
+    return SceneCloud(p_fine, n_fine, p_sampled, n_sampled, p_CV, cKDTree(p_fine), noise, grid)
 
 
 def scan_noise(p_CQ: np.ndarray, p_CV: np.ndarray, config: MatcherConfig) -> DepthNoise:

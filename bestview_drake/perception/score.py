@@ -32,6 +32,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from bestview_drake.geometry.poses import apply
+from bestview_drake.perception.grid import nearest_within
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import inlier_distance_m
 from bestview_drake.perception.scene import SceneCloud
@@ -70,15 +71,22 @@ def inlier_tolerance_m(p_CM: np.ndarray, model: SurfaceModel, scene: SceneCloud,
                              config.score_distance_rel * model.diameter_m, config.noise_sigmas)
 
 
-def surface_matches(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, scene_tree: cKDTree,
+def surface_matches(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, scene_tree: cKDTree | None,
                     config: MatcherConfig) -> np.ndarray:
     """Mask (D,) of the dense model points that lie on the scene surface at the pose X_CP: a scene
-    point within `inlier_tolerance_m` whose normal is within score_normal_deg of theirs."""
+    point within `inlier_tolerance_m` whose normal is within score_normal_deg of theirs.
+
+    The nearest scene point is looked up on the scene's grid (`SceneCloud.grid_Q`), or in
+    scene_tree (a KD-tree of scene.p_CQ) when the scene has none; both give the same points."""
     p_CM = apply(X_CP, model.p_PD)
     n_CM = model.n_PD @ X_CP[:3, :3].T
     tolerance = inlier_tolerance_m(p_CM, model, scene, config)
-    gap, nearest = scene_tree.query(p_CM, distance_upper_bound=float(tolerance.max()))
-    found = np.isfinite(gap) & (gap <= tolerance)
+    if scene.grid_Q is not None:
+        nearest = nearest_within(scene.grid_Q, p_CM, tolerance)
+        found = nearest >= 0
+    else:
+        gap, nearest = (scene_tree or scene.tree_Q).query(p_CM, distance_upper_bound=float(tolerance.max()))
+        found = np.isfinite(gap) & (gap <= tolerance)
     max_angle_deg = config.score_normal_deg
     matched = np.zeros(len(p_CM), dtype=bool)
     matched[found] = (np.einsum("ij,ij->i", n_CM[found], scene.n_CQ[nearest[found]])
