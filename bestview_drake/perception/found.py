@@ -37,7 +37,7 @@ from bestview_drake.geometry.poses import apply
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.scene import SceneCloud
 from bestview_drake.perception.score import inlier_tolerance_m, surface_matches
-from bestview_drake.perception.visibility import seen_through, silhouette_edges, visible_from
+from bestview_drake.perception.visibility import depth_buffers, silhouette_edges, through_in, visible_in
 from bestview_drake.scenario.matching import MatcherConfig
 
 
@@ -112,10 +112,11 @@ def found_evidence(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, con
     pixel_m = 2 * max(config.scene_voxel_rel * model.diameter_m, scene.noise.spacing_1m_m * range_m)
     ray = scene.p_CV - p_CM
     square = np.einsum("ij,ij->i", n_CM, ray) > math.cos(math.radians(SQUARE_FACING_DEG)) * np.linalg.norm(ray, axis=1)
-    unhidden = visible_from(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m, tolerance, np.inf) & square
-    visible = visible_from(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m, tolerance) & square
+    buffers = depth_buffers(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m)  # one splat for the three masks
+    unhidden = visible_in(buffers, tolerance, np.inf) & square
+    visible = visible_in(buffers, tolerance) & square
     matched = surface_matches(X_CP, model, scene, scene.tree_Q, config)
-    through = seen_through(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m, 2 * tolerance) & visible
+    through = through_in(buffers, 2 * tolerance) & visible
     jump_m = max(config.found_edge_rel * model.diameter_m, tolerance)
     good, bad = silhouette_edges(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m, tolerance, jump_m)
     return FoundEvidence(int(visible.sum()), int((matched & visible).sum()), int(through.sum()), good, bad,

@@ -36,7 +36,7 @@ from bestview_drake.perception.grid import nearest_within
 from bestview_drake.perception.model import SurfaceModel
 from bestview_drake.perception.noise import inlier_distance_m
 from bestview_drake.perception.scene import SceneCloud
-from bestview_drake.perception.visibility import seen_through, visible_from
+from bestview_drake.perception.visibility import depth_buffers, through_in, visible_in
 from bestview_drake.scenario.matching import MatcherConfig
 
 
@@ -77,20 +77,25 @@ def surface_matches(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, sc
     point within `inlier_tolerance_m` whose normal is within score_normal_deg of theirs.
 
     The nearest scene point is looked up on the scene's grid (`SceneCloud.grid_Q`), or in
-    scene_tree (a KD-tree of scene.p_CQ) when the scene has none; both give the same points."""
+    scene_tree (a KD-tree of scene.p_CQ; default scene.tree_Q) when the scene has none; both give
+    the same points."""
     p_CM = apply(X_CP, model.p_PD)
-    n_CM = model.n_PD @ X_CP[:3, :3].T
-    tolerance = inlier_tolerance_m(p_CM, model, scene, config)
+    return _on_surface(p_CM, model.n_PD @ X_CP[:3, :3].T, inlier_tolerance_m(p_CM, model, scene, config), scene,
+                       scene_tree, config)
+
+
+def _on_surface(p_CM: np.ndarray, n_CM: np.ndarray, tolerance: np.ndarray, scene: SceneCloud,
+                scene_tree: cKDTree | None, config: MatcherConfig) -> np.ndarray:
+    """`surface_matches` of the model points p_CM, n_CM (D, 3) at the pose, tolerances (D,)."""
     if scene.grid_Q is not None:
         nearest = nearest_within(scene.grid_Q, p_CM, tolerance)
         found = nearest >= 0
     else:
         gap, nearest = (scene_tree or scene.tree_Q).query(p_CM, distance_upper_bound=float(tolerance.max()))
         found = np.isfinite(gap) & (gap <= tolerance)
-    max_angle_deg = config.score_normal_deg
     matched = np.zeros(len(p_CM), dtype=bool)
     matched[found] = (np.einsum("ij,ij->i", n_CM[found], scene.n_CQ[nearest[found]])
-                      > math.cos(math.radians(max_angle_deg)))
+                      > math.cos(math.radians(config.score_normal_deg)))
     return matched
 
 
@@ -132,20 +137,17 @@ def score_pose(X_CP: np.ndarray, model: SurfaceModel, scene: SceneCloud, config:
     total = len(model.p_PD)
     if len(scene.p_CQ) == 0:
         return Score(0.0, 0.0, 0, 0, total, 0.0)
-    scene_tree = scene_tree or scene.tree_Q
-    matched = surface_matches(X_CP, model, scene, scene_tree, config)
     p_CM, n_CM = apply(X_CP, model.p_PD), model.n_PD @ X_CP[:3, :3].T
-    tolerance = float(np.median(inlier_tolerance_m(p_CM, model, scene, config)))
+    tolerances = inlier_tolerance_m(p_CM, model, scene, config)
+    matched = _on_surface(p_CM, n_CM, tolerances, scene, scene_tree, config)
+    tolerance = float(np.median(tolerances))
     pixel_m = 2 * max(config.scene_voxel_rel * model.diameter_m,
                       scene.noise.spacing_1m_m * float(np.linalg.norm(p_CM.mean(axis=0) - scene.p_CV)))
-    if visibility:
-        visible = visible_from(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m, tolerance)
-    else:
-        visible = np.zeros(total, dtype=bool)
+    buffers = depth_buffers(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m)
+    visible = visible_in(buffers, tolerance) if visibility else np.zeros(total, dtype=bool)
     seen = int(visible.sum())
-    through = int(seen_through(p_CM, n_CM, scene.p_CQ, scene.p_CV, pixel_m, 2 * tolerance).sum())
-    constraint = pose_constraint(apply(X_CP, model.p_PD[matched]), model.n_PD[matched] @ X_CP[:3, :3].T,
-                                 model.diameter_m / 2)
+    through = int(through_in(buffers, 2 * tolerance).sum())
+    constraint = pose_constraint(p_CM[matched], n_CM[matched], model.diameter_m / 2)
     if constraint < config.min_constraint:
         return Score(0.0, 0.0, int(matched.sum()), seen, total, constraint, through)
     on = max(0, int(matched.sum()) - through)

@@ -12,6 +12,7 @@ the model points in front of the rest of the model whose pixel's scene points al
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 
@@ -59,9 +60,7 @@ def visible_from(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.
     Returns:
         (M,) bool.
     """
-    occluder_m = tolerance_m if occluder_m is None else occluder_m
-    front, z_m, z_model, z_scene = _zbuffers(p_CM, n_CM, p_CQ, p_CV, pixel_m)
-    return front & (z_m <= z_model + tolerance_m) & (z_m <= z_scene + occluder_m)
+    return visible_in(depth_buffers(p_CM, n_CM, p_CQ, p_CV, pixel_m), tolerance_m, occluder_m)
 
 
 def seen_through(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.ndarray, pixel_m: float,
@@ -77,8 +76,28 @@ def seen_through(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.
     moved by up to spread_m, whose edges uncover slivers of what lies behind, is not ruled out by
     them. Other arguments as `visible_from`.
     """
+    buffers = _zbuffers(p_CM, n_CM, p_CQ, p_CV, pixel_m, int(np.ceil(spread_m / pixel_m)))
+    return through_in(buffers, tolerance_m, behind_m)
+
+
+def depth_buffers(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.ndarray, pixel_m: float) -> tuple:
+    """The z-buffers of the model points at one pose (arguments as `visible_from`), for a caller that
+    asks `visible_in` and `through_in` of them (one splat for both): (front, z_m, z_model,
+    z_scene), (M,) each, as `_zbuffers`."""
+    return _zbuffers(p_CM, n_CM, p_CQ, p_CV, pixel_m)
+
+
+def visible_in(buffers: tuple, tolerance_m: float, occluder_m: float | None = None) -> np.ndarray:
+    """`visible_from` of the z-buffers `depth_buffers` gave: (M,) bool."""
+    front, z_m, z_model, z_scene = buffers
+    occluder_m = tolerance_m if occluder_m is None else occluder_m
+    return front & (z_m <= z_model + tolerance_m) & (z_m <= z_scene + occluder_m)
+
+
+def through_in(buffers: tuple, tolerance_m: float, behind_m: float | None = None) -> np.ndarray:
+    """`seen_through` (no spread) of the z-buffers `depth_buffers` gave: (M,) bool."""
+    front, z_m, z_model, z_scene = buffers
     behind_m = tolerance_m if behind_m is None else behind_m
-    front, z_m, z_model, z_scene = _zbuffers(p_CM, n_CM, p_CQ, p_CV, pixel_m, int(np.ceil(spread_m / pixel_m)))
     return front & (z_m <= z_model + tolerance_m) & np.isfinite(z_scene) & (z_scene > z_m + behind_m)
 
 
@@ -103,14 +122,22 @@ def _zbuffers(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.nda
     scene = np.full(size * size, np.inf)
     model = np.full(size * size, np.inf)
     pixel_M = np.where(front, (v_m + half) * size + u_m + half, 0)
-    np.minimum.at(scene, (v_q[occluders] + half) * size + u_q[occluders] + half, z_q[occluders])
-    np.minimum.at(model, pixel_M[front], z_m[front])
+    _splat_min(scene, (v_q[occluders] + half) * size + u_q[occluders] + half, z_q[occluders])
+    _splat_min(model, pixel_M[front], z_m[front])
     if spread_px > 0:
         from scipy.ndimage import minimum_filter
 
         y, x = np.mgrid[-spread_px:spread_px + 1, -spread_px:spread_px + 1]
         scene = minimum_filter(scene.reshape(size, size), footprint=x**2 + y**2 <= spread_px**2, mode="nearest").ravel()
     return front, z_m, model[pixel_M], scene[pixel_M]
+
+
+@numba.njit(cache=True, nogil=True)
+def _splat_min(buffer, index, value):
+    """buffer[index[i]] = min(buffer[index[i]], value[i]) for every i (np.minimum.at, compiled)."""
+    for i in range(len(index)):
+        if value[i] < buffer[index[i]]:
+            buffer[index[i]] = value[i]
 
 
 def silhouette_edges(p_CM: np.ndarray, n_CM: np.ndarray, p_CQ: np.ndarray, p_CV: np.ndarray, pixel_m: float,
