@@ -12,7 +12,9 @@ render + effects + cloud + match, the target's figure (<= 0.1 s). One thread
 (`workers.limit_threads`), so the figures are one core's. The load average before and after
 the run is written with the table: other work on the machine inflates the times.
 With --before, the table shows a CSV of an earlier run (the same command on another commit)
-next to this one.
+next to this one. With --before-tree DIR (a checkout of the commit to compare with) each scene is
+timed twice in turn, in a fresh process each: first on DIR's code (PYTHONPATH=DIR), then on this
+tree's, so both see the same load.
 """
 
 from __future__ import annotations
@@ -77,6 +79,9 @@ def main() -> int:
     parser.add_argument("--only", default="", help="comma-separated scene names (default all)")
     parser.add_argument("--csv", type=Path, default=None, help="write the per-scene figures here")
     parser.add_argument("--before", type=Path, default=None, help="a CSV of an earlier run, shown next to this one")
+    parser.add_argument("--before-tree", type=Path, default=None,
+                        help="a checkout of the commit to compare with: each scene timed on its code, then on this tree's")
+    parser.add_argument("--before-label", default="", help="what the before figures are (a commit), for the report")
     parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
@@ -86,20 +91,22 @@ def main() -> int:
         scenes = [p for p in scenes if p.stem in args.only.split(",")]
     load_before = os.getloadavg()
     start = time.perf_counter()
-    rows = []
+    rows, before = [], {}
     for path in scenes:
-        row = scene_figures(path, args.views)
+        if args.before_tree:
+            before[path.stem] = _in_process(path, args.views, args.before_tree.resolve())
+            row = _in_process(path, args.views, Path(__file__).resolve().parents[2])
+        else:
+            row = scene_figures(path, args.views)
         rows.append(row)
         _log.info("%s: view %.3f s (match %.3f s), %d views, %d found", row["scene"], row["view"], row["match"],
                   row["views"], row["found"])
     wall_s = time.perf_counter() - start
     load_after = os.getloadavg()
     if args.csv:
-        with args.csv.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-    before = {}
+        _write(args.csv, rows)
+        if before:
+            _write(args.csv.with_name(args.csv.stem + "_before.csv"), list(before.values()))
     if args.before:
         with args.before.open() as f:
             before = {r["scene"]: r for r in csv.DictReader(f)}
@@ -108,6 +115,29 @@ def main() -> int:
     if args.out:
         args.out.write_text(text)
     return 0
+
+
+def _write(path: Path, rows: list[dict]) -> None:
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]), extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _in_process(path: Path, views: int, tree: Path) -> dict:
+    """`scene_figures` of one scene in a fresh process on the code of `tree` (PYTHONPATH)."""
+    import json
+
+    code = ("import json, sys; sys.argv = ['x']; from pathlib import Path; "
+            f"sys.path.insert(0, {str(Path(__file__).resolve().parent)!r}); import per_view_suite as b; "
+            "b.limit_threads(); "
+            f"print('ROW ' + json.dumps(b.scene_figures(Path({str(path.resolve())!r}), {views})))")
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=tree, capture_output=True, text=True, check=True)
+    line = [x for x in done.stdout.splitlines() if x.startswith("ROW ")][-1]
+    row = json.loads(line[4:])
+    row["tree"] = str(tree)
+    return row
 
 
 def _commit() -> str:
@@ -128,7 +158,10 @@ def report(rows, before, args, load_before, load_after, wall_s) -> str:
              "(other work on the machine inflates the times).", "",
              f"Per scene: the medians (s) over {args.views} reachable views of the 8 x 8 grid (the first reachable "
              "view left out). view = render + effects + cloud + match (the target: <= 0.1 s); detectable is "
-             "timed apart. found: views whose match is found.", ""]
+             "timed apart. found: views whose match is found."
+             + (f" Before: {args.before_label or 'the earlier run'}"
+                + (", each scene timed on it just before this tree's run, in fresh processes." if args.before_tree
+                   else ".") if before else ""), ""]
     head = "| scene | views | found | render | effects | cloud | match | view | view p90 | detectable |"
     rule = "|---|---|---|---|---|---|---|---|---|---|"
     if before:
