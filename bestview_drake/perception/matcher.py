@@ -34,7 +34,7 @@ from bestview_drake.perception.noise import DepthNoise
 from bestview_drake.perception.nominal import Nominal, near_roi, nominal_of
 from bestview_drake.perception.refine import icp_target, refine_pose
 from bestview_drake.perception.scene import Roi, SceneCloud, prepare_scene
-from bestview_drake.perception.score import score_pose
+from bestview_drake.perception.score import score_pose, surface_matches
 from bestview_drake.scenario.matching import MatcherConfig
 
 _log = logging.getLogger(__name__)
@@ -104,8 +104,9 @@ def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config
     # coarse ICP stages): what a backwards part would score.
     X_best = hypotheses[best].X_CP
     target = icp_target(model) if model.symmetries else None
-    rivals += [fit(score_pose(refine_pose(X_best @ S, model, scene, config, target, fine=False), model, scene,
-                              config, visibility=False)) for S in model.symmetries]
+    # (`fit` reads only the matched count: `surface_matches` is all of the score it needs.)
+    rivals += [int(surface_matches(refine_pose(X_best @ S, model, scene, config, target, fine=False), model, scene,
+                                   None, config).sum()) / len(model.p_PD) for S in model.symmetries]
     margin = fit(scores[best]) - max(rivals, default=0.0) if chosen.score > 0 else 0.0
     evidence = found_evidence(X_best, model, scene, config, chosen.score)
     return Match(X_best, chosen.score, chosen.score_visible, float(hypotheses[best].votes),
