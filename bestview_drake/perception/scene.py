@@ -30,7 +30,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from bestview_drake.errors import PointCloudError
-from bestview_drake.perception.grid import PointGrid, cell_grid, column_runs, kernel_threads, point_grid
+from bestview_drake.perception.grid import (MAX_GRID_CELLS, PointGrid, cell_grid, column_runs, kernel_threads,
+                                            point_grid)
 from bestview_drake.perception.noise import DepthNoise, inlier_distance_m, measure_noise, normal_radius_m
 from bestview_drake.perception.sampling import thin_by_normals
 from bestview_drake.scenario.matching import MatcherConfig
@@ -59,7 +60,9 @@ class SceneCloud:
         tree_Q: KD-tree of p_CQ, built once for the refinement and the scores.
         noise: the scan's depth noise (preset or measured; sigma 0 = none known).
         grid_Q: p_CQ and n_CQ binned in cells of the inlier tolerance at the scene's farthest point
-            (`grid.point_grid`): the score's nearest-point lookups (`score.surface_matches`).
+            (`grid.point_grid`): the score's nearest-point lookups (`score.surface_matches`); None
+            when the box of p_CQ would need more than `grid.MAX_GRID_CELLS` of them (a whole
+            scan): tree_Q answers then.
     """
 
     p_CQ: np.ndarray
@@ -146,8 +149,11 @@ def prepare_scene(p_CQ: np.ndarray, n_CQ: np.ndarray | None, p_CV: np.ndarray, d
     grid = None
     if len(p_fine):
         range_m = float(np.max(np.linalg.norm(p_fine - p_CV, axis=1)))
-        grid = point_grid(p_fine, n_fine, float(inlier_distance_m(range_m, noise, config.score_distance_rel * diameter_m,
-                                                                  config.noise_sigmas)))
+        edge_m = float(inlier_distance_m(range_m, noise, config.score_distance_rel * diameter_m, config.noise_sigmas))
+        # A crop's box holds a few hundred thousand such cells; a whole scan's would need larger
+        # cells, each with many points: the KD-tree serves it better.
+        if np.prod(np.floor((p_fine.max(axis=0) - p_fine.min(axis=0)) / edge_m) + 1) <= MAX_GRID_CELLS:
+            grid = point_grid(p_fine, n_fine, edge_m)
     return SceneCloud(p_fine, n_fine, p_sampled, n_sampled, p_CV, cKDTree(p_fine), noise, grid)
 
 
