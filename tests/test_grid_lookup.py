@@ -61,10 +61,11 @@ def test_the_compiled_icp_moves_as_open3ds_point_to_plane_icp_with_a_tukey_kerne
     distance = 0.01
     target = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
     target.normals = o3d.utility.Vector3dVector(n)
-    expected = o3d.pipelines.registration.registration_icp(
+    registration = o3d.pipelines.registration
+    expected = registration.registration_icp(
         o3d.geometry.PointCloud(o3d.utility.Vector3dVector(source)), target, distance, np.eye(4),
-        o3d.pipelines.registration.TransformationEstimationPointToPlane(o3d.pipelines.registration.TukeyLoss(k=distance)),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=15)).transformation
+        registration.TransformationEstimationPointToPlane(registration.TukeyLoss(k=distance)),
+        registration.ICPConvergenceCriteria(max_iteration=15)).transformation
     lookup = point_grid(p, n, 0.003)
     found = _icp_kernel(np.ascontiguousarray(source), lookup.arrays(), lookup.n, distance, 15)
     assert np.allclose(found, expected, atol=1e-7)

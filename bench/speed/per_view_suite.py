@@ -80,7 +80,7 @@ def main() -> int:
     parser.add_argument("--csv", type=Path, default=None, help="write the per-scene figures here")
     parser.add_argument("--before", type=Path, default=None, help="a CSV of an earlier run, shown next to this one")
     parser.add_argument("--before-tree", type=Path, default=None,
-                        help="a checkout of the commit to compare with: each scene timed on its code, then on this tree's")
+                        help="a checkout of the commit to compare with: each scene on its code, then on this tree's")
     parser.add_argument("--before-label", default="", help="what the before figures are (a commit), for the report")
     parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
     args = parser.parse_args()
@@ -170,7 +170,8 @@ def report(rows, before, args, load_before, load_after, wall_s) -> str:
     lines += [head, rule]
     for r in rows:
         line = (f"| {r['scene']} | {r['views']} | {r['found']} | {r['render']:.3f} | {r['effects']:.3f} | "
-                f"{r['cloud']:.3f} | {r['match']:.3f} | {r['view']:.3f} | {r['view_p90']:.3f} | {r['detectable']:.3f} |")
+                f"{r['cloud']:.3f} | {r['match']:.3f} | {r['view']:.3f} | {r['view_p90']:.3f} | "
+                f"{r['detectable']:.3f} |")
         if before:
             b = before.get(r["scene"])
             line += (f" {float(b['match']):.3f} | {float(b['view']):.3f} | {b['found']} |" if b else " - | - | - |")
