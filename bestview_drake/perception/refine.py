@@ -3,14 +3,15 @@
 Like HALCON's sparse and dense pose refinement (thesis section 4.6), the distances from the scene
 points to the planes of their closest model points are minimized (Chen and Medioni 1992; Open3D's
 point-to-plane ICP with a Tukey kernel, `registration_icp`, step for step: `_icp_kernel`, compiled
-with numba, the closest points looked up on a cell grid of the model, `grid.PointGrid`). The
-model's normals are exact (from the mesh), so the scene is the moving cloud. Before each stage,
-scene points whose closest model point is farther than the stage's distance or whose normal disagrees with it are left out (Rusinkiewicz and
-Levoy 2001's normal compatibility): the support under a part lies on the plane of its bottom face
-but faces the other way, and would otherwise pull the pose. Three stages shrink the distance from
-0.1 d, the accuracy of a PPF pose, to the score's inlier tolerance at the part's range (which
-follows the scan's depth noise, `noise.py`; no stage is narrower than it); like HALCON, the first two (on a
-subsample of the scene) refine every hypothesis, the last (on all scene points) only the best.
+with numba, the closest points looked up on a cell grid of the model, `grid.PointGrid`). The model's
+normals are exact (from the mesh), so the scene is the moving cloud. Before each stage, scene points
+whose closest model point is farther than the stage's distance or whose normal disagrees with it are
+left out (Rusinkiewicz and Levoy 2001's normal compatibility): the support under a part lies on the
+plane of its bottom face but faces the other way, and would otherwise pull the pose. Three stages
+shrink the distance from 0.1 d, the accuracy of a PPF pose, to the score's inlier tolerance at the
+part's range (which follows the scan's depth noise, `noise.py`; no stage is narrower than it); like
+HALCON, the first two (on a subsample of the scene) refine every hypothesis, the last (on all scene
+points) only the best.
 """
 
 from __future__ import annotations
