@@ -113,9 +113,10 @@ def match_scene(backend: Backend, model: SurfaceModel, scene: SceneCloud, config
     # coarse ICP stages): what a backwards part would score.
     X_best = hypotheses[best].X_CP
     target = icp_target(model) if model.symmetries else None
+    # (`fit` reads only the matched count: `surface_matches` is all of the score it needs.)
     for S in model.symmetries:
         X_twin = refine_pose(X_best @ S, model, scene, config, target, fine=False)
-        rivals.append((fit(score_pose(X_twin, model, scene, config, visibility=False)), X_twin))
+        rivals.append((int(surface_matches(X_twin, model, scene, None, config).sum()) / len(model.p_PD), X_twin))
     rival = max(rivals, key=lambda r: r[0], default=(0.0, None))
     margin = fit(scores[best]) - rival[0] if chosen.score > 0 else 0.0
     telling, margin_sigma = (_telling_and_noise(X_best, rival[1], model, scene, config) if chosen.score > 0
@@ -139,11 +140,11 @@ def _telling_and_noise(X_best: np.ndarray, X_rival: np.ndarray | None, model: Su
     the fewest over the twins) on the scan at the chosen pose.
     """
     total = len(model.p_PD)
-    on_best = surface_matches(X_best, model, scene, scene.tree_Q, config)
+    on_best = surface_matches(X_best, model, scene, None, config)
     telling = min((int(np.count_nonzero(on_best & mask)) / total for mask in model.telling_PD), default=float("nan"))
     if X_rival is None:
         return telling, float("nan")
-    on_rival = surface_matches(X_rival, model, scene, scene.tree_Q, config)
+    on_rival = surface_matches(X_rival, model, scene, None, config)
     discordant = int(np.count_nonzero(on_best != on_rival))
     return telling, math.sqrt(max(discordant, 1)) / total
 
