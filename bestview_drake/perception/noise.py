@@ -35,6 +35,8 @@ import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
+from bestview_drake.geometry.small_solve import solve_in_place
+
 #: Plane fits of this many nearest neighbours (the point itself included) measure the noise: about
 #: a 6 x 6 pixel patch, wide enough to span a quantized sensor's depth steps, small against a part.
 NOISE_NEIGHBOURS = 32
@@ -138,37 +140,16 @@ def _ray_fit_kernel(q, r):
                     M[u, w] += A[j, u] * A[j, w]
         for u in range(3):
             M[u, u] += 1e-18
-        _solve3(M, v, x)
+        x[:] = v
+        if solve_in_place(M, x) == 0.0:  # a degenerate neighbourhood: no fit, an outlier to the median
+            out[i] = np.inf
+            continue
         total = 0.0
         for j in range(k):
             e = r[i, j] - (A[j, 0] * x[0] + A[j, 1] * x[1] + A[j, 2] * x[2])
             total += e * e
         out[i] = math.sqrt(total / (k - 3))
     return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _solve3(M, v, x):
-    """x = M^-1 v for a (3, 3) M (changed in place) by Gaussian elimination with partial pivoting."""
-    for c in range(3):
-        pivot = c
-        for r in range(c + 1, 3):
-            if abs(M[r, c]) > abs(M[pivot, c]):
-                pivot = r
-        if pivot != c:
-            for k in range(3):
-                M[c, k], M[pivot, k] = M[pivot, k], M[c, k]
-            v[c], v[pivot] = v[pivot], v[c]
-        for r in range(c + 1, 3):
-            f = M[r, c] / M[c, c]
-            for k in range(c, 3):
-                M[r, k] -= f * M[c, k]
-            v[r] -= f * v[c]
-    for c in range(2, -1, -1):
-        total = v[c]
-        for k in range(c + 1, 3):
-            total -= M[c, k] * x[k]
-        x[c] = total / M[c, c]
 
 
 def inlier_distance_m(range_m, noise: DepthNoise, base_m: float, sigmas: float):

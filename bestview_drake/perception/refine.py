@@ -22,6 +22,7 @@ import numba
 import numpy as np
 
 from bestview_drake.geometry.poses import apply, invert
+from bestview_drake.geometry.small_solve import solve_in_place
 from bestview_drake.perception.grid import PointGrid, nearest_one, nearest_within, point_grid
 from bestview_drake.perception.model import GRID_CELL_REL, SurfaceModel
 from bestview_drake.perception.noise import inlier_distance_m
@@ -163,36 +164,13 @@ def _correspond(p, target, distance_m, nearest):
 
 @numba.njit(cache=True, nogil=True)
 def _solve6(A, b):
-    """(ok, x): A x = b for a symmetric (6, 6) A by Gaussian elimination with partial pivoting;
-    ok false (x 0) when |det A| < 1e-6 or is not finite, as Open3D's SolveLinearSystemPSD."""
+    """(ok, x): A x = b for a symmetric (6, 6) A (`geometry.small_solve`); ok false (x 0) when
+    |det A| < 1e-6 or is not finite, as Open3D's SolveLinearSystemPSD."""
     M = A.copy()
     x = b.copy()
-    det = 1.0
-    for c in range(6):
-        pivot = c
-        for r in range(c + 1, 6):
-            if abs(M[r, c]) > abs(M[pivot, c]):
-                pivot = r
-        if pivot != c:
-            det = -det
-            for k in range(6):
-                M[c, k], M[pivot, k] = M[pivot, k], M[c, k]
-            x[c], x[pivot] = x[pivot], x[c]
-        det *= M[c, c]
-        if M[c, c] == 0.0:
-            return False, np.zeros(6)
-        for r in range(c + 1, 6):
-            f = M[r, c] / M[c, c]
-            for k in range(c, 6):
-                M[r, k] -= f * M[c, k]
-            x[r] -= f * x[c]
+    det = solve_in_place(M, x)
     if not (abs(det) >= 1e-6 and math.isfinite(det)):
         return False, np.zeros(6)
-    for c in range(5, -1, -1):
-        total = x[c]
-        for k in range(c + 1, 6):
-            total -= M[c, k] * x[k]
-        x[c] = total / M[c, c]
     return True, x
 
 
