@@ -51,7 +51,7 @@ def planned(tmp_path_factory):
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
         status = main(["plan", str(scenario), "--out", str(out), "--grid-phi", "1", "--grid-theta", "2"])
-    return {"status": status, "stderr": stderr.getvalue(), "scenario": load_scenario(scenario),
+    return {"status": status, "stderr": stderr.getvalue(), "scenario": load_scenario(scenario), "out": out,
             "stops": _read_csv(out / "assembly_plan.csv"), "parts": _read_csv(out / "parts.csv"),
             "summary": json.loads((out / "summary.json").read_text())}
 
@@ -194,3 +194,73 @@ def test_views_the_arm_cannot_reach_from_home_are_dropped_until_every_graded_one
     assert np.isnan(kept[[0, 2]]).all() and np.isfinite(kept[[1, 3]]).all()
     assert stats.unreachable == {0: NO_WAY_FROM_HOME, 2: NO_WAY_FROM_HOME}
     assert np.isnan(kept_figures.objective[[0, 2], 0]).all() and kept_figures.objective[1, 0] == 0.7
+
+
+def _scene_objects(path):
+    """scene.html's SetObject commands by path (the recorded Meshcat messages, decoded)."""
+    import base64
+    import re
+
+    import umsgpack
+
+    objects = {}
+    for payload in re.findall(r'atob\("([A-Za-z0-9+/=]+)"\)', path.read_text()):
+        command = umsgpack.unpackb(base64.b64decode(payload))
+        if command.get("type") == "set_object":
+            objects[command["path"]] = command["object"]
+    return objects
+
+
+def _positions(obj) -> np.ndarray:
+    array = obj["geometries"][0]["data"]["attributes"]["position"]["array"]
+    data = array.data if hasattr(array, "data") else array
+    return np.frombuffer(data, dtype=np.float32).reshape(-1, 3)
+
+
+def test_the_route_is_drawn_one_frustum_per_stop_and_a_line_from_home_and_back(planned):
+    from bestview_drake.offline.assembly_view import FRUSTUM_DEPTH_M
+
+    objects = _scene_objects(planned["out"] / "scene.html")
+    views = planned["summary"]["views_chosen"]
+    frusta = sorted(p for p in objects if p.startswith("/route/frustum_"))
+    assert frusta == [f"/route/frustum_{k}" for k in range(1, views + 1)]
+    stops = planned["stops"]
+    for k, path in enumerate(frusta):
+        edges = _positions(objects[path])
+        assert edges.shape == (16, 3)  # 8 edges: 4 from the sensor, 4 around the far rectangle
+        p_WS = np.array([float(stops[k][key]) for key in "xyz"])
+        assert np.allclose(edges[0], p_WS, atol=1e-5)  # frustum k sits at stop k's sensor position
+        assert np.linalg.norm(edges[1] - p_WS) > FRUSTUM_DEPTH_M
+    route = objects["/route/path"]
+    assert route["object"]["type"] == "Line"
+    vertices = _positions(route)
+    assert len(vertices) == views + 2
+    assert np.allclose(vertices[0], vertices[-1])  # from home and back
+    p_stops = np.array([[float(row[key]) for key in "xyz"] for row in stops])
+    assert np.allclose(vertices[1:-1], p_stops[:-1], atol=1e-5)  # the stops in route order
+    assert np.allclose(vertices[-1], p_stops[-1], atol=1e-5)  # home: the csv's last row
+    # every part is drawn: the first as the station's part, the others as extra models by name
+    names = [p.name for p in planned["scenario"].parts]
+    for model in ["part", *names[1:]]:
+        assert any(p.startswith(f"/drake/visualizer/{model}/") for p in objects), model
+    assert objects["/route/stops"]["object"]["type"] == "Points"
+
+
+def test_the_timeline_has_one_bar_per_stop_and_sums_to_the_cycle(planned, tmp_path):
+    from bestview_drake.offline.assembly_view import TIMELINE_PNG, write_timeline
+
+    png = planned["out"] / TIMELINE_PNG
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
+    assert TIMELINE_PNG in (planned["out"] / "report.html").read_text()
+    bars = write_timeline(tmp_path / TIMELINE_PNG, planned["stops"])  # the bars as the axes hold them
+    summary = planned["summary"]
+    assert sum(b.duration_s for b in bars) == pytest.approx(summary["cycle_s"], rel=1e-5)
+    stops = {b.stop for b in bars}
+    assert stops == {f"stop {k}" for k in range(1, summary["views_chosen"] + 1)} | {"home"}
+    for phase, key in (("motion", "motion_s"), ("settle", "settle_s"), ("match", "match_s")):
+        drawn = sum(b.duration_s for b in bars if b.phase == phase)
+        assert drawn == pytest.approx(summary["cycle_breakdown_s"][key], rel=1e-5)
+    ends = sorted(b.start_s + b.duration_s for b in bars)
+    assert ends[-1] == pytest.approx(summary["cycle_s"], rel=1e-5)
+    starts = sorted(b.start_s for b in bars)
+    assert starts[0] == 0.0 and all(a < b for a, b in zip(starts, starts[1:]))  # end to end, no overlap

@@ -26,7 +26,10 @@ Steps:
      (`no_view_reason`);
    - `summary.json`: the views chosen, the set cover's method and its lower bound (the LP
      relaxation's optimum rounded up: the chosen count is optimal when they meet), the cycle and
-     its breakdown, the naive plan's cycle, the evaluations spent and the time.
+     its breakdown, the naive plan's cycle, the evaluations spent and the time;
+   - `scene.html`: the cell, the parts, the robot at the first stop, the stops' frusta numbered in
+     route order and the route from home and back; `report.html` with `cycle_timeline.png`, the
+     cycle's timeline, one bar per stop (`offline.assembly_view`).
 
 A part no view judges is named (`parts.csv`, `summary.json`'s `unjudged`); the others are still
 planned. A cycle budget (`assembly.cycle.budget_s`) shorter than one view is an input error
@@ -63,6 +66,7 @@ _log = logging.getLogger(__name__)
 
 #: The files the plan writes.
 PLAN_CSV, PARTS_CSV, SUMMARY_JSON = "assembly_plan.csv", "parts.csv", "summary.json"
+SCENE_HTML, REPORT_HTML = "scene.html", "report.html"
 #: parts.csv's status of a part no candidate judges.
 NO_VIEW = "no verdict-grade view"
 
@@ -144,8 +148,21 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
         write_text_atomic(tmp / PLAN_CSV, _csv(stops))
         write_text_atomic(tmp / PARTS_CSV, _csv(parts))
         write_text_atomic(tmp / SUMMARY_JSON, json.dumps(_finite(summary), indent=2, allow_nan=False) + "\n")
+        _draw(tmp, scenario, plan, grid, q, evaluator.checker.sensor_pose_at(q_home), names, stops, parts, summary)
     return AssemblyRunResult(plan, summary, parts, stops, out_dir / PLAN_CSV, out_dir / PARTS_CSV,
                              out_dir / SUMMARY_JSON)
+
+
+def _draw(out_dir: Path, scenario: Scenario, plan: AssemblyPlan, grid, q, X_WS_home, names, stops, parts,
+          summary) -> None:
+    """scene.html (the route) and report.html with its timeline (`offline.assembly_view`)."""
+    from bestview_drake.offline import assembly_view
+
+    start = time.perf_counter()
+    assembly_view.write_route_scene(out_dir / SCENE_HTML, scenario, plan, grid, q, X_WS_home, names, stops)
+    assembly_view.write_timeline(out_dir / assembly_view.TIMELINE_PNG, stops)
+    assembly_view.write_report(out_dir / REPORT_HTML, summary, stops, parts)
+    _log.info("drawn: %s, %s (%.1f s)", SCENE_HTML, REPORT_HTML, time.perf_counter() - start)
 
 
 #: The reason a reachable candidate is dropped when the arm has no clear way to it from home.

@@ -1,7 +1,8 @@
 """A Meshcat scene written as one self-contained HTML page, with no server.
 
 `StaticMeshcat` records the drawing commands that `offline/meshcat_view.py` gives a Drake
-`Meshcat` (`SetObject` of a point cloud, `SetLineSegments`, `SetCameraPose`, `SetProperty`) and
+`Meshcat` (`SetObject` of a point cloud, `SetLineSegments`, `SetCameraPose`, `SetProperty`; and
+`SetPolyline`, a line strip Drake's Meshcat has no call for) and
 `draw_illustration` draws a station's illustration geometry as Drake's `MeshcatVisualizer` does.
 `StaticHtml` packs the commands as Meshcat's messages (msgpack, the three.js JSON of meshcat-python's
 geometry classes) into Drake's own viewer page (`share/drake/geometry/meshcat.html` with its
@@ -90,6 +91,13 @@ class StaticMeshcat:
         vertices[:, 0::2], vertices[:, 1::2] = start, end
         material = g.LineBasicMaterial(color=_hex(_rgba(rgba)), linewidth=line_width)
         self._commands.append(SetObject(g.LineSegments(g.PointsGeometry(vertices), material), path=_path(path)).lower())
+
+    def SetPolyline(self, path: str, points, line_width: float = 1.0, rgba=(0.1, 0.1, 0.9, 1.0)) -> None:
+        """One line through the columns of `points` (3, K), metres, in order (a three.js `Line`:
+        K vertices, K - 1 segments)."""
+        vertices = np.asarray(points, dtype=np.float32)
+        material = g.LineBasicMaterial(color=_hex(_rgba(rgba)), linewidth=line_width)
+        self._commands.append(SetObject(g.Line(g.PointsGeometry(vertices), material), path=_path(path)).lower())
 
     def SetCameraPose(self, camera_in_world, target_in_world) -> None:
         """The viewer's camera at `camera_in_world` looking at `target_in_world` (3,), as Drake's."""

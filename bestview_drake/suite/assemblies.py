@@ -22,6 +22,13 @@ The assemblies:
   turned 0 and 90 degrees, and one on its front face (`suite.parts.pin_connector`: the fourth pin
   tells a half turn apart, so the connectors are near-symmetric).
 
+- `housing_six_connectors`: a 240 x 120 x 60 mm housing with six pin connectors: four on its top,
+  each turned its own way, one on its front face (-y) and one on its end facing the robot (-x).
+- `tote_parts`: twelve parts of the library (`suite.parts`) on the floor of a 380 x 280 mm tote
+  with 70 mm walls, in three rows of four: the walls hide the parts along them from low views, the
+  two bottles (86-90 mm high) hide the connector between them from the side, and seven of them
+  are near-symmetric (a half turn maps them onto themselves but for one small feature).
+
 Every part sits on its fixture's surface (touching, not overlapping), and the numbers are written
 with fixed formats, so two runs give identical bytes.
 """
@@ -40,7 +47,7 @@ import trimesh
 
 from bestview_drake.demo_scene import box_piece, concatenate, save_obj, union
 from bestview_drake.suite.generate import CELL_YAML
-from bestview_drake.suite.parts import pin_connector, to_trimesh
+from bestview_drake.suite.parts import PARTS, pin_connector, to_trimesh
 
 _log = logging.getLogger(__name__)
 
@@ -62,8 +69,9 @@ def tab_bolt() -> trimesh.Trimesh:
     return to_trimesh(washer + tab + head + stud)
 
 
-#: The parts' meshes by file stem.
-MESHES = {"tab_bolt": tab_bolt, "pin_connector": pin_connector}
+#: The parts' meshes by file stem: the tab bolt and the part library's.
+MESHES = {"tab_bolt": tab_bolt, "pin_connector": pin_connector,
+          **{name: part.build for name, part in PARTS.items() if name != "pin_connector"}}
 
 
 @dataclass(frozen=True)
@@ -77,7 +85,9 @@ class PlacedPart:
 
 #: The parts' tolerances by mesh (translation mm, rotation deg): a small part's turn is seen less
 #: well than its shift (a 24 mm bolt's detectable turn was 1.5-7 degrees where its shift was 0.5-1 mm).
-TOLERANCES = {"tab_bolt": (2.0, 8.0), "pin_connector": (2.0, 6.0)}
+#: The library's larger parts (50-90 mm) show their turn better: 4 degrees.
+TOLERANCES = {"tab_bolt": (2.0, 8.0), "pin_connector": (2.0, 6.0),
+              **{name: (2.0, 4.0) for name in PARTS if name != "pin_connector"}}
 #: The wrong mounting's shift (mm) and turn (degrees), beyond every tolerance.
 WRONG_SHIFT_MM, WRONG_TURN_DEG = 4.0, 20.0
 
@@ -109,6 +119,38 @@ ASSEMBLIES = (
                PlacedPart("conn_top_b", "pin_connector", (0.045, 0.010, 0.060, 0, 0, 90)),
                # on the front face (-y of A, towards the robot's... right side): P's z along -y of A
                PlacedPart("conn_front", "pin_connector", (0.0, -0.050, 0.030, 90, 0, 0))),
+    ),
+    Assembly(
+        "housing_six_connectors", "a housing with four connectors on top, one on its front face and one on its end",
+        boxes=(((-0.12, -0.06, 0.0), (0.12, 0.06, 0.060)),),
+        parts=(PlacedPart("conn_1", "pin_connector", (-0.075, -0.030, 0.060, 0, 0, 0)),
+               PlacedPart("conn_2", "pin_connector", (0.000, 0.030, 0.060, 0, 0, 90)),
+               PlacedPart("conn_3", "pin_connector", (0.075, -0.030, 0.060, 0, 0, 180)),
+               PlacedPart("conn_4", "pin_connector", (0.075, 0.033, 0.060, 0, 0, 270)),
+               # on the front face (-y of A): P's z along -y of A
+               PlacedPart("conn_front", "pin_connector", (-0.040, -0.060, 0.030, 90, 0, 0)),
+               # on the end facing the robot (-x of A): P's z along -x of A, its pins' row vertical
+               PlacedPart("conn_end", "pin_connector", (-0.120, 0.0, 0.030, 0, -90, 0))),
+    ),
+    Assembly(
+        "tote_parts", "twelve library parts on the floor of a tote with 70 mm walls",
+        boxes=(((-0.196, -0.146, 0.0), (0.196, 0.146, 0.006)),      # the floor
+               ((-0.196, -0.146, 0.006), (0.196, -0.140, 0.076)),   # the walls: front (-y),
+               ((-0.196, 0.140, 0.006), (0.196, 0.146, 0.076)),     # back (+y),
+               ((-0.196, -0.140, 0.006), (-0.190, 0.140, 0.076)),   # near the robot (-x),
+               ((0.190, -0.140, 0.006), (0.196, 0.140, 0.076))),    # far (+x)
+        parts=(PlacedPart("keyed_flange", "keyed_flange", (-0.1425, -0.093, 0.006, 0, 0, 15)),
+               PlacedPart("plate", "demo_part", (-0.0475, -0.093, 0.006, 0, 0, 0)),
+               PlacedPart("valve", "valve_body", (0.0475, -0.093, 0.006, 0, 0, 90)),
+               PlacedPart("bracket", "angle_bracket", (0.1425, -0.093, 0.006, 0, 0, 180)),
+               PlacedPart("bottle_tab", "tabbed_bottle", (-0.1425, 0.0, 0.006, 0, 0, 0)),
+               PlacedPart("connector_a", "pin_connector", (-0.0475, 0.0, 0.006, 0, 0, 0)),
+               PlacedPart("bottle_nozzle", "nozzle_bottle", (0.0475, 0.0, 0.006, 0, 0, 45)),
+               PlacedPart("block", "chamfered_block", (0.1425, 0.0, 0.006, 0, 0, 90)),
+               PlacedPart("cylinder", "keyed_cylinder", (-0.1425, 0.093, 0.006, 0, 0, 30)),
+               PlacedPart("oval", "tabbed_oval", (-0.0475, 0.093, 0.006, 0, 0, 0)),
+               PlacedPart("connector_b", "pin_connector", (0.0475, 0.093, 0.006, 0, 0, 90)),
+               PlacedPart("bolt", "tab_bolt", (0.1425, 0.093, 0.006, 0, 0, 60))),
     ),
 )
 
