@@ -47,7 +47,7 @@ def check_one_part_options(args: argparse.Namespace, parts: int) -> None:
 def run_assembly_plan(args: argparse.Namespace, scenario) -> int:
     """Plans the assembly of the loaded `scenario` into `args.out`; prints the plan; the exit status."""
     from bestview_drake.io.atomic import output_lock
-    from bestview_drake.offline.assembly_run import check_cycle_budget, plan_assembly_run
+    from bestview_drake.offline.assembly_run import REPORT_HTML, SCENE_HTML, check_cycle_budget, plan_assembly_run
     from bestview_drake.scenario import apply_overlay, overlay_of
 
     parts = len(scenario.parts)
@@ -78,7 +78,8 @@ def run_assembly_plan(args: argparse.Namespace, scenario) -> int:
           f"{_seconds(s['naive']['cycle_s'])}); {s['evaluations']['candidates']} candidates, "
           f"{s['evaluations']['renders']} renders, {s['evaluations']['matches']} matches in "
           f"{s['time_s']['wall_s']:.1f} s")
-    print(f"plan: {result.plan_csv}; parts: {result.parts_csv}; summary: {result.summary_json}")
+    print(f"plan: {result.plan_csv}; parts: {result.parts_csv}; summary: {result.summary_json}; "
+          f"route: {result.summary_json.parent / SCENE_HTML}; report: {result.summary_json.parent / REPORT_HTML}")
     status = 0
     unjudged = [row for row in result.parts if row["reason"]]
     if unjudged:

@@ -49,7 +49,7 @@ STOPS_PATH = "/route/stops"
 #: How far the frusta reach, metres (the parts' view spheres are 0.3-0.5 m).
 FRUSTUM_DEPTH_M = 0.25
 #: The stop numbers' height, metres.
-LABEL_HEIGHT_M = 0.03
+LABEL_HEIGHT_M = 0.04
 #: The timeline's phases, in the order a stop spends them, with their colours.
 PHASES = (("motion_s", "motion", "#4c72b0"), ("settle_s", "settle", "#dd8452"),
           ("capture_s", "capture", "#55a868"), ("match_s", "match", "#c44e52"))
@@ -96,11 +96,11 @@ def draw_route(meshcat: StaticMeshcat, scenario, plan, grid, q: np.ndarray, X_WS
     scene_graph = diagram.GetSubsystemByName("scene_graph")
     meshcat.draw_illustration(scene_graph, scene_graph.GetMyContextFromRoot(context))
 
-    p_WP = np.array([np.asarray(grid_part_translation(p)) for p in scenario.parts])
+    p_WP = np.array([np.asarray(_part_position(p)) for p in scenario.parts])
     p_home = np.asarray(X_WS_home.translation(), dtype=float)
     route = np.column_stack([p_home, *[grid[v].X_WS.translation() for v in plan.views], p_home])
     target = 0.5 * (p_WP.mean(axis=0) + route.mean(axis=1))  # the parts and the stops in sight
-    eye = target + np.array([0.25, -1.0, 0.55])
+    eye = target + np.array([0.2, -0.8, 0.45])
     forward = (target - eye) / np.linalg.norm(target - eye)
     right = np.cross(forward, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
@@ -113,20 +113,20 @@ def draw_route(meshcat: StaticMeshcat, scenario, plan, grid, q: np.ndarray, X_WS
         rgba = Rgba(*colors[k - 1][:3], 1.0)
         start, end = frustum_segments(X_WS, camera.K, camera.width, camera.height, depth=FRUSTUM_DEPTH_M)
         meshcat.SetLineSegments(FRUSTUM_PATH.format(stop=k), start, end, 2.0, rgba)
-        start, end = label_segments(str(k), X_WS.translation() + 0.01 * up + 0.01 * right, right, up,
+        start, end = label_segments(str(k), X_WS.translation() + 0.03 * up + 0.02 * right, right, up,
                                     LABEL_HEIGHT_M)
         meshcat.SetLineSegments(LABEL_PATH.format(stop=k), start, end, 3.0, rgba)
     meshcat.SetPolyline(ROUTE_PATH, route, 3.0, Rgba(0.05, 0.05, 0.05, 1.0))
     cloud = PointCloud(route.shape[1])
     cloud.mutable_xyzs()[:] = route
     meshcat.SetObject(STOPS_PATH, cloud, point_size=0.015, rgba=Rgba(0.05, 0.05, 0.05, 1.0))
-    start, end = label_segments("0", p_home + 0.01 * up, right, up, LABEL_HEIGHT_M)
+    start, end = label_segments("0", p_home + 0.03 * up + 0.02 * right, right, up, LABEL_HEIGHT_M)
     meshcat.SetLineSegments(HOME_PATH, start, end, 3.0, Rgba(0.05, 0.05, 0.05, 1.0))
     meshcat.SetCameraPose(eye, target)
     return {"frusta": len(plan.views), "route_vertices": route.shape[1]}
 
 
-def grid_part_translation(part) -> np.ndarray:
+def _part_position(part) -> np.ndarray:
     """A part's nominal position p_WP (3,), metres."""
     from bestview_drake.scenario import pose
 
