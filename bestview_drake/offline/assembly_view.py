@@ -137,8 +137,8 @@ def route_legend(plan, grid, stops: list[dict], names: list[str]) -> str:
     """scene.html's legend: each stop's colour, view and the parts it judges."""
     css = lambda c: "rgb({},{},{})".format(*(int(255 * x) for x in c[:3]))  # noqa: E731
     colors = stop_colors(len(plan.views))
-    items = [("#0d0d0d", f"the route (black squares on the sensor's positions): home (0) through the {len(plan.views)} stops and back, "
-                         f"{stops[-1]['cumulative_s']:.2f} s")] if stops else []
+    items = [("#0d0d0d", f"the route (black squares on the sensor's positions): home (0) through the "
+                         f"{len(plan.views)} stops and back, {stops[-1]['cumulative_s']:.2f} s")] if stops else []
     for k, (view, row) in enumerate(zip(plan.views, stops), start=1):
         judges = str(row["judges"]).replace(";", ", ") or "none first (rescans only)"
         items.append((css(colors[k - 1]), f"stop {k}: view {view} (made for {names[grid[view].owner]}), "
@@ -221,7 +221,8 @@ def write_report(path: Path, summary: dict, stops: list[dict], parts: list[dict]
              ("set cover", f"{summary['set_cover']['method']}, lower bound {summary['set_cover']['lower_bound']}"),
              ("unjudged", ", ".join(summary["unjudged"]) or "none"), ("cycle (s)", summary["cycle_s"]),
              ("naive plan's cycle (s)", summary["naive"]["cycle_s"]),
-             ("candidates / renders / matches", "{candidates} / {renders} / {matches}".format(**summary["evaluations"])),
+             ("candidates / renders / matches",
+              "{candidates} / {renders} / {matches}".format(**summary["evaluations"])),
              ("wall time (s)", summary["time_s"]["wall_s"])]
     facts_html = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(_text(v))}</td></tr>" for k, v in facts)
     page = f"""<!DOCTYPE html>
