@@ -21,6 +21,14 @@ real cell (cli/cells.py: --dry-run, --yes); --record records it too.
 
 Exit status: 0 pass, 1 fail, 3 undetermined, 4 missing (nothing that is the part near its nominal
 pose); 2 for bad input (as every subcommand).
+
+On an assembly (a scenario with more than one part; `--plan` the folder of `bestview plan` on it,
+with assembly_plan.csv) the plan's route runs on the twin and every part gets its verdict
+(`online.assembly_inspect`): verdict.json and verdicts.csv in --out; rescans of the parts left
+undetermined within --cycle-budget-s (default: the scenario's assembly.cycle.budget_s). Its exit
+status is the worst part's: 1 if any fails, else 4 if any is missing, else 3 if any is
+undetermined, else 0. --record, --replay, --robot, --camera and Meshcat are the one-part
+inspection's (Meshcat is not opened on an assembly).
 """
 
 from __future__ import annotations
@@ -30,7 +38,7 @@ import logging
 import time
 from pathlib import Path
 
-from bestview_drake.cli.args import duration, in_place, nonnegative_int, output_dir, port
+from bestview_drake.cli.args import duration, in_place, nonnegative_int, output_dir, port, positive_float
 from bestview_drake.cli.cells import add_cell_options, open_cell, real_cell_asked
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import check_output_dir
@@ -67,6 +75,9 @@ def add_inspect_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--port", type=port, default=None, help="Meshcat port (default: first free of 7000-7099)")
     parser.add_argument("--duration", type=duration, default=0.0,
                         help="seconds to keep Meshcat served after the run (default 0; replay.html stays)")
+    parser.add_argument("--cycle-budget-s", type=positive_float, default=None,
+                        help="an assembly: the cycle the rescans must fit, seconds (default: the scenario's "
+                             "assembly.cycle.budget_s; shorter than one view: an input error)")
     add_cell_options(parser)
     parser.set_defaults(run=run_inspect)
     return parser
@@ -90,6 +101,11 @@ def run_inspect(args: argparse.Namespace) -> int:
         check_output_dir(args.record, "--record")
     scenario = load_scenario(args.scenario, [overlay_of({"seed": args.seed})], "the command line")
     truth = load_truth(args.truth) if args.truth is not None else None
+    if len(scenario.parts) > 1:
+        return _inspect_assembly(args, scenario, truth)
+    if args.cycle_budget_s is not None:
+        raise BestviewError(f"--cycle-budget-s: inspects an assembly (a scenario with parts:); {args.scenario} has "
+                            "one part")
     load_plan(args.plan)  # a missing or broken views.csv is an input error before any work
     with output_dir(args.out) as out:
         meshcat = _meshcat(args.port) if args.meshcat else None
@@ -116,6 +132,34 @@ def run_inspect(args: argparse.Namespace) -> int:
         while time.monotonic() < deadline:
             time.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
     return EXIT_STATUS[verdict.status]
+
+
+def _inspect_assembly(args: argparse.Namespace, scenario, truth) -> int:
+    """`inspect` on an assembly (`online.assembly_inspect`): the route on the twin, a verdict per part."""
+    from bestview_drake.offline.assembly_run import check_cycle_budget
+    from bestview_drake.online.assembly_inspect import load_assembly_plan, run_assembly_inspection, \
+        write_assembly_verdicts
+
+    if args.replay is not None or args.record is not None or real_cell_asked(args) or args.dry_run:
+        raise BestviewError(f"inspect: {args.scenario} is an assembly of {len(scenario.parts)} parts, inspected on the "
+                            "twin; --record, --replay, --robot, --camera and --dry-run inspect one part")
+    check_cycle_budget(args.cycle_budget_s, scenario.assembly.cycle)  # one line, before any work
+    load_assembly_plan(args.plan, [p.name for p in scenario.parts])  # a missing or broken plan: input error
+    with output_dir(args.out) as out:
+        result = run_assembly_inspection(scenario, args.plan, truth, args.cycle_budget_s)
+        files = write_assembly_verdicts(out, result, scenario, args.plan)
+    for name, verdict in result.verdicts.items():
+        print(f"{name}: {verdict.summary()}")
+    c = result
+    breakdown = {key: sum(getattr(s, key) for s in c.stops) for key in ("motion_s", "settle_s", "capture_s", "match_s")}
+    planned = "" if c.planned_cycle_s is None else f" (planned {c.planned_cycle_s:.2f} s)"
+    print(f"{c.status.upper()}: cycle {c.cycle_s:.2f} s measured{planned}: motion {breakdown['motion_s']:.2f}, "
+          f"settle {breakdown['settle_s']:.2f}, capture {breakdown['capture_s']:.2f}, "
+          f"match {breakdown['match_s']:.2f}; "
+          f"{len([s for s in c.stops if s.kind != 'home'])} stops, {c.rescans} rescans")
+    for name, path in files.items():
+        print(f"{name}: {in_place(path, out, args.out)}")
+    return EXIT_STATUS[result.status]
 
 
 def _inspect_real_cell(args: argparse.Namespace, scenario, truth, out: Path, meshcat):
