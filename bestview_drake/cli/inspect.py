@@ -156,10 +156,14 @@ def _inspect_assembly(args: argparse.Namespace, scenario, truth) -> int:
     print(f"{c.status.upper()}: cycle {c.cycle_s:.2f} s measured{planned}: motion {breakdown['motion_s']:.2f}, "
           f"settle {breakdown['settle_s']:.2f}, capture {breakdown['capture_s']:.2f}, "
           f"match {breakdown['match_s']:.2f}; "
-          f"{len([s for s in c.stops if s.kind != 'home'])} stops, {c.rescans} rescans")
+          f"{_count(len([s for s in c.stops if s.kind != 'home']), 'stop')}, {_count(c.rescans, 'rescan')}")
     for name, path in files.items():
         print(f"{name}: {in_place(path, out, args.out)}")
     return EXIT_STATUS[result.status]
+
+
+def _count(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
 
 
 def _inspect_real_cell(args: argparse.Namespace, scenario, truth, out: Path, meshcat):
