@@ -66,7 +66,7 @@ from bestview_drake.online.verdict_file import (
     Attempt,
     MapSummary,
     Verdict,
-    _jsonable,
+    jsonable,
 )
 from bestview_drake.scenario import FixedModelConfig, PartConfig, Scenario, part_tolerance, pose
 
@@ -518,5 +518,5 @@ def write_assembly_verdicts(out_dir: str | Path, result: AssemblyInspection, sce
     for row in rows:
         writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v) else
                              "" if isinstance(v, float) else v) for k, v in row.items()})
-    return {"verdict": write_text_atomic(out_dir / VERDICT_JSON, json.dumps(_jsonable(record), indent=2) + "\n"),
+    return {"verdict": write_text_atomic(out_dir / VERDICT_JSON, json.dumps(jsonable(record), indent=2) + "\n"),
             "verdicts": write_text_atomic(out_dir / VERDICTS_CSV, text.getvalue())}

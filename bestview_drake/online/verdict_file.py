@@ -228,7 +228,7 @@ class Verdict:
 
 def save_verdict_json(path: str | Path, verdict: Verdict) -> Path:
     """Writes the verdict as JSON, atomically (NaN and inf as null)."""
-    return write_text_atomic(path, json.dumps(_jsonable(dataclasses.asdict(verdict)), indent=2) + "\n")
+    return write_text_atomic(path, json.dumps(jsonable(dataclasses.asdict(verdict)), indent=2) + "\n")
 
 
 def load_verdict_json(path: str | Path) -> Verdict:
@@ -262,11 +262,11 @@ def _deviation(data: dict | None) -> Deviation | None:
     return Deviation(**data)
 
 
-def _jsonable(value):
+def jsonable(value):
     if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
+        return {k: jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, (float, np.floating)):
         return float(value) if math.isfinite(value) else None
     if isinstance(value, np.integer):
