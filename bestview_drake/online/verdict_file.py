@@ -263,6 +263,7 @@ def _deviation(data: dict | None) -> Deviation | None:
 
 
 def jsonable(value):
+    """A verdict's value for json.dumps: tuples as lists, numpy numbers as plain ones, NaN and inf as null."""
     if isinstance(value, dict):
         return {k: jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
