@@ -50,7 +50,8 @@ def planned(tmp_path_factory):
     out = tmp / "plan"
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
-        status = main(["plan", str(scenario), "--out", str(out), "--grid-phi", "1", "--grid-theta", "2"])
+        status = main(["plan", str(scenario), "--out", str(out), "--method", "grid", "--grid-phi", "1",
+                       "--grid-theta", "2"])
     return {"status": status, "stderr": stderr.getvalue(), "scenario": load_scenario(scenario), "out": out,
             "stops": _read_csv(out / "assembly_plan.csv"), "parts": _read_csv(out / "parts.csv"),
             "summary": json.loads((out / "summary.json").read_text())}
@@ -60,11 +61,11 @@ def test_the_part_out_of_reach_is_named_and_the_others_planned(planned):
     assert planned["status"] == 1
     lines = [line for line in planned["stderr"].splitlines() if line.startswith("bestview:")]
     assert len(lines) == 1 and "no verdict-grade view for " in lines[0]
-    assert "bolt_4 (unreachable: none of the 2 views around it is reachable" in lines[0]
+    assert "bolt_4 (unreachable: none of the 2 views checked around it is reachable" in lines[0]
     parts = {row["part"]: row for row in planned["parts"]}
     assert list(parts) == ["bolt_1", "bolt_2", "bolt_3", "bolt_4"]  # every part, in the scenario's order
     assert parts["bolt_4"]["status"] == NO_VIEW
-    assert parts["bolt_4"]["reason"].startswith("unreachable: none of the 2 views around it is reachable (2 ")
+    assert parts["bolt_4"]["reason"].startswith("unreachable: none of the 2 views checked around it is reachable (2 ")
     unjudged = [name for name, row in parts.items() if row["status"] == NO_VIEW]
     assert planned["summary"]["unjudged"] == unjudged and "bolt_4" in unjudged
     assert all(parts[name]["reason"] and parts[name]["reason"] in lines[0] for name in unjudged)
@@ -144,8 +145,12 @@ def test_a_budget_in_the_scenario_is_checked_as_the_flag_is(tmp_path):
 
 
 def test_one_part_options_on_an_assembly_and_back_are_one_line(tmp_path, capsys):
-    assert main(["plan", str(BRACKET), "--out", str(tmp_path / "out"), "--method", "bo"]) == 2
-    _one_line(capsys, "--method bo", "4 parts", "grid")
+    assert main(["plan", str(BRACKET), "--out", str(tmp_path / "out"), "--method", "random"]) == 2
+    _one_line(capsys, "--method random", "4 parts", "expected --method bo or grid")
+    assert main(["plan", str(BRACKET), "--out", str(tmp_path / "out"), "--grid-phi", "3"]) == 2
+    _one_line(capsys, "--grid-phi", "--method grid", "this plan's method is bo")
+    assert main(["plan", str(BRACKET), "--out", str(tmp_path / "out"), "--method", "grid", "--views-per-part", "4"]) == 2
+    _one_line(capsys, "--views-per-part", "--method bo", "this plan's method is grid")
     demo = SCENES_DIR / "demo.yaml"
     assert main(["plan", str(demo), "--out", str(tmp_path / "out"), "--cycle-budget-s", "30"]) == 2
     _one_line(capsys, "--cycle-budget-s", "plans an assembly", "1 part")

@@ -74,7 +74,8 @@ def test_a_scan_of_one_face_leaves_its_plane_free_and_pins_its_normal():
 
 
 def test_views_csv_has_the_columns_and_old_files_still_load(tmp_path):
-    assert list(DETECTABLE_COLUMNS) == COLUMNS[-6:]
+    start = COLUMNS.index(DETECTABLE_COLUMNS[0])
+    assert list(DETECTABLE_COLUMNS) == COLUMNS[start:start + 6]  # the six, together, in order
     record = ViewRecord(0.3, -0.35, 0.33, 0.0, 0.0, 0.0, 1.0, 1, 0.4, 55.0, -116.0, -2000.4, 0, "bo", "reachable",
                         **dict(zip(DETECTABLE_COLUMNS, [0.05, 0.06, 0.07, 0.1, 0.2, math.inf])))
     path = save_views_csv(tmp_path / "views.csv", [record])

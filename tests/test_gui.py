@@ -14,6 +14,7 @@ import dataclasses
 import json
 import math
 import os
+import time
 import urllib.request
 from pathlib import Path
 
@@ -344,10 +345,11 @@ def test_the_page_file_has_its_controls_open_and_a_legend(server, screenshot, tm
     from bestview_drake.gui.server import HINT
 
     page = server.page.write_page(HINT)
-    for _ in range(3):  # the sliders come over the websocket, which virtual time may not wait for
-        dom = dump_dom(page.as_uri())
+    for attempt in range(8):  # the sliders come over the websocket, which virtual time does not wait for
+        dom = dump_dom(page.as_uri())  # (on a loaded machine they may take several page loads to arrive)
         if ui.VIEW_PHI in dom:
             break
+        time.sleep(0.5 * (attempt + 1))
     import re
 
     button = re.search(r'<div class="close-button[^"]*"[^>]*>([^<]*)</div>', dom)  # dat.GUI's fold button

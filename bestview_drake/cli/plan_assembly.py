@@ -21,17 +21,22 @@ _ONE_PART_OPTIONS = (("--thesis", "thesis", False), ("--cost", "cost", None), ("
                      ("--surface-from", "surface_from", None), ("--meshcat", "meshcat", False),
                      ("--port", "port", None), ("--ray", "ray", None), ("--workers", "workers", None))
 #: The assembly plan's own options (flag, attribute).
-_ASSEMBLY_OPTIONS = (("--grid-phi", "grid_phi"), ("--grid-theta", "grid_theta"), ("--cycle-budget-s", "cycle_budget_s"))
+_ASSEMBLY_OPTIONS = (("--grid-phi", "grid_phi"), ("--grid-theta", "grid_theta"), ("--views-per-part", "views_per_part"),
+                     ("--cycle-budget-s", "cycle_budget_s"))
 
 
 def add_assembly_options(plan: argparse.ArgumentParser) -> None:
     """The options of `bestview plan` on an assembly."""
     group = plan.add_argument_group("an assembly (a scenario with parts:)")
     group.add_argument("--grid-phi", type=positive_int, default=None,
-                       help="candidates: this many polar angles on each part's view sphere (default: the "
-                            "scenario's assembly.grid_n_phi)")
+                       help="candidates (--method grid): this many polar angles on each part's view sphere "
+                            "(default: the scenario's assembly.grid_n_phi)")
     group.add_argument("--grid-theta", type=positive_int, default=None,
-                       help="candidates: this many azimuths per polar angle (default: assembly.grid_n_theta)")
+                       help="candidates (--method grid): this many azimuths per polar angle (default: "
+                            "assembly.grid_n_theta)")
+    group.add_argument("--views-per-part", type=positive_int, default=None,
+                       help="candidates (--method bo, the default): at most this many views of each part's BO "
+                            "(default: the scenario's assembly.search.views_per_part)")
     group.add_argument("--cycle-budget-s", type=positive_float, default=None,
                        help="the cycle time the route must fit, seconds (default: the scenario's "
                             "assembly.cycle.budget_s; exit 1 when it does not; shorter than one view: an input error)")
@@ -54,12 +59,25 @@ def run_assembly_plan(args: argparse.Namespace, scenario) -> int:
     for flag, name, default in _ONE_PART_OPTIONS:
         if getattr(args, name, default) != default:
             raise BestviewError(f"{flag}: plans one part; {args.scenario} is an assembly of {parts} parts "
-                                "(planned over a grid of candidates per part: --grid-phi, --grid-theta)")
-    if args.method not in (None, "grid"):
-        raise BestviewError(f"--method {args.method}: an assembly ({args.scenario}, {parts} parts) is planned over a "
-                            "grid of candidates per part; expected --method grid or none")
+                                "(its candidates: --method bo --views-per-part, or --method grid --grid-phi "
+                                "--grid-theta)")
+    if args.method not in (None, "bo", "grid"):
+        raise BestviewError(f"--method {args.method}: an assembly ({args.scenario}, {parts} parts) takes its "
+                            "candidates from one BO per part or from a grid per part; expected --method bo or grid")
+    method = args.method or scenario.assembly.search.method
+    for flag, name, wants in (("--grid-phi", "grid_phi", "grid"), ("--grid-theta", "grid_theta", "grid"),
+                              ("--views-per-part", "views_per_part", "bo")):
+        if getattr(args, name) is not None and method != wants:
+            raise BestviewError(f"{flag}: sets the candidates of --method {wants}; this plan's method is {method} "
+                                f"({'--method' if args.method else 'assembly.search.method'})")
     check_cycle_budget(args.cycle_budget_s, scenario.assembly.cycle)  # the flag named, before any work
-    overlay = overlay_of({"assembly.grid_n_phi": args.grid_phi, "assembly.grid_n_theta": args.grid_theta,
+    overlay = overlay_of({"assembly.search.method": args.method, "assembly.grid_n_phi": args.grid_phi,
+                          "assembly.grid_n_theta": args.grid_theta,
+                          "assembly.search.views_per_part": args.views_per_part,
+                          # a smaller budget takes its initial design along
+                          "assembly.search.initial_views": (min(args.views_per_part,
+                                                                scenario.assembly.search.initial_views)
+                                                            if args.views_per_part else None),
                           "assembly.cycle.budget_s": args.cycle_budget_s})
     if overlay:
         scenario = apply_overlay(scenario, overlay, "the command line")

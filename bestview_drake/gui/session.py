@@ -19,7 +19,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from bestview_drake.lifetimes import owned
-from bestview_drake.offline.evaluation import Outcome, judge
+from bestview_drake.offline.evaluation import Outcome, judge_match
 from bestview_drake.perception.model import part_model
 from bestview_drake.perception.backends import make_backend
 from bestview_drake.perception.matcher import Match, match_surface, nominal_roi
@@ -131,8 +131,7 @@ class Cell:
         tic = time.perf_counter()
         config, planner = self.scenario.matching, self.scenario.planner
         match = match_surface(self.model, p_WQ, None, X_WS_scan.translation(), config, self._roi, self._backend)
-        outcome = judge(match.X_CP, match.score, match.time_s, self.X_WP, self.model.p_PD, self.model.diameter_m,
-                        planner.correct_add_rel, found=match.found, margin=match.margin, min_margin=planner.min_margin)
+        outcome = judge_match(match, self.X_WP, self.model, planner)
         times["match"] = time.perf_counter() - tic
         return Look(X_WS_scan, reach, p_WQ, match, outcome, times)
 

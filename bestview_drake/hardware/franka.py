@@ -8,6 +8,8 @@
     execute(path (K, 7)) / move_to(q)        a `trajectory.JointTrajectory` (ruckig: jerk-limited,
               time-optimal under the arm's limits times config.speed_factor, on the path's lines)
               streamed at 1 kHz through libfranka's joint position interface (joint impedance),
+              each command kept within the FCI's rates (`rate_limit`: after lost cycles the
+              command rejoins the trajectory by a jerk-limited catch-up, not a reflex),
               then its end held (`settle.GoalHold`: the goal plus a bounded integral of the
               remaining error) until every joint is within settle_tolerance_rad and still, or
               settle_s; completed when the joints then are within goal_tolerance_rad, the
@@ -38,6 +40,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from bestview_drake.errors import BestviewError
 from bestview_drake.hardware.interfaces import Execution
+from bestview_drake.hardware.rate_limit import CatchUp
 from bestview_drake.hardware.settle import WINDOW, GoalHold
 from bestview_drake.hardware.trajectory import JointLimitError, JointTrajectory
 from bestview_drake.scenario.hardware import FrankaConfig
@@ -233,6 +236,7 @@ class FrankaRobot:
         goal = trajectory.at(trajectory.duration)
         _log.info("franka:%s: %d segments, %.2f s", self.host, len(trajectory.corners) - 1, trajectory.duration)
         cycles, t, reason, contacts, hold = 0, 0.0, "", 0, None
+        catch_up = CatchUp(arm.acceleration, arm.jerk)
         try:
             control = self._robot.start_joint_position_control(pf.ControllerMode.JointImpedance)
             state, period = control.readOnce()
@@ -248,6 +252,11 @@ class FrankaRobot:
                                         config.settle_correction_rad, arm.lower, arm.upper)
                     q_command = hold.command(state.q, dt)
                     finished = hold.settled or t >= trajectory.duration + config.settle_s
+                lower, upper = ((-arm.velocity, arm.velocity) if arm.envelope is None
+                                else arm.envelope.bounds(np.asarray(state.q_d, dtype=float), arm.velocity))
+                # cycles lost: the command rejoins the trajectory by a jerk-limited catch-up (`rate_limit`)
+                q_command = catch_up.command(q_command, _target_rates(trajectory, t, hold), state.q_d, state.dq_d,
+                                             state.ddq_d, lower, upper, lost=dt > 1.5e-3)
                 command = pf.JointPositions(q_command.tolist())
                 command.motion_finished = finished
                 control.writeOnce(command)
@@ -277,8 +286,9 @@ class FrankaRobot:
         q = np.asarray(self._read().q, dtype=float)  # the robot holds where the hold left it
         off = np.abs(q - goal)
         held = t - trajectory.duration
-        _log.info("franka:%s: %s after %.3f s of hold, %.3f mrad from the goal (joint %d)", self.host,
-                  "settled" if hold.settled else "not settled", held, off.max() * 1e3, int(np.argmax(off)) + 1)
+        _log.info("franka:%s: %s after %.3f s of hold, %.3f mrad from the goal (joint %d)%s", self.host,
+                  "settled" if hold.settled else "not settled", held, off.max() * 1e3, int(np.argmax(off)) + 1,
+                  f"; {catch_up.caught} commands caught up after lost cycles" if catch_up.caught else "")
         if off.max() > config.goal_tolerance_rad:
             return Execution(False, cycles, 0, math.nan, q, f"the robot ended {off.max() * 1e3:.2f} mrad from the goal "
                              f"(joint {int(np.argmax(off)) + 1}, tolerance {config.goal_tolerance_rad * 1e3:g} mrad) "
@@ -297,3 +307,14 @@ class FrankaRobot:
                         and np.max(np.ptp(np.array(window), axis=0)) <= self._config.settle_tolerance_rad)):
                 return window[-1]
             time.sleep(0.001)
+
+
+def _target_rates(trajectory: JointTrajectory, t: float, hold):
+    """The trajectory's velocity and acceleration at t, (7,) each, for a catch-up (`rate_limit.CatchUp`);
+    zero once the end is held."""
+    def rates():
+        if hold is not None:
+            return np.zeros(7), np.zeros(7)
+        _, dq, ddq = trajectory.state_at(t)
+        return dq, ddq
+    return rates

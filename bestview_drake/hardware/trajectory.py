@@ -187,6 +187,17 @@ class JointTrajectory:
         """The configuration at time t (clamped to [0, duration]), (7,) radians."""
         return self._state(t)[0]
 
+    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The configuration, joint velocity and acceleration at time t (clamped), (7,) each."""
+        if not self._segments:
+            zero = np.zeros(self.corners.shape[1])
+            return self.corners[0].copy(), zero, zero.copy()
+        t = min(max(float(t), 0.0), self.duration)
+        index = min(int(np.searchsorted(self._starts, t, side="right")) - 1, len(self._segments) - 1)
+        a, direction, trajectory = self._segments[index]
+        (s,), (ds,), (dds,) = trajectory.at_time(t - self._starts[index])
+        return a + s * direction, ds * direction, dds * direction
+
     def velocity_at(self, t: float) -> np.ndarray:
         """The joint velocity at time t, (7,) rad/s."""
         return self._state(t)[1]

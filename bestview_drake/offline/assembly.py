@@ -34,7 +34,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
 from bestview_drake.lifetimes import owned
-from bestview_drake.offline.evaluation import judge
+from bestview_drake.offline.evaluation import judge_match
 from bestview_drake.offline.view_pipeline import STAGES, Detectability
 from bestview_drake.perception.model import part_model
 from bestview_drake.planning.assembly_plan import PartFigures
@@ -135,7 +135,9 @@ def candidate_grid(scenario: Scenario, phi_count: int, theta_count: int) -> list
 @dataclass
 class EvaluationStats:
     """What the candidates cost: views checked and rendered, matches run, seconds per stage, and
-    why each unreachable candidate is (`unreachable`: candidate index -> the reachability check's reason)."""
+    why each unreachable candidate is (`unreachable`: candidate index -> the reachability check's
+    reason). A search that keeps no unreachable candidate (BO) counts them per part instead
+    (`around`: part index -> {"checked": views checked on its sphere, "reasons": {reason: count}})."""
 
     candidates: int = 0
     reachable: int = 0
@@ -144,6 +146,7 @@ class EvaluationStats:
     time_s: dict = dataclasses.field(default_factory=lambda: {"check": 0.0, "render": 0.0, "match": 0.0,
                                                                 "detectable": 0.0})
     unreachable: dict = dataclasses.field(default_factory=dict)
+    around: dict = dataclasses.field(default_factory=dict)
 
 
 class AssemblyEvaluator:
@@ -186,6 +189,10 @@ class AssemblyEvaluator:
     def parts(self) -> int:
         return len(self._matchers)
 
+    def model(self, index: int):
+        """Part `index`'s surface model (`perception.model.SurfaceModel`)."""
+        return self._models[index]
+
     def evaluate(self, q: np.ndarray, stats: EvaluationStats) -> dict[str, np.ndarray]:
         """Renders the view at q (7,) once and judges every part it sees; (N,) arrays by name:
         objective, detectable_mm, detectable_deg, margin, match_s, score, correct (NaN: not seen)."""
@@ -215,9 +222,7 @@ class AssemblyEvaluator:
             match = self._matchers[k].GetOutputPort("match").Eval(self._matchers[k].GetMyContextFromRoot(self._context))
             stats.time_s["match"] += time.perf_counter() - start
             stats.matches += 1
-            outcome = judge(match.X_CP, match.score, match.time_s, self._X_WP[k], model.p_PD, model.diameter_m,
-                            planner.correct_add_rel, found=match.found, margin=match.margin,
-                            min_margin=planner.min_margin)
+            outcome = judge_match(match, self._X_WP[k], model, planner)
             start = time.perf_counter()
             detectable = self._detectability[k].errors(p_WQ, X_WS, match.X_CP if match.found else None)
             stats.time_s["detectable"] += time.perf_counter() - start

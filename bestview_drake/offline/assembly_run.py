@@ -7,11 +7,13 @@ and the plan's files (issue 27).
 
 Steps:
 
-1. the candidates: a `assembly.grid_n_phi` x `assembly.grid_n_theta` grid on each part's view
-   sphere (`offline.assembly.candidate_grid`; deterministic, the scenario's seed drives the
-   sensor noise);
-2. each reachable candidate rendered once, every part it sees matched and judged
-   (`offline.assembly.AssemblyEvaluator`);
+1. the candidates (`assembly.search.method`): by default one BO per part on its view sphere
+   (`offline.assembly_search`: at most `assembly.search.views_per_part` views each, the forecast
+   as the GP's second input, the early stop); or a `assembly.grid_n_phi` x `assembly.grid_n_theta`
+   grid on each part's view sphere (`offline.assembly.candidate_grid`). Deterministic: the
+   scenario's seed seeds the searches and drives the sensor noise;
+2. each candidate rendered once, every part it sees matched and judged
+   (`offline.assembly.AssemblyEvaluator`): a view made for one part judges the others it sees;
 3. the plan (`planning.assembly_plan.plan_assembly`): the verdict-grade views, their exact set
    cover (greedy beyond `assembly.cover.exact_max_candidates`), the route through them from home
    over collision-free transitions (`AssemblyEvaluator.clear_path`) timed by ruckig, its cycle;
@@ -115,10 +117,7 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
     start = time.perf_counter()
     evaluator = AssemblyEvaluator(scenario)
     setup_s = time.perf_counter() - start
-    grid = candidate_grid(scenario, config.grid_n_phi, config.grid_n_theta)
-    _log.info("%d parts, %d candidates (%d x %d per part): evaluating", len(scenario.parts), len(grid),
-              config.grid_n_phi, config.grid_n_theta)
-    figures, q, _, stats = evaluate_candidates(evaluator, [c.X_WS for c in grid])
+    grid, figures, q, stats, searches = search_candidates(evaluator, scenario)
     evaluation_s = time.perf_counter() - start - setup_s
     arm = ARMS[scenario.robot.model]
     q_home = np.asarray(scenario.robot.q_home, dtype=float)
@@ -140,7 +139,7 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
     stops = _stop_rows(plan, grid, q, q_home, names, evaluator.checker.sensor_pose_at(q_home))
     parts = _part_rows(plan, figures, q, grid, stats, names, tolerance_mm, tolerance_deg, cover.objective_fraction,
                        cover.error_fraction, scenario.planner.min_margin)
-    summary = _summary(scenario, plan, grid, stats, names, naive_views, naive_cycle, cycle_budget_s,
+    summary = _summary(scenario, plan, grid, stats, searches, names, naive_views, naive_cycle, cycle_budget_s,
                        {"setup_s": setup_s, "evaluation_s": evaluation_s, "plan_s": plan_s,
                         "wall_s": time.perf_counter() - start})
     out_dir = Path(out_dir)
@@ -151,6 +150,30 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
         _draw(tmp, scenario, plan, grid, q, evaluator.checker.sensor_pose_at(q_home), names, stops, parts, summary)
     return AssemblyRunResult(plan, summary, parts, stops, out_dir / PLAN_CSV, out_dir / PARTS_CSV,
                              out_dir / SUMMARY_JSON)
+
+
+def search_candidates(evaluator: AssemblyEvaluator, scenario: Scenario):
+    """The evaluated candidates of the plan (step 1 and 2), by `assembly.search.method`: one BO per
+    part (`offline.assembly_search.bo_candidates`) or the grid on each part's view sphere.
+
+    Returns:
+        candidates (list of `offline.assembly.Candidate`, M), figures (`PartFigures`, (M, N)), q
+        ((M, 7), NaN rows unreachable), stats (`EvaluationStats`), searches (per part: the views its
+        BO spent and why it ended; empty for the grid).
+    """
+    config = scenario.assembly
+    if config.search.method == "bo":
+        from bestview_drake.offline.assembly_search import bo_candidates
+
+        _log.info("%d parts: one BO each, at most %d views per part", len(scenario.parts),
+                  config.search.views_per_part)
+        search = bo_candidates(evaluator, scenario)
+        return search.candidates, search.figures, search.q, search.stats, search.per_part
+    grid = candidate_grid(scenario, config.grid_n_phi, config.grid_n_theta)
+    _log.info("%d parts, %d candidates (%d x %d per part): evaluating", len(scenario.parts), len(grid),
+              config.grid_n_phi, config.grid_n_theta)
+    figures, q, _, stats = evaluate_candidates(evaluator, [c.X_WS for c in grid])
+    return grid, figures, q, stats, []
 
 
 def _draw(out_dir: Path, scenario: Scenario, plan: AssemblyPlan, grid, q, X_WS_home, names, stops, parts,
@@ -260,19 +283,25 @@ def no_view_reason(part: int, figures: PartFigures, reachable: np.ndarray, grid,
     `optimization.set_cover.verdict_grade` that no reachable candidate meets."""
     own = [i for i, c in enumerate(grid) if c.owner == part]
     own_reachable = [i for i in own if reachable[i]]
+    reasons: dict[str, int] = {}
+    for i in own:
+        if not reachable[i]:
+            reason = stats.unreachable.get(i, "unreachable")
+            reasons[reason] = reasons.get(reason, 0) + 1
+    checked = len(own)
+    if part in stats.around:  # a search that kept only the reachable views (BO)
+        checked = stats.around[part]["checked"]
+        for reason, count in stats.around[part]["reasons"].items():
+            reasons[reason] = reasons.get(reason, 0) + count
     objective = np.asarray(figures.objective, float)[:, part]
     seen = reachable & np.isfinite(objective)
     if not seen.any():
         if not own_reachable:
-            reasons: dict[str, int] = {}
-            for i in own:
-                reason = stats.unreachable.get(i, "unreachable")
-                reasons[reason] = reasons.get(reason, 0) + 1
             counted = ", ".join(f"{n} {r}" for r, n in sorted(reasons.items(), key=lambda item: -item[1]))
-            return (f"unreachable: none of the {len(own)} views around it is reachable ({counted}) and no other "
-                    "view sees it")
-        return (f"not seen: {len(own_reachable)} of the {len(own)} views around it are reachable, but none sees "
-                "enough of it to match")
+            return (f"unreachable: none of the {checked} views checked around it is reachable"
+                    + (f" ({counted})" if counted else "") + " and no other view sees it")
+        return (f"not seen: {len(own_reachable)} of the {checked} views checked around it are reachable, but none "
+                "sees enough of it to match")
     correct = seen & (np.nan_to_num(objective, nan=0.0) > 0)
     if not correct.any():
         return f"no correct match: seen by {_views(int(seen.sum()))}, none matched it at its nominal pose"
@@ -281,7 +310,7 @@ def no_view_reason(part: int, figures: PartFigures, reachable: np.ndarray, grid,
     if not told.any():
         return (f"twin not told apart: {_views(int(correct.sum()))} match it, the best margin "
                 f"{float(np.nanmax(margin[correct])):.3f} under planner.min_margin {min_margin:g}")
-    near = told & (objective >= objective_fraction * np.nanmax(objective[correct]))
+    near = told & (objective >= objective_fraction * np.nanmax(objective[told]))
     mm = np.asarray(figures.detectable_mm, float)[near, part]
     deg = np.asarray(figures.detectable_deg, float)[near, part]
     views = f"of the {_views(int(near.sum()))} that match it within {objective_fraction:g} of its best objective"
@@ -348,8 +377,8 @@ def cover_lower_bound(covers: np.ndarray) -> int:
     return int(math.ceil(result.fun - 1e-6))
 
 
-def _summary(scenario: Scenario, plan: AssemblyPlan, grid, stats: EvaluationStats, names: list[str], naive_views,
-             naive_cycle, budget_s: float | None, times: dict) -> dict:
+def _summary(scenario: Scenario, plan: AssemblyPlan, grid, stats: EvaluationStats, searches: list[dict],
+             names: list[str], naive_views, naive_cycle, budget_s: float | None, times: dict) -> dict:
     cycle = plan.cycle
     breakdown = {"motion_s": cycle.motion_s, "settle_s": sum(v.settle_s for v in cycle.views),
                  "capture_s": sum(v.capture_s for v in cycle.views), "match_s": sum(v.match_s for v in cycle.views)}
@@ -372,9 +401,11 @@ def _summary(scenario: Scenario, plan: AssemblyPlan, grid, stats: EvaluationStat
         "cycle_budget_s": budget_s,
         "within_budget": None if budget_s is None else bool(cycle.total_s <= budget_s),
         "naive": {"views": list(naive_views), "cycle_s": naive_cycle.total_s},
-        "evaluations": {"candidates": len(grid), "grid": [config.grid_n_phi, config.grid_n_theta],
-                        "reachable": stats.reachable, "renders": stats.renders, "matches": stats.matches,
-                        "stage_time_s": stats.time_s},
+        "evaluations": {"method": config.search.method, "candidates": len(grid),
+                        "grid": [config.grid_n_phi, config.grid_n_theta] if config.search.method == "grid" else None,
+                        "views_per_part": config.search.views_per_part if config.search.method == "bo" else None,
+                        "checked": stats.candidates, "reachable": stats.reachable, "renders": stats.renders,
+                        "matches": stats.matches, "searches": searches, "stage_time_s": stats.time_s},
         "time_s": times,
     }
 

@@ -120,6 +120,16 @@ def judge(X_WP_est: np.ndarray, score: float, match_time_s: float, X_WP_true: np
     )
 
 
+def judge_match(match, X_WP_true: np.ndarray, model, planner) -> Outcome:
+    """`judge` of a matcher's `Match` against the true pose X_WP_true (4x4), with the part's model
+    (`perception.model.SurfaceModel`: its points p_PD and diameter) and the planner's settings
+    (`correct_add_rel`, `min_margin`); the match's margin, telling samples and margin noise
+    carried along, so a near-symmetric part's objective is the same wherever it is judged."""
+    return judge(match.X_CP, match.score, match.time_s, X_WP_true, model.p_PD, model.diameter_m,
+                 planner.correct_add_rel, found=match.found, margin=match.margin, min_margin=planner.min_margin,
+                 telling=match.telling, margin_sigma=match.margin_sigma)
+
+
 def detectable_errors(p_WM: np.ndarray, n_WM: np.ndarray, p_WS: np.ndarray, X_WP: np.ndarray, sigma_1m_m: float,
                       p_WF: np.ndarray | None = None, n_WF: np.ndarray | None = None,
                       sigmas: float = 3.0) -> np.ndarray:

@@ -31,7 +31,7 @@ from bestview_drake.io.atomic import atomic_dir, check_output_dir, output_lock, 
 from bestview_drake.io.views_csv import ViewRecord, load_views_csv, objective, ranked, save_views_csv
 from bestview_drake.lifetimes import owned
 from bestview_drake.offline.compare import cell_key
-from bestview_drake.offline.evaluation import RunLog, judge, view_record
+from bestview_drake.offline.evaluation import RunLog, judge_match, view_record
 from bestview_drake.offline.view_pipeline import (
     STAGES,
     Detectability,
@@ -231,11 +231,9 @@ class _Recorder:
         self.views = []
 
     def outcome(self, match):
-        """The match judged against the part's true pose (`evaluation.judge`)."""
+        """The match judged against the part's true pose (`evaluation.judge_match`)."""
         planner, model = self._search.scenario.planner, self._search.model
-        return judge(match.X_CP, match.score, match.time_s, self._X_WP_true, model.p_PD, model.diameter_m,
-                     planner.correct_add_rel, found=match.found, margin=match.margin, min_margin=planner.min_margin,
-                     telling=match.telling, margin_sigma=match.margin_sigma)
+        return judge_match(match, self._X_WP_true, model, planner)
 
     def __call__(self, view, match, iteration):
         planner = self._search.scenario.planner

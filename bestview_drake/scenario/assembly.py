@@ -37,6 +37,8 @@ SHORTHAND_NAME = "part"
 NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
 #: Model instance names the station gives itself that no part may take ("part" may: the shorthand's).
 RESERVED_NAMES = ("scene", "panda", "flange")
+#: Where an assembly's candidates come from (`SearchConfig.method`).
+SEARCH_METHODS = ("bo", "grid")
 
 
 @dataclass
@@ -103,18 +105,39 @@ class CycleConfig:
 
 
 @dataclass
+class SearchConfig:
+    """Where an assembly's candidate views come from (`offline.assembly_search`).
+
+    Fields:
+        method: "bo": one Bayesian optimization per part on its view sphere, every view judged
+            for every part it sees (the default); "grid": `grid_n_phi` x `grid_n_theta` on each
+            part's view sphere, every reachable one rendered.
+        views_per_part: the most views each part's BO renders.
+        initial_views: of them, the space-filling initial design's.
+        stop_after: the fewest views before a part's BO may stop early (`bo.nothing_better_left`).
+    """
+
+    method: str = "bo"
+    views_per_part: int = 12
+    initial_views: int = 5
+    stop_after: int = 8
+
+
+@dataclass
 class AssemblyConfig:
     """The assembly's plan (issue 27).
 
     Fields:
         cover: when a view judges a part (CoverConfig); cycle: what a view costs (CycleConfig).
-        grid_n_phi, grid_n_theta: the candidates of `bestview plan`: a phi x theta grid on each
-            part's view sphere (`offline.assembly.candidate_grid`; each candidate is rendered once
-            and judged for every part it sees, so the cost grows as parts x phi x theta).
+        search: where the candidates come from (SearchConfig: BO per part, or the grid below).
+        grid_n_phi, grid_n_theta: the candidates of `search.method: grid`: a phi x theta grid on
+            each part's view sphere (`offline.assembly.candidate_grid`; each candidate is rendered
+            once and judged for every part it sees, so the cost grows as parts x phi x theta).
     """
 
     cover: CoverConfig = field(default_factory=CoverConfig)
     cycle: CycleConfig = field(default_factory=CycleConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
     grid_n_phi: int = 3
     grid_n_theta: int = 5
 
@@ -159,6 +182,16 @@ def check_assembly(config: AssemblyConfig, where: Where) -> None:
             fail(at, name, "a time in [0, 60] seconds", value)
     if not (finite(cycle.speed_factor) and 0 < cycle.speed_factor <= 1):
         fail(at, "speed_factor", "a fraction in (0, 1]", cycle.speed_factor)
+    search, at_search = config.search, where.at("search")
+    if search.method not in SEARCH_METHODS:
+        fail(at_search, "method", f"one of {', '.join(SEARCH_METHODS)}", search.method)
+    if not 1 <= search.views_per_part <= 1000:
+        fail(at_search, "views_per_part", "an integer in [1, 1000]", search.views_per_part)
+    if not 1 <= search.initial_views <= search.views_per_part:
+        fail(at_search, "initial_views", f"an integer in [1, views_per_part = {search.views_per_part}]",
+             search.initial_views)
+    if search.stop_after < 1:
+        fail(at_search, "stop_after", "an integer >= 1", search.stop_after)
     for name in ("grid_n_phi", "grid_n_theta"):
         if not 1 <= getattr(config, name) <= 100:
             fail(where, name, "an integer in [1, 100]", getattr(config, name))
