@@ -56,8 +56,8 @@ def cell(tmp_path_factory):
     (tmp / "bracket.yaml").write_text(text)
     (tmp / "calibrated.yaml").write_text(text + CALIBRATED)
     (tmp / "wrong.yaml").write_text(WRONG)
-    status, _, stderr = _run("plan", tmp / "bracket.yaml", "--out", tmp / "plan", "--grid-phi", "1",
-                             "--grid-theta", "2")
+    status, _, stderr = _run("plan", tmp / "bracket.yaml", "--out", tmp / "plan", "--method", "grid",
+                             "--grid-phi", "1", "--grid-theta", "2")
     assert status == 1 and "bolt_4" in stderr  # bolt_4 has no verdict-grade view on this grid
     with open(tmp / "plan" / "assembly_plan.csv", newline="") as f:
         stops = list(csv.DictReader(f))

@@ -22,7 +22,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from bestview_drake.cli.inspect import EXIT_STATUS
 from bestview_drake.geometry.poses import pose_list
 from bestview_drake.online.manual_plan import write_manual_plan
-from bestview_drake.online.measure import fixture_support, nominal_evidence
+from bestview_drake.perception.measure import fixture_support, nominal_evidence
 from bestview_drake.online.planning_scene import PlanningScene
 from bestview_drake.online.reader import load_plan
 from bestview_drake.online.sequence import inspect
@@ -132,7 +132,7 @@ def test_one_plane_leaves_the_correction_free_and_no_points_are_too_few():
 
 
 def test_the_sensor_pose_error_grows_with_the_lever_to_the_part():
-    from bestview_drake.online.measure import sensor_pose_covariance
+    from bestview_drake.perception.measure import sensor_pose_covariance
 
     covariance = sensor_pose_covariance(np.zeros(3), [0.0, 0.0, 0.5], 0.001, np.radians(0.2))
     sigma = np.sqrt(np.diag(covariance))
@@ -344,7 +344,7 @@ def box(tmp_path_factory):
 
 
 def test_a_fixture_seen_as_one_plane_falls_back_to_the_base_frame_and_says_so(box, caplog):
-    with caplog.at_level("WARNING", logger="bestview_drake.online.measure"):
+    with caplog.at_level("WARNING", logger="bestview_drake.perception.measure"):
         verdict = _inspect(box, TruthConfig(seed=1))
     assert verdict.reference == BASE and verdict.deviation == verdict.deviation_base
     assert verdict.deviation_fixture is None
@@ -383,7 +383,7 @@ def test_free_space_rules_out_the_nominal_pose_of_a_keyed_cylinder_turned_with_i
     be, beyond any pose within the tolerances (`measure.free_space_test`): the nominal is ruled out.
     At its nominal pose, and moved within the tolerances (whose edges uncover slivers of the
     cylinder behind the key), it is not."""
-    from bestview_drake.online.measure import CONTRADICTED_SHARE, free_space_test
+    from bestview_drake.perception.measure import CONTRADICTED_SHARE, free_space_test
     from bestview_drake.scenario.matching import MatcherConfig
 
     p_PD, n_PD, key = _keyed_cylinder(0.0)

@@ -75,19 +75,24 @@ def seeded(name: str, seed: int):
 
 # --- 1. the plan ------------------------------------------------------------------------------------
 
-def plan_job(name: str, seed: int, out: Path) -> dict:
+def plan_job(name: str, seed: int, out: Path, reuse: bool = False) -> dict:
     from bestview_drake.offline.assembly_run import plan_assembly_run
 
+    record = Path(out) / "bench_plan.json"
+    if reuse and record.is_file():
+        return json.loads(record.read_text())
     scenario = seeded(name, seed)
     start = time.perf_counter()
     result = plan_assembly_run(scenario, out)
     wall = time.perf_counter() - start
     s = result.summary
-    return {"assembly": name, "seed": seed, "parts": s["parts"], "views": s["views"], "unjudged": s["unjudged"],
-            "cycle_s": s["cycle_s"], "naive_cycle_s": s["naive"]["cycle_s"], "naive_views": s["naive"]["views"],
-            "renders": s["evaluations"]["renders"], "matches": s["evaluations"]["matches"],
-            "checked": s["evaluations"]["checked"], "searches": s["evaluations"]["searches"],
-            "wall_s": wall, "plan_dir": str(out), "set_cover": s["set_cover"]}
+    result = {"assembly": name, "seed": seed, "parts": s["parts"], "views": s["views"], "unjudged": s["unjudged"],
+              "cycle_s": s["cycle_s"], "naive_cycle_s": s["naive"]["cycle_s"], "naive_views": s["naive"]["views"],
+              "renders": s["evaluations"]["renders"], "matches": s["evaluations"]["matches"],
+              "checked": s["evaluations"]["checked"], "searches": s["evaluations"]["searches"],
+              "wall_s": wall, "plan_dir": str(out), "set_cover": s["set_cover"]}
+    record.write_text(json.dumps(result, indent=1, default=float))
+    return result
 
 
 def one_part_job(name: str, seed: int, out: Path) -> dict:
@@ -107,7 +112,17 @@ def one_part_job(name: str, seed: int, out: Path) -> dict:
 
 # --- 2. the dense reference -----------------------------------------------------------------------
 
-def dense_job(name: str, phi: int, theta: int) -> dict:
+def dense_job(name: str, phi: int, theta: int, runs: Path | None = None, reuse: bool = False) -> dict:
+    record = Path(runs) / f"dense_{name}_{phi}x{theta}.json" if runs else None
+    if reuse and record is not None and record.is_file():
+        return json.loads(record.read_text())
+    result = _dense(name, phi, theta)
+    if record is not None:
+        record.write_text(json.dumps(result, indent=1, default=float))
+    return result
+
+
+def _dense(name: str, phi: int, theta: int) -> dict:
     from bestview_drake.offline.assembly import AssemblyEvaluator, candidate_grid, evaluate_candidates
     from bestview_drake.optimization.set_cover import solve_set_cover
     from bestview_drake.planning.assembly_plan import grade_matrix
@@ -151,8 +166,9 @@ def _nan_rows(values: np.ndarray, rows) -> np.ndarray:
 
 def trial_truth(scenario, trial_seed: int, wrong_share: float, all_correct: bool):
     """A real cell: the realistic errors from `trial_seed`, each part correct or wrong (module docstring)."""
+    from pydrake.common.eigen_geometry import AngleAxis
     from pydrake.common.schema import Transform
-    from pydrake.math import AngleAxis, RigidTransform, RotationMatrix
+    from pydrake.math import RigidTransform, RotationMatrix
 
     from bench_inspection import flip_of
     from bestview_drake.offline.assembly import part_scenario
@@ -361,6 +377,7 @@ def main() -> int:
     parser.add_argument("--dense-theta", type=int, default=8)
     parser.add_argument("--timing-seeds", type=int, default=3, help="seeds of the planning-time comparison (0: none)")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--reuse", action="store_true", help="reuse the plans and dense references found in --runs")
     parser.add_argument("--runs", type=Path, default=ROOT / "out" / "bench_assembly")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "assembly" / "results.md")
     args = parser.parse_args()
@@ -375,8 +392,8 @@ def main() -> int:
         timing.append({"kind": "one part", **one})
         six = _call(("plan_job", (TIMED, seed, args.runs / f"timed_{TIMED}_seed{seed}")))
         timing.append({"kind": "assembly", "seed": seed, "wall_s": six["wall_s"]})
-    jobs = [("dense_job", (name, args.dense_phi, args.dense_theta)) for name in args.assemblies]
-    jobs += [("plan_job", (name, seed, args.runs / f"{name}_seed{seed}")) for name in args.assemblies
+    jobs = [("dense_job", (name, args.dense_phi, args.dense_theta, args.runs, args.reuse)) for name in args.assemblies]
+    jobs += [("plan_job", (name, seed, args.runs / f"{name}_seed{seed}", args.reuse)) for name in args.assemblies
              for seed in args.seeds]
     done = _pool_map(jobs, args.workers)
     dense = done[:len(args.assemblies)]

@@ -11,7 +11,7 @@ rates per source and kind.
 
 Simulated (the twin of each scene of bench/inspection's SCENES, error levels none and realistic,
 seeds 1..--seeds, the scene's first two reachable views, measured as the inspection does:
-`online.measure.Measurer`, fixture-referenced):
+`perception.measure.Measurer`, fixture-referenced):
 - present: the nominal search's match with the part at its nominal pose (a positive when its
   ADD is under 0.1 d, else a wrong pose the matcher returned: a negative);
 - absent: the nominal search's and the free search's best pose with the part not in the cell;
@@ -124,7 +124,7 @@ def sim_task(task: tuple[str, str, int], kinds: tuple[str, ...] = ("present", "a
     from pydrake.common.schema import Transform
     from pydrake.math import RigidTransform
 
-    from bestview_drake.online.measure import Measurer
+    from bestview_drake.perception.measure import Measurer
     from bestview_drake.perception import metrics
     from bestview_drake.perception.nominal import near_roi, nominal_of
     from bestview_drake.perception.scene import prepare_scene

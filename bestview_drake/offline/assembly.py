@@ -55,7 +55,7 @@ PART_RGBA = [0.9, 0.55, 0.1, 1.0]
 
 def part_scenario(scenario: Scenario, index: int, poses: dict | None = None) -> Scenario:
     """The scenario seen from part `index`: it is the station's part, the assembly's other parts
-    are extra models (welded, colliding).
+    are extra models (welded, colliding), its inspection tolerance the part's own.
 
     Args:
         poses: {name: RigidTransform or None} where the parts really are (`twin.truth.part_poses`;
@@ -75,8 +75,10 @@ def part_scenario(scenario: Scenario, index: int, poses: dict | None = None) -> 
     others = [FixedModelConfig(name=p.name, file=p.file, units=p.units, X_WM=at(p), color=list(PART_RGBA),
                                collision=True) for k, p in enumerate(parts)
               if k != index and (poses is None or poses[p.name] is not None)]
+    inspection = dataclasses.replace(scenario.inspection,
+                                     tolerance=part_tolerance(own, scenario.inspection.tolerance))
     return dataclasses.replace(scenario, part=PartConfig(file=own.file, units=own.units, X_WP=at(own)),
-                               extra_models=[*scenario.extra_models, *others])
+                               extra_models=[*scenario.extra_models, *others], inspection=inspection)
 
 
 def check_overlaps(scenario: Scenario) -> None:
@@ -237,6 +239,16 @@ class AssemblyEvaluator:
             out["error_mm"][k] = outcome.translation_error_mm  # against the nominal pose
             out["error_deg"][k] = outcome.rotation_error_deg
         return out
+
+    def scan(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The world cloud p_WQ (N, 3) of the view at q (7,) (finite points only) and the sensor
+        pose X_WS (4, 4): the render `evaluate` judges (Drake caches it for the same q)."""
+        self._q.FixValue(self._context, q)
+        station_context = self._station.GetMyContextFromRoot(self._context)
+        cloud = self._station.GetOutputPort("camera.point_cloud").Eval(station_context)
+        X_WS = self._station.GetOutputPort("camera.body_pose_in_world").Eval(station_context).GetAsMatrix4()
+        p_WQ = cloud.xyzs().T
+        return np.ascontiguousarray(p_WQ[np.all(np.isfinite(p_WQ), axis=1)]), X_WS
 
     def clear_path(self, step_rad: float = 0.05):
         """A `path_between` for `planning.assembly_plan`: the straight joint line when it keeps the

@@ -16,8 +16,10 @@ Steps:
    (`offline.assembly.AssemblyEvaluator`): a view made for one part judges the others it sees;
 3. the plan (`planning.assembly_plan.plan_assembly`): the verdict-grade views, their exact set
    cover (greedy beyond `assembly.cover.exact_max_candidates`), the route through them from home
-   over collision-free transitions (`AssemblyEvaluator.clear_path`) timed by ruckig, its cycle;
-   the naive plan (each part's best view in the listed order) for comparison;
+   over collision-free transitions (`AssemblyEvaluator.clear_path`) timed by ruckig, its cycle
+   with each stop's match time the inspection's own measurement of its parts timed on the plan's
+   render (`offline.assembly_timing`); the naive plan (each part's best view in the listed order,
+   timed alike) for comparison;
 4. the files, written into `out_dir` at once (`io.atomic.atomic_dir`):
    - `assembly_plan.csv`: one row per stop in route order, then the way home: the candidate, its
      sensor pose X_WS (x y z metres, qx qy qz qw, the candidate's pose; q its IK solution), the
@@ -128,11 +130,16 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
     plan_start = time.perf_counter()
     figures, q = _without_way_from_home(figures, q, q_home, stats, timing["path_between"], tolerance_mm,
                                         tolerance_deg, cover, scenario.planner.min_margin)
-    plan = plan_assembly(figures, q, q_home, arm, tolerance_mm, tolerance_deg,
-                         objective_fraction=cover.objective_fraction, error_fraction=cover.error_fraction,
-                         min_margin=scenario.planner.min_margin, exact_max_candidates=cover.exact_max_candidates,
-                         exact_max_views=cycle.exact_max_views, **timing)
+    rule = dict(objective_fraction=cover.objective_fraction, error_fraction=cover.error_fraction,
+                min_margin=scenario.planner.min_margin, exact_max_candidates=cover.exact_max_candidates,
+                exact_max_views=cycle.exact_max_views)
+    plan = plan_assembly(figures, q, q_home, arm, tolerance_mm, tolerance_deg, **rule, **timing)
     plan_s = time.perf_counter() - plan_start
+    # the stops' match times as the inspection spends them, the naive plan's alike (step 3)
+    measure_start = time.perf_counter()
+    figures = with_measured_matches(evaluator, scenario, figures, q, plan)
+    plan = plan_assembly(figures, q, q_home, arm, tolerance_mm, tolerance_deg, **rule, **timing)
+    measure_s = time.perf_counter() - measure_start
     _check_budget_against_plan(cycle_budget_s, plan)
     naive_views, naive_cycle = naive_plan(figures, q, q_home, arm, **timing)
     names = [p.name for p in scenario.parts]
@@ -141,7 +148,7 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
                        cover.error_fraction, scenario.planner.min_margin)
     summary = _summary(scenario, plan, grid, stats, searches, names, naive_views, naive_cycle, cycle_budget_s,
                        {"setup_s": setup_s, "evaluation_s": evaluation_s, "plan_s": plan_s,
-                        "wall_s": time.perf_counter() - start})
+                        "measurement_timing_s": measure_s, "wall_s": time.perf_counter() - start})
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
         write_text_atomic(tmp / PLAN_CSV, _csv(stops))
@@ -150,6 +157,26 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
         _draw(tmp, scenario, plan, grid, q, evaluator.checker.sensor_pose_at(q_home), names, stops, parts, summary)
     return AssemblyRunResult(plan, summary, parts, stops, out_dir / PLAN_CSV, out_dir / PARTS_CSV,
                              out_dir / SUMMARY_JSON)
+
+
+def with_measured_matches(evaluator: AssemblyEvaluator, scenario: Scenario, figures: PartFigures, q: np.ndarray,
+                          plan: AssemblyPlan) -> PartFigures:
+    """The figures with the match times of the plan's stops and of the naive plan's replaced by
+    the inspection's measurement timed on their renders (`offline.assembly_timing`); the views
+    and the route do not depend on them, the cycle does."""
+    from bestview_drake.offline.assembly_timing import measurement_times
+    from bestview_drake.planning.assembly_plan import naive_stops
+
+    stops: dict[int, set[int]] = {}
+    for view, parts in zip(plan.views, plan.matched_at):
+        stops.setdefault(view, set()).update(parts)
+    for view, parts in zip(*naive_stops(figures, q)):
+        stops.setdefault(view, set()).update(parts)
+    times = measurement_times(evaluator, scenario, {v: sorted(p) for v, p in stops.items()}, q)
+    match_s = np.array(figures.match_s, dtype=float)
+    for (view, part), seconds in times.items():
+        match_s[view, part] = seconds
+    return dataclasses.replace(figures, match_s=match_s)
 
 
 def search_candidates(evaluator: AssemblyEvaluator, scenario: Scenario):

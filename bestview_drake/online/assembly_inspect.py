@@ -23,7 +23,8 @@
 The cycle measured: each motion's time is the executed path timed by ruckig under the arm's limits
 (`planning.motion_time.path_time`, as the plan and the Franka driver time it); the settle and
 capture are the scenario's `assembly.cycle` (the twin has no settling arm and no exposure); each
-match is its measured wall time (every part measured at that stop). A budget (`--cycle-budget-s`,
+match is its measured wall time (every part measured at that stop; each part's measurement warmed
+up once before the route, `Measurer.warm_up`, as a station's start-up). A budget (`--cycle-budget-s`,
 `assembly.cycle.budget_s`) limits the rescans only: the route itself is always run.
 
 A part the plan judges at no stop is undetermined ("the plan has no verdict-grade view for it"),
@@ -281,7 +282,7 @@ def inspect_assembly(scenario: Scenario, plan_dir: str | Path, robot, camera, bu
                      cache_dir: Path | None = None) -> AssemblyInspection:
     """Executes the plan's route with a cell's Robot and Camera (`hardware.interfaces`) and judges
     every part (module docstring); `run_assembly_inspection`'s arguments otherwise."""
-    from bestview_drake.online.measure import Measurer
+    from bestview_drake.perception.measure import Measurer
     from bestview_drake.perception.model import part_model
     from bestview_drake.planning.motion_time import path_time
     from bestview_drake.planning.reachability import reachability_checker
@@ -311,6 +312,7 @@ def inspect_assembly(scenario: Scenario, plan_dir: str | Path, robot, camera, bu
         own = seen_from(scenario, index)
         model = part_model(own)
         measurer = Measurer(own, model, own.inspection.fixture, own.inspection.use_roi)
+        measurer.warm_up()  # the kernels loaded at start-up, not in the first stop's cycle
         judged_at = [k for k, s in enumerate(stops) if name in s.judges]
         rescan_at = [k for k, s in enumerate(stops) if name in s.rescans and k not in judged_at]
         first = judged_at[0] if judged_at else (rescan_at[0] if rescan_at else None)

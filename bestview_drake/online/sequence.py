@@ -22,7 +22,7 @@
 
 The sequence talks to the cell through the `Robot` and `Camera` interfaces (for the twin, a
 diagram of JointPathPlayer, station and CollisionMonitor) and measures each scan with the pure
-perception cores (`online.measure`). It knows the cell only as the scenario describes it (the
+perception cores (`perception.measure`). It knows the cell only as the scenario describes it (the
 CAD) and through those interfaces: it never sees the truth.
 """
 
@@ -91,7 +91,7 @@ def inspect(scenario: Scenario, views: list[PlannedView], robot: Robot, camera: 
         model: the part's surface model (`perception.model.part_model`).
         on_map, on_scan: called with the map once it is built, and with each scan and its match.
     """
-    from bestview_drake.online.measure import Measurer
+    from bestview_drake.perception.measure import Measurer
 
     start = time.perf_counter()
     measurer = Measurer(scenario, model, config.fixture, config.use_roi)

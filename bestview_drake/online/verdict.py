@@ -17,7 +17,7 @@ value +- k sigma (k = `inspection.uncertainty_sigmas`) of the distance and of th
                   nothing, and a free search nothing near its place): no deviation is reported
 
 The deviation judged is fixture-referenced (`reference` "fixture": the scan registered on the
-assembly's CAD first, `online.measure`) when the fixture constrains the correction, else in the
+assembly's CAD first, `perception.measure`) when the fixture constrains the correction, else in the
 robot's base frame ("base", the fallback, said in `fixture.status` and `fixture.reason`); both
 deviations are reported (`deviation_fixture`, `deviation_base`).
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import write_text_atomic
+from bestview_drake.perception.measure import BASE, FIXTURE  # noqa: F401 (the verdict's references)
 
 PASS = "pass"
 FAIL = "fail"
@@ -35,9 +36,7 @@ ABSENT = "absent"  # nothing that is the part near its nominal pose in this view
 TWIN = "twin"  # the view cannot tell the part from a twin (a near-symmetry that is not exact)
 MATCHED = "matched"
 
-# What a judged deviation is measured against.
-FIXTURE = "fixture"
-BASE = "base"
+# What a judged deviation is measured against: FIXTURE or BASE (`perception.measure`).
 
 
 @dataclass(frozen=True)

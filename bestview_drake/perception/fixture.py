@@ -22,7 +22,7 @@ is mounted in, as a metrologist would, and those errors cancel.
                     residual column is n . (p - p_V)); its information matrix says whether the
                     fixture constrains the correction (`FixtureFit.constrained`)
     information_matrix, fit_covariance   the point-to-plane fit's 6x6 information and covariance
-                    (shared with the part's fit, `online.measure`)
+                    (shared with the part's fit, `perception.measure`)
 
 The information of a point-to-plane fit: a small motion xi = (omega, v) about a point c (rotation
 omega in rad, translation v in m; p -> p + omega x (p - c) + v) changes the residual of a point p

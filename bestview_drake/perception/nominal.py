@@ -115,16 +115,33 @@ def vote_mask(nominal: Nominal, model: SurfaceModel, p_CS: np.ndarray, R_S: np.n
 def _vote_mask(p_S, R_S, p_M, R_M, p_O, R_twin, c_twin, t_twin, n_alpha, alpha_offset, max_distance, max_angle):
     """`vote_mask`'s loop. A model point m is tried against a twin only where the twin puts it near
     the reference point: |s - X_twin m| <= max_distance + 2 sin(max_angle / 2) |m - p_O| (what a
-    pose within the limits can move it); then every alpha bin is tested exactly."""
+    pose within the limits can move it). Then both tests are affine in (cos alpha, sin alpha):
+    with R_x(alpha) = P0 + cos(alpha) P1 + sin(alpha) P2 (P0 = e_x e_x^T, P1 = I - P0, P2 the
+    quarter turn about x), the rotation R_s^T R_x R_m = A0 + c A1 + s A2, so the trace against the
+    twin's rotation is t0 + c t1 + s t2 and the squared distance of the centre s + R (p_O - m) from
+    the twin's is g0 + c g1 + s g2 (the two circle terms have equal norms and are orthogonal). Each
+    (reference, model point, twin) costs one evaluation of those six numbers, each alpha bin two
+    products; the bins no alpha can allow are skipped whole (t0 + |(t1, t2)| < the least trace, or
+    g0 - |(g1, g2)| > the largest distance squared)."""
     n_ref, n_model = len(p_S), len(p_M)
     mask = np.zeros((n_ref, n_model * n_alpha), np.uint8)
     min_trace = 1.0 + 2.0 * math.cos(max_angle)
     chord = 2.0 * math.sin(max_angle / 2.0)
     step = 2.0 * math.pi / n_alpha
-    M = np.empty((3, 3))
+    max_gap = max_distance * max_distance
+    cosines = np.empty(n_alpha)
+    sines = np.empty(n_alpha)
+    for a in range(n_alpha):
+        cosines[a] = math.cos((a + alpha_offset) * step)
+        sines[a] = math.sin((a + alpha_offset) * step)
+    A0 = np.empty((3, 3))
+    A1 = np.empty((3, 3))
+    A2 = np.empty((3, 3))
+    v = np.empty(3)
     for r in range(n_ref):
         for m in range(n_model):
             lever = math.sqrt((p_M[m, 0] - p_O[0]) ** 2 + (p_M[m, 1] - p_O[1]) ** 2 + (p_M[m, 2] - p_O[2]) ** 2)
+            ready = False
             for k in range(len(R_twin)):
                 gap = 0.0
                 for i in range(3):
@@ -134,25 +151,38 @@ def _vote_mask(p_S, R_S, p_M, R_M, p_O, R_twin, c_twin, t_twin, n_alpha, alpha_o
                     gap += x * x
                 if math.sqrt(gap) > max_distance + chord * lever:
                     continue
-                for a in range(n_alpha):
-                    if mask[r, m * n_alpha + a]:
-                        continue
-                    alpha = (a + alpha_offset) * step
-                    c, s = math.cos(alpha), math.sin(alpha)
-                    for j in range(3):  # M = R_x(alpha) R_m
-                        M[0, j] = R_M[m, 0, j]
-                        M[1, j] = c * R_M[m, 1, j] - s * R_M[m, 2, j]
-                        M[2, j] = s * R_M[m, 1, j] + c * R_M[m, 2, j]
-                    trace = 0.0
-                    gap = 0.0
-                    for i in range(3):  # R = R_s^T M; the centre s + R (p_O - m)
-                        centre = p_S[r, i]
+                if not ready:  # A0, A1, A2 of (r, m): R_s^T P R_m, the same for every twin
+                    for i in range(3):
                         for j in range(3):
-                            R_ij = R_S[r, 0, i] * M[0, j] + R_S[r, 1, i] * M[1, j] + R_S[r, 2, i] * M[2, j]
-                            trace += R_twin[k, i, j] * R_ij
-                            centre += R_ij * (p_O[j] - p_M[m, j])
-                        gap += (centre - c_twin[k, i]) ** 2
-                    if trace >= min_trace and gap <= max_distance * max_distance:
+                            A0[i, j] = R_S[r, 0, i] * R_M[m, 0, j]
+                            A1[i, j] = R_S[r, 1, i] * R_M[m, 1, j] + R_S[r, 2, i] * R_M[m, 2, j]
+                            A2[i, j] = R_S[r, 2, i] * R_M[m, 1, j] - R_S[r, 1, i] * R_M[m, 2, j]
+                    for j in range(3):
+                        v[j] = p_O[j] - p_M[m, j]
+                    ready = True
+                t0 = t1 = t2 = 0.0
+                w2 = u2 = wu1 = wu2 = 0.0
+                for i in range(3):
+                    w = p_S[r, i] - c_twin[k, i]
+                    u1 = 0.0
+                    u2_i = 0.0
+                    for j in range(3):
+                        t0 += R_twin[k, i, j] * A0[i, j]
+                        t1 += R_twin[k, i, j] * A1[i, j]
+                        t2 += R_twin[k, i, j] * A2[i, j]
+                        w += A0[i, j] * v[j]
+                        u1 += A1[i, j] * v[j]
+                        u2_i += A2[i, j] * v[j]
+                    w2 += w * w
+                    u2 += u1 * u1
+                    wu1 += w * u1
+                    wu2 += w * u2_i
+                g0, g1, g2 = w2 + u2, 2.0 * wu1, 2.0 * wu2
+                if t0 + math.sqrt(t1 * t1 + t2 * t2) < min_trace or g0 - math.sqrt(g1 * g1 + g2 * g2) > max_gap:
+                    continue
+                for a in range(n_alpha):
+                    c, s = cosines[a], sines[a]
+                    if t0 + c * t1 + s * t2 >= min_trace and g0 + c * g1 + s * g2 <= max_gap:
                         mask[r, m * n_alpha + a] = 1
     return mask
 

@@ -149,15 +149,10 @@ def plan_assembly(figures: PartFigures, q_views: np.ndarray, q_home: np.ndarray,
     return AssemblyPlan(covers, cover, views, route, times, paths, cycle, judged_by, matched_at, cover.uncovered)
 
 
-def naive_plan(figures: PartFigures, q_views: np.ndarray, q_home: np.ndarray, arm: ArmSpec, *, speed_factor: float,
-               settle_s: float, capture_s: float, match_s: float,
-               path_between: PathPlanner = straight_path) -> tuple[tuple[int, ...], CycleTime]:
-    """The baseline: each part's own best reachable view (highest objective) in the parts' order,
-    a view shared by consecutive parts visited once; parts with no positive objective left out.
-
-    Returns:
-        views: the candidates in visiting order; the cycle time of visiting them from home and back.
-    """
+def naive_stops(figures: PartFigures, q_views: np.ndarray) -> tuple[list[int], list[list[int]]]:
+    """The naive plan's stops: each part's own best reachable view (highest objective) in the
+    parts' order, a view shared by consecutive parts visited once; parts with no positive
+    objective left out. Returns the views and, for each, the parts matched there."""
     q_views = np.asarray(q_views, dtype=float)
     reachable = np.all(np.isfinite(q_views), axis=1)
     objective = np.where(reachable[:, None], np.nan_to_num(np.asarray(figures.objective, float), nan=-np.inf), -np.inf)
@@ -172,6 +167,19 @@ def naive_plan(figures: PartFigures, q_views: np.ndarray, q_home: np.ndarray, ar
         else:
             views.append(best)
             parts_at.append([part])
+    return views, parts_at
+
+
+def naive_plan(figures: PartFigures, q_views: np.ndarray, q_home: np.ndarray, arm: ArmSpec, *, speed_factor: float,
+               settle_s: float, capture_s: float, match_s: float,
+               path_between: PathPlanner = straight_path) -> tuple[tuple[int, ...], CycleTime]:
+    """The baseline (`naive_stops`) visited from home and back by the same paths and limits.
+
+    Returns:
+        views: the candidates in visiting order; the cycle time of visiting them from home and back.
+    """
+    q_views = np.asarray(q_views, dtype=float)
+    views, parts_at = naive_stops(figures, q_views)
     configs = np.vstack([q_home, q_views[views]]) if views else np.asarray(q_home, float)[None]
     nodes = list(range(1, len(views) + 1))
     times = np.zeros((len(configs), len(configs)))

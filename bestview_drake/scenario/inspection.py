@@ -143,7 +143,7 @@ class ScanConfig:
 
 @dataclass
 class FixtureConfig:
-    """Measuring against the fixture (`perception.fixture`, `online.measure`): each scan is
+    """Measuring against the fixture (`perception.fixture`, `perception.measure`): each scan is
     registered on the scene's CAD (the part's region cut out) before the part is measured.
 
     Fields:

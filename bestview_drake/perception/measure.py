@@ -13,7 +13,7 @@
        pose within the tolerances could put it: a part there but not at its nominal pose, even
        where no match pins its pose, as a keyed cylinder turned with its key to the back); the share of the free match's
        support that is the fixture's CAD (`fixture_support`: a false match on the fixture where
-       the part is absent); the verdict's rules are `sequence.py`'s
+       the part is absent); the verdict's rules are `online.sequence`'s
 
 The part's pose in the corrected cloud is the fixture-referenced estimate X_WP (the part relative
 to the assembly, which the CAD puts at its nominal place); the same pose in the reported cloud,
@@ -41,7 +41,6 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from bestview_drake.geometry.poses import apply, rotation_angle
-from bestview_drake.online.verdict_file import BASE, FIXTURE
 from bestview_drake.perception.fixture import (
     FixtureFit,
     fit_covariance,
@@ -62,6 +61,11 @@ from bestview_drake.scenario import Scenario, pose
 from bestview_drake.scenario.inspection import FixtureConfig
 
 _log = logging.getLogger(__name__)
+
+#: A measurement's reference (`Measurement.reference`): the fixture-referenced cloud, or the
+#: reported (base-frame) one.
+FIXTURE = "fixture"
+BASE = "base"
 
 #: `Evidence`'s touch distance, x the score's (score_distance_rel x d): twice it, for the noise
 #: and the part's own tolerance.
@@ -350,6 +354,18 @@ class Measurer:
                 fixture_range = float(np.median(np.linalg.norm(p_WQ[outside] - p_WV, axis=1)))
         return Measurement(match, free, FIXTURE if referenced else BASE, fit, X_WR, p_WQ, p_WV, self.p_Wc, evidence,
                            on_fixture, contradiction, fixture_range)
+
+    def warm_up(self) -> None:
+        """One measurement of a synthetic scan (the part's dense samples at its nominal pose, seen
+        from 0.5 m above), so that a cell's first timed scan does not pay for the compiled
+        kernels' loading: what a station does once at start-up, not in its cycle."""
+        X_WP = self.X_WP_nominal
+        p_WV = self.p_Wc + np.array([0.0, 0.0, 0.5])
+        p_WD, _, facing = samples_at(self._model, X_WP, p_WV)
+        X_WS = np.eye(4)
+        X_WS[:3, 3] = p_WV
+        measurement = self.measure(p_WD[facing], X_WS)
+        self.estimate(measurement, measurement.match.X_CP if measurement.match.found else X_WP)
 
     def estimate(self, measurement: Measurement, X_WP: np.ndarray) -> Estimate:
         """The pose X_WP (4, 4), found in the measurement's judged cloud, in both references, with
