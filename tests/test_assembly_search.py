@@ -1,7 +1,7 @@
 """An assembly's candidates from one BO per part (offline/assembly_search.py, `bestview plan`'s
 default on an assembly): every view rendered once and judged for every part it sees, each part's
-search within its budget, the evaluations the plan spent in summary.json, deterministic for a
-seed. One plan of the 3-part housing, 3 views per part (about 20 s)."""
+search within its budget, the evaluations the plan spent in summary.json, the same on one worker
+and on two. The 3-part housing, 3 views per part: two searches and one plan (about 40 s)."""
 
 import contextlib
 import io
@@ -45,13 +45,22 @@ def test_each_part_s_search_keeps_its_budget_and_every_view_is_judged_for_every_
         assert search.stats.around[k]["checked"] >= made[k]
 
 
-def test_the_search_is_deterministic_for_the_seed(searched):
+def test_the_search_is_the_same_on_two_workers(searched):
+    # a part's BO sees only its own views, so evaluating two parts' proposals at once (this process
+    # and a worker process, each with its own station) changes nothing but the wall time
+    from bestview_drake.offline.assembly_pool import AssemblyPool
+
     scenario, evaluator, first = searched
-    again = bo_candidates(evaluator, scenario)
+    pool = AssemblyPool(scenario, evaluator, 2)
+    try:
+        again = bo_candidates(evaluator, scenario, pool)
+    finally:
+        pool.close()
     assert [(c.owner, c.phi_deg, c.theta_deg) for c in again.candidates] == \
         [(c.owner, c.phi_deg, c.theta_deg) for c in first.candidates]
     np.testing.assert_array_equal(np.nan_to_num(again.figures.objective, nan=-1),
                                   np.nan_to_num(first.figures.objective, nan=-1))
+    assert again.stats.renders == first.stats.renders and again.stats.matches == first.stats.matches
 
 
 def test_bestview_plan_on_an_assembly_says_what_its_searches_spent(tmp_path):

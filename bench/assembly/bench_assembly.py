@@ -30,9 +30,10 @@ a false alarm is a correctly mounted part that fails (or reads missing); undeter
 apart (the inspection says it cannot tell). The cycle's agreement is taken on the trials where
 the inspection made no rescan (a rescan adds stops the plan did not time).
 
-Planning time: the 6-part housing's plan against a one-part BO plan (`bestview plan --method bo`,
-2 workers) of its first part in the same cell (the other parts as extra models), both alone on
-the machine (`--timing-seeds` seeds each, before the parallel part of the run).
+Planning time: the 6-part housing's plan (`bestview plan`, 2 workers) against a one-part BO plan
+(`bestview plan --method bo`, 2 workers) of its first part in the same cell (the other parts as
+extra models), both alone on the machine (`--timing-seeds` seeds each, before the parallel part
+of the run, where each plan runs on one worker, two at a time).
 
 Writes results.md (the command, the tables) and runs/<assembly>_seed<seed>.json.
 """
@@ -75,7 +76,7 @@ def seeded(name: str, seed: int):
 
 # --- 1. the plan ------------------------------------------------------------------------------------
 
-def plan_job(name: str, seed: int, out: Path, reuse: bool = False) -> dict:
+def plan_job(name: str, seed: int, out: Path, reuse: bool = False, workers: int = 1) -> dict:
     from bestview_drake.offline.assembly_run import plan_assembly_run
 
     record = Path(out) / "bench_plan.json"
@@ -83,7 +84,7 @@ def plan_job(name: str, seed: int, out: Path, reuse: bool = False) -> dict:
         return json.loads(record.read_text())
     scenario = seeded(name, seed)
     start = time.perf_counter()
-    result = plan_assembly_run(scenario, out)
+    result = plan_assembly_run(scenario, out, workers)
     wall = time.perf_counter() - start
     s = result.summary
     result = {"assembly": name, "seed": seed, "parts": s["parts"], "views": s["views"], "unjudged": s["unjudged"],
@@ -308,7 +309,7 @@ def report(plans, dense, twins, timing, args, command: str, wall_s: float) -> st
         one = [t["wall_s"] for t in timing if t["kind"] == "one part"]
         six = [t["wall_s"] for t in timing if t["kind"] == "assembly"]
         lines += [f"Alone on the machine, {TIMED} ({len(six)} seeds) against a one-part BO plan of its first part in "
-                  f"the same cell ({len(one)} seeds; `bestview plan --method bo`, 2 workers):", "",
+                  f"the same cell ({len(one)} seeds; `bestview plan --method bo`); both on 2 workers:", "",
                   "| plan | wall s, median (min - max) |", "|---|---|",
                   f"| one part, BO | {_median(one):.1f} ({min(one):.1f} - {max(one):.1f}) |",
                   f"| {TIMED}, {len(seeded(TIMED, 0).parts)} parts | {_median(six):.1f} ({min(six):.1f} - {max(six):.1f}) |",
@@ -390,7 +391,7 @@ def main() -> int:
         _log.info("timing, seed %d: the one-part plan, then %s", seed, TIMED)
         one = _call(("one_part_job", (TIMED, seed, args.runs / f"one_part_seed{seed}")))
         timing.append({"kind": "one part", **one})
-        six = _call(("plan_job", (TIMED, seed, args.runs / f"timed_{TIMED}_seed{seed}")))
+        six = _call(("plan_job", (TIMED, seed, args.runs / f"timed_{TIMED}_seed{seed}", False, 2)))
         timing.append({"kind": "assembly", "seed": seed, "wall_s": six["wall_s"]})
     jobs = [("dense_job", (name, args.dense_phi, args.dense_theta, args.runs, args.reuse)) for name in args.assemblies]
     jobs += [("plan_job", (name, seed, args.runs / f"{name}_seed{seed}", args.reuse)) for name in args.assemblies

@@ -13,13 +13,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bestview_drake.cli.args import positive_float, positive_int
+from bestview_drake.cli.args import positive_float, positive_int, workers
 from bestview_drake.errors import BestviewError
 
 #: The single-part planner's options an assembly plan refuses (flag, attribute, its default).
 _ONE_PART_OPTIONS = (("--thesis", "thesis", False), ("--cost", "cost", None), ("--alpha", "alpha", None),
                      ("--surface-from", "surface_from", None), ("--meshcat", "meshcat", False),
-                     ("--port", "port", None), ("--ray", "ray", None), ("--workers", "workers", None))
+                     ("--port", "port", None), ("--ray", "ray", None))
 #: The assembly plan's own options (flag, attribute).
 _ASSEMBLY_OPTIONS = (("--grid-phi", "grid_phi"), ("--grid-theta", "grid_theta"), ("--views-per-part", "views_per_part"),
                      ("--cycle-budget-s", "cycle_budget_s"))
@@ -81,8 +81,9 @@ def run_assembly_plan(args: argparse.Namespace, scenario) -> int:
                           "assembly.cycle.budget_s": args.cycle_budget_s})
     if overlay:
         scenario = apply_overlay(scenario, overlay, "the command line")
+    count = workers(args) if method == "bo" else 1
     with output_lock(args.out):
-        result = plan_assembly_run(scenario, args.out)
+        result = plan_assembly_run(scenario, args.out, count)
     s = result.summary
     cover = s["set_cover"]
     breakdown = s["cycle_breakdown_s"]

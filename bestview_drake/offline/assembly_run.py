@@ -17,9 +17,9 @@ Steps:
 3. the plan (`planning.assembly_plan.plan_assembly`): the verdict-grade views, their exact set
    cover (greedy beyond `assembly.cover.exact_max_candidates`), the route through them from home
    over collision-free transitions (`AssemblyEvaluator.clear_path`) timed by ruckig, its cycle
-   with each stop's match time the inspection's own measurement of its parts timed on the plan's
-   render (`offline.assembly_timing`); the naive plan (each part's best view in the listed order,
-   timed alike) for comparison;
+   with each part's match time the inspection's own measurement of it, timed on the render of the
+   stop that judges it (`offline.assembly_timing`); the naive plan (each part's best view in the
+   listed order, timed alike) for comparison;
 4. the files, written into `out_dir` at once (`io.atomic.atomic_dir`):
    - `assembly_plan.csv`: one row per stop in route order, then the way home: the candidate, its
      sensor pose X_WS (x y z metres, qx qy qz qw, the candidate's pose; q its IK solution), the
@@ -104,10 +104,11 @@ def check_cycle_budget(budget_s: float | None, cycle: CycleConfig, flag: str = "
                                "plus its motion and match")
 
 
-def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
+def plan_assembly_run(scenario: Scenario, out_dir: Path, workers: int = 1) -> AssemblyRunResult:
     """Plans the assembly of `scenario` and writes its files into `out_dir` (module docstring);
     its cycle budget is `assembly.cycle.budget_s` (checked at loading against one stop's settle
-    and capture).
+    and capture). `workers`: evaluators rendering the BO searches' views in parallel (this
+    process and workers - 1 processes, `offline.assembly_pool`; the grid is evaluated here).
 
     Raises:
         CycleBudgetError: the budget shorter than the plan's cheapest view (nothing written).
@@ -119,7 +120,7 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
     start = time.perf_counter()
     evaluator = AssemblyEvaluator(scenario)
     setup_s = time.perf_counter() - start
-    grid, figures, q, stats, searches = search_candidates(evaluator, scenario)
+    grid, figures, q, stats, searches = search_candidates(evaluator, scenario, workers)
     evaluation_s = time.perf_counter() - start - setup_s
     arm = ARMS[scenario.robot.model]
     q_home = np.asarray(scenario.robot.q_home, dtype=float)
@@ -148,7 +149,7 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
                        cover.error_fraction, scenario.planner.min_margin)
     summary = _summary(scenario, plan, grid, stats, searches, names, naive_views, naive_cycle, cycle_budget_s,
                        {"setup_s": setup_s, "evaluation_s": evaluation_s, "plan_s": plan_s,
-                        "measurement_timing_s": measure_s, "wall_s": time.perf_counter() - start})
+                        "measurement_timing_s": measure_s, "wall_s": time.perf_counter() - start}, workers)
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
         write_text_atomic(tmp / PLAN_CSV, _csv(stops))
@@ -161,25 +162,31 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path) -> AssemblyRunResult:
 
 def with_measured_matches(evaluator: AssemblyEvaluator, scenario: Scenario, figures: PartFigures, q: np.ndarray,
                           plan: AssemblyPlan) -> PartFigures:
-    """The figures with the match times of the plan's stops and of the naive plan's replaced by
-    the inspection's measurement timed on their renders (`offline.assembly_timing`); the views
-    and the route do not depend on them, the cycle does."""
+    """The figures with each part's match time replaced by the inspection's measurement of it,
+    timed once on the render of the stop that judges it (of its naive view when the plan judges it
+    nowhere; `offline.assembly_timing`) and counted wherever it is matched, in the plan and in the
+    naive plan alike; the views and the route do not depend on it, the cycle does."""
     from bestview_drake.offline.assembly_timing import measurement_times
     from bestview_drake.planning.assembly_plan import naive_stops
 
-    stops: dict[int, set[int]] = {}
+    at: dict[int, int] = {}
     for view, parts in zip(plan.views, plan.matched_at):
-        stops.setdefault(view, set()).update(parts)
+        for part in parts:
+            at.setdefault(part, view)
     for view, parts in zip(*naive_stops(figures, q)):
-        stops.setdefault(view, set()).update(parts)
-    times = measurement_times(evaluator, scenario, {v: sorted(p) for v, p in stops.items()}, q)
+        for part in parts:
+            at.setdefault(part, view)
+    stops: dict[int, list[int]] = {}
+    for part, view in sorted(at.items()):
+        stops.setdefault(view, []).append(part)
+    times = measurement_times(evaluator, scenario, stops, q)
     match_s = np.array(figures.match_s, dtype=float)
-    for (view, part), seconds in times.items():
-        match_s[view, part] = seconds
+    for (_, part), seconds in times.items():
+        match_s[:, part] = np.where(np.isfinite(match_s[:, part]), seconds, np.nan)
     return dataclasses.replace(figures, match_s=match_s)
 
 
-def search_candidates(evaluator: AssemblyEvaluator, scenario: Scenario):
+def search_candidates(evaluator: AssemblyEvaluator, scenario: Scenario, workers: int = 1):
     """The evaluated candidates of the plan (step 1 and 2), by `assembly.search.method`: one BO per
     part (`offline.assembly_search.bo_candidates`) or the grid on each part's view sphere.
 
@@ -194,7 +201,14 @@ def search_candidates(evaluator: AssemblyEvaluator, scenario: Scenario):
 
         _log.info("%d parts: one BO each, at most %d views per part", len(scenario.parts),
                   config.search.views_per_part)
-        search = bo_candidates(evaluator, scenario)
+        from bestview_drake.offline.assembly_pool import AssemblyPool
+
+        pool = AssemblyPool(scenario, evaluator, workers) if workers > 1 else None
+        try:
+            search = bo_candidates(evaluator, scenario, pool)
+        finally:
+            if pool is not None:
+                pool.close()
         return search.candidates, search.figures, search.q, search.stats, search.per_part
     grid = candidate_grid(scenario, config.grid_n_phi, config.grid_n_theta)
     _log.info("%d parts, %d candidates (%d x %d per part): evaluating", len(scenario.parts), len(grid),
@@ -405,7 +419,8 @@ def cover_lower_bound(covers: np.ndarray) -> int:
 
 
 def _summary(scenario: Scenario, plan: AssemblyPlan, grid, stats: EvaluationStats, searches: list[dict],
-             names: list[str], naive_views, naive_cycle, budget_s: float | None, times: dict) -> dict:
+             names: list[str], naive_views, naive_cycle, budget_s: float | None, times: dict,
+             workers: int = 1) -> dict:
     cycle = plan.cycle
     breakdown = {"motion_s": cycle.motion_s, "settle_s": sum(v.settle_s for v in cycle.views),
                  "capture_s": sum(v.capture_s for v in cycle.views), "match_s": sum(v.match_s for v in cycle.views)}
@@ -428,7 +443,7 @@ def _summary(scenario: Scenario, plan: AssemblyPlan, grid, stats: EvaluationStat
         "cycle_budget_s": budget_s,
         "within_budget": None if budget_s is None else bool(cycle.total_s <= budget_s),
         "naive": {"views": list(naive_views), "cycle_s": naive_cycle.total_s},
-        "evaluations": {"method": config.search.method, "candidates": len(grid),
+        "evaluations": {"method": config.search.method, "workers": workers, "candidates": len(grid),
                         "grid": [config.grid_n_phi, config.grid_n_theta] if config.search.method == "grid" else None,
                         "views_per_part": config.search.views_per_part if config.search.method == "bo" else None,
                         "checked": stats.candidates, "reachable": stats.reachable, "renders": stats.renders,

@@ -83,8 +83,11 @@ def _policy(scenario: Scenario, evaluator: AssemblyEvaluator, index: int) -> BoP
                     score_of=lambda costs: score_of_cost(costs, planner.cost))
 
 
-def bo_candidates(evaluator: AssemblyEvaluator, scenario: Scenario) -> SearchResult:
-    """The candidates of the assembly's plan from one BO per part (module docstring)."""
+def bo_candidates(evaluator: AssemblyEvaluator, scenario: Scenario, pool=None) -> SearchResult:
+    """The candidates of the assembly's plan from one BO per part (module docstring). With a
+    `pool` (`offline.assembly_pool.AssemblyPool`) the active parts' proposals of a round are
+    evaluated in parallel, `pool.workers` at a time; a part's BO sees only its own views, so the
+    candidates and their figures are the same for any worker count."""
     n = evaluator.parts
     names = [p.name for p in scenario.parts]
     stats = EvaluationStats()
@@ -101,34 +104,45 @@ def bo_candidates(evaluator: AssemblyEvaluator, scenario: Scenario) -> SearchRes
     ended = [""] * n
     budget = scenario.assembly.search.views_per_part
     active = list(range(n))
+    batch = pool.workers if pool is not None else 1
     while active:
-        for k in list(active):
-            policy = policies[k]
-            tic = time.perf_counter()
-            views, state, skipped = policy.next_batch(states[k], 1)
-            stats.time_s["propose"] = stats.time_s.get("propose", 0.0) + time.perf_counter() - tic
-            stats.candidates += len(views) + len(skipped)
-            around = stats.around.setdefault(k, {"checked": 0, "reasons": {}})
-            around["checked"] += len(views) + len(skipped)
-            for unreachable in skipped:
-                reason = unreachable.reach.reason if unreachable.reach is not None else ""
-                reason = reason or "unreachable"
-                around["reasons"][reason] = around["reasons"].get(reason, 0) + 1
-            if not views:
-                ended[k] = "budget spent" if states[k].evaluations >= budget else "early stop"
-                active.remove(k)
-                continue
-            view = views[0]
-            stats.reachable += 1
-            result = evaluator.evaluate(view.reach.q, stats)
-            for key in KEYS:
-                rows[key].append(result[key])
-            q_rows.append(np.asarray(view.reach.q, dtype=float))
-            candidates.append(Candidate(view.X_WS, k, float(np.degrees(view.phi)), float(np.degrees(view.theta))))
-            objective = result["objective"][k]
-            score = float(objective) if np.isfinite(objective) else 0.0
-            states[k] = policy.observe(state, view, cost(0.0, score, scenario.planner.cost))
-            spent[k] += 1
+        turn = 0
+        while turn < len(active):
+            proposed = []  # (part, view, state) of up to `batch` active parts, in the parts' order
+            while turn < len(active) and len(proposed) < batch:
+                k = active[turn]
+                tic = time.perf_counter()
+                views, state, skipped = policies[k].next_batch(states[k], 1)
+                stats.time_s["propose"] = stats.time_s.get("propose", 0.0) + time.perf_counter() - tic
+                stats.candidates += len(views) + len(skipped)
+                around = stats.around.setdefault(k, {"checked": 0, "reasons": {}})
+                around["checked"] += len(views) + len(skipped)
+                for unreachable in skipped:
+                    reason = (unreachable.reach.reason if unreachable.reach is not None else "") or "unreachable"
+                    around["reasons"][reason] = around["reasons"].get(reason, 0) + 1
+                if not views:
+                    ended[k] = "budget spent" if states[k].evaluations >= budget else "early stop"
+                    active.pop(turn)
+                    continue
+                proposed.append((k, views[0], state))
+                turn += 1
+            if not proposed:
+                break
+            configurations = [np.asarray(view.reach.q, dtype=float) for _, view, _ in proposed]
+            if pool is not None:
+                results = pool.evaluate(configurations, stats)
+            else:
+                results = [evaluator.evaluate(q, stats) for q in configurations]
+            for (k, view, state), q, result in zip(proposed, configurations, results):
+                stats.reachable += 1
+                for key in KEYS:
+                    rows[key].append(result[key])
+                q_rows.append(q)
+                candidates.append(Candidate(view.X_WS, k, float(np.degrees(view.phi)), float(np.degrees(view.theta))))
+                objective = result["objective"][k]
+                score = float(objective) if np.isfinite(objective) else 0.0
+                states[k] = policies[k].observe(state, view, cost(0.0, score, scenario.planner.cost))
+                spent[k] += 1
         if active:
             _log.info("assembly search: %d views rendered, %d of %d parts still searching", len(candidates),
                       len(active), n)

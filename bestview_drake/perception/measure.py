@@ -364,8 +364,14 @@ class Measurer:
         p_WD, _, facing = samples_at(self._model, X_WP, p_WV)
         X_WS = np.eye(4)
         X_WS[:3, 3] = p_WV
-        measurement = self.measure(p_WD[facing], X_WS)
-        self.estimate(measurement, measurement.match.X_CP if measurement.match.found else X_WP)
+        quiet = logging.getLogger(__name__)
+        level = quiet.level
+        quiet.setLevel(logging.ERROR)  # the synthetic scan has no fixture to register on: no warning
+        try:
+            measurement = self.measure(p_WD[facing], X_WS)
+            self.estimate(measurement, measurement.match.X_CP if measurement.match.found else X_WP)
+        finally:
+            quiet.setLevel(level)
 
     def estimate(self, measurement: Measurement, X_WP: np.ndarray) -> Estimate:
         """The pose X_WP (4, 4), found in the measurement's judged cloud, in both references, with
