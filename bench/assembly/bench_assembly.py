@@ -379,6 +379,8 @@ def main() -> int:
     parser.add_argument("--timing-seeds", type=int, default=3, help="seeds of the planning-time comparison (0: none)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--reuse", action="store_true", help="reuse the plans and dense references found in --runs")
+    parser.add_argument("--timing-only", type=Path, default=None, metavar="MD",
+                        help="only the planning-time comparison, its table written to MD")
     parser.add_argument("--runs", type=Path, default=ROOT / "out" / "bench_assembly")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "assembly" / "results.md")
     args = parser.parse_args()
@@ -393,6 +395,14 @@ def main() -> int:
         timing.append({"kind": "one part", **one})
         six = _call(("plan_job", (TIMED, seed, args.runs / f"timed_{TIMED}_seed{seed}", False, 2)))
         timing.append({"kind": "assembly", "seed": seed, "wall_s": six["wall_s"]})
+    if args.timing_only is not None:
+        text = "\n".join(report([], [], [], timing, args, command, time.perf_counter() - start).split("\n## ")[0:1]
+                         + ["## " + part for part in report([], [], [], timing, args, command,
+                                                             time.perf_counter() - start).split("\n## ")
+                            if part.startswith("Planning time")])
+        args.timing_only.write_text(text)
+        _log.info("wrote %s", args.timing_only)
+        return 0
     jobs = [("dense_job", (name, args.dense_phi, args.dense_theta, args.runs, args.reuse)) for name in args.assemblies]
     jobs += [("plan_job", (name, seed, args.runs / f"{name}_seed{seed}", args.reuse)) for name in args.assemblies
              for seed in args.seeds]

@@ -28,14 +28,24 @@ from bestview_drake.offline.assembly import AssemblyEvaluator, EvaluationStats
 from bestview_drake.offline.workers import WorkerLost, check_workers, limit_threads, single_thread_env
 from bestview_drake.scenario import Scenario, dump_scenario, scenario_from_text
 
-# The worker process's own evaluator, built by the pool's initializer.
+# The worker process's own evaluator, built by the pool's initializer, its scenario and the
+# parts' measurements (`offline.assembly_timing`), built when first asked for.
 _evaluator: AssemblyEvaluator | None = None
+_scenario: Scenario | None = None
+_measurers: dict = {}
 
 
 def _start(text: str, source: str) -> None:
-    global _evaluator
+    global _evaluator, _scenario
     limit_threads()
-    _evaluator = AssemblyEvaluator(scenario_from_text(text, source))
+    _scenario = scenario_from_text(text, source)
+    _evaluator = AssemblyEvaluator(_scenario)
+
+
+def _measure(view: int, part: int, q: np.ndarray) -> float:
+    from bestview_drake.offline.assembly_timing import measure_once
+
+    return measure_once(_evaluator, _scenario, _measurers, view, part, q)
 
 
 def _evaluate(q: np.ndarray) -> tuple[dict, EvaluationStats]:
@@ -56,13 +66,13 @@ class AssemblyPool:
 
     Args:
         scenario: the loaded assembly scenario (the workers build their evaluators from it).
-        evaluator: this process's evaluator.
+        evaluator: this process's evaluator (`local`; it may be set after the workers started).
         workers: >= 1; 1 evaluates everything here.
     """
 
-    def __init__(self, scenario: Scenario, evaluator: AssemblyEvaluator, workers: int):
+    def __init__(self, scenario: Scenario, evaluator: AssemblyEvaluator | None, workers: int):
         self.workers = check_workers(workers)
-        self._evaluator = evaluator
+        self.local = evaluator
         self._executor = None
         self._started = []
         if self.workers > 1:
@@ -81,7 +91,7 @@ class AssemblyPool:
         with self._one_thread():  # this process's share runs beside the workers: one core each
             for i, q in enumerate(configurations):
                 if i % self.workers == 0:
-                    results[i] = self._evaluator.evaluate(q, stats)
+                    results[i] = self.local.evaluate(q, stats)
         try:
             for i, future in futures:
                 result, cost = future.result()
@@ -91,6 +101,27 @@ class AssemblyPool:
             raise WorkerLost(f"an assembly worker process died: the evaluations of {len(futures)} view(s) were "
                              "lost; the plan is stopped") from None
         return [results[i] for i in range(len(configurations))]
+
+    def measure(self, tasks: list[tuple[int, int, np.ndarray]]) -> list[float]:
+        """Seconds of each (view, part, q) measurement (`offline.assembly_timing.measure_once`),
+        in order: the tasks of every `workers`-th part here, the others' in the worker processes
+        (a part's measurements stay in one process: its Measurer is built and warmed up once)."""
+        from bestview_drake.offline.assembly_timing import measure_once
+
+        here = [i for i, (_, part, _) in enumerate(tasks) if part % self.workers == 0 or self.workers == 1]
+        futures = {i: self._executor.submit(_measure, *tasks[i]) for i in range(len(tasks)) if i not in here}
+        seconds: dict[int, float] = {}
+        measurers: dict = {}
+        with self._one_thread():
+            for i in here:
+                view, part, q = tasks[i]
+                seconds[i] = measure_once(self.local, self.local.scenario, measurers, view, part, q)
+        try:
+            for i, future in futures.items():
+                seconds[i] = future.result()
+        except BrokenProcessPool:
+            raise WorkerLost("an assembly worker process died while timing the stops' measurements") from None
+        return [seconds[i] for i in range(len(tasks))]
 
     @contextlib.contextmanager
     def _one_thread(self):

@@ -60,7 +60,14 @@ import numpy as np
 
 from bestview_drake.errors import BestviewError
 from bestview_drake.io.atomic import atomic_dir, write_text_atomic
-from bestview_drake.offline.assembly import AssemblyEvaluator, EvaluationStats, candidate_grid, evaluate_candidates
+from bestview_drake.offline.assembly import (
+    AssemblyEvaluator,
+    EvaluationStats,
+    candidate_grid,
+    check_overlaps,
+    evaluate_candidates,
+)
+from bestview_drake.offline.assembly_pool import AssemblyPool
 from bestview_drake.planning.assembly_plan import AssemblyPlan, PartFigures, naive_plan, plan_assembly
 from bestview_drake.scenario import Scenario
 from bestview_drake.scenario.assembly import CycleConfig, least_budget_s
@@ -118,9 +125,24 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path, workers: int = 1) -> As
     cycle_budget_s = config.cycle.budget_s
     check_cycle_budget(cycle_budget_s, config.cycle, "assembly.cycle.budget_s")
     start = time.perf_counter()
-    evaluator = AssemblyEvaluator(scenario)
-    setup_s = time.perf_counter() - start
-    grid, figures, q, stats, searches = search_candidates(evaluator, scenario, workers)
+    check_overlaps(scenario)
+    # the workers build their stations while this process builds its own
+    pool = AssemblyPool(scenario, None, workers) if workers > 1 else None
+    try:
+        evaluator = AssemblyEvaluator(scenario)
+        if pool is not None:
+            pool.local = evaluator
+        setup_s = time.perf_counter() - start
+        return _plan_with(scenario, out_dir, evaluator, pool, workers, start, setup_s, cycle_budget_s)
+    finally:
+        if pool is not None:
+            pool.close()
+
+
+def _plan_with(scenario: Scenario, out_dir: Path, evaluator: AssemblyEvaluator, pool, workers: int, start: float,
+               setup_s: float, cycle_budget_s) -> AssemblyRunResult:
+    config = scenario.assembly
+    grid, figures, q, stats, searches = search_candidates(evaluator, scenario, pool)
     evaluation_s = time.perf_counter() - start - setup_s
     arm = ARMS[scenario.robot.model]
     q_home = np.asarray(scenario.robot.q_home, dtype=float)
@@ -138,7 +160,7 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path, workers: int = 1) -> As
     plan_s = time.perf_counter() - plan_start
     # the stops' match times as the inspection spends them, the naive plan's alike (step 3)
     measure_start = time.perf_counter()
-    figures = with_measured_matches(evaluator, scenario, figures, q, plan)
+    figures = with_measured_matches(evaluator, scenario, figures, q, plan, pool)
     plan = plan_assembly(figures, q, q_home, arm, tolerance_mm, tolerance_deg, **rule, **timing)
     measure_s = time.perf_counter() - measure_start
     _check_budget_against_plan(cycle_budget_s, plan)
@@ -161,7 +183,7 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path, workers: int = 1) -> As
 
 
 def with_measured_matches(evaluator: AssemblyEvaluator, scenario: Scenario, figures: PartFigures, q: np.ndarray,
-                          plan: AssemblyPlan) -> PartFigures:
+                          plan: AssemblyPlan, pool=None) -> PartFigures:
     """The figures with each part's match time replaced by the inspection's measurement of it,
     timed once on the render of the stop that judges it (of its naive view when the plan judges it
     nowhere; `offline.assembly_timing`) and counted wherever it is matched, in the plan and in the
@@ -179,14 +201,14 @@ def with_measured_matches(evaluator: AssemblyEvaluator, scenario: Scenario, figu
     stops: dict[int, list[int]] = {}
     for part, view in sorted(at.items()):
         stops.setdefault(view, []).append(part)
-    times = measurement_times(evaluator, scenario, stops, q)
+    times = measurement_times(evaluator, scenario, stops, q, pool)
     match_s = np.array(figures.match_s, dtype=float)
     for (_, part), seconds in times.items():
         match_s[:, part] = np.where(np.isfinite(match_s[:, part]), seconds, np.nan)
     return dataclasses.replace(figures, match_s=match_s)
 
 
-def search_candidates(evaluator: AssemblyEvaluator, scenario: Scenario, workers: int = 1):
+def search_candidates(evaluator: AssemblyEvaluator, scenario: Scenario, pool=None):
     """The evaluated candidates of the plan (step 1 and 2), by `assembly.search.method`: one BO per
     part (`offline.assembly_search.bo_candidates`) or the grid on each part's view sphere.
 
@@ -201,14 +223,7 @@ def search_candidates(evaluator: AssemblyEvaluator, scenario: Scenario, workers:
 
         _log.info("%d parts: one BO each, at most %d views per part", len(scenario.parts),
                   config.search.views_per_part)
-        from bestview_drake.offline.assembly_pool import AssemblyPool
-
-        pool = AssemblyPool(scenario, evaluator, workers) if workers > 1 else None
-        try:
-            search = bo_candidates(evaluator, scenario, pool)
-        finally:
-            if pool is not None:
-                pool.close()
+        search = bo_candidates(evaluator, scenario, pool)
         return search.candidates, search.figures, search.q, search.stats, search.per_part
     grid = candidate_grid(scenario, config.grid_n_phi, config.grid_n_theta)
     _log.info("%d parts, %d candidates (%d x %d per part): evaluating", len(scenario.parts), len(grid),

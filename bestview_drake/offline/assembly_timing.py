@@ -7,7 +7,7 @@ estimate's covariance (`perception.measure.Measurer`). So each chosen stop's par
 by that very measurement on the plan's render of the stop, timed, and the cycle counts those
 seconds (the render as the cell reports it, off by the stated sensor pose error: `as_reported`):
 
-    times = measurement_times(evaluator, scenario, {view: [parts], ...}, q)   # {(view, part): s}
+    times = measurement_times(evaluator, scenario, {view: [parts], ...}, q, pool)   # {(view, part): s}
 
 Each part's Measurer is built once and warmed up (`Measurer.warm_up`: the compiled kernels'
 loading is a station's start-up, not its cycle), as the inspection does before its route.
@@ -54,28 +54,36 @@ def as_reported(p_WQ: np.ndarray, X_WS: np.ndarray, scenario: Scenario,
     return p_WQ @ X_RW[:3, :3].T + X_RW[:3, 3], X_RW @ X_WS
 
 
+def measure_once(evaluator: AssemblyEvaluator, scenario: Scenario, measurers: dict, view: int, part: int,
+                 q: np.ndarray) -> float:
+    """Seconds of part `part`'s measurement (and the estimate at its pose) on the render at q (7,),
+    as the cell reports it (`as_reported`, its error drawn from the scenario's seed, the view and
+    the part: the same wherever it is timed); `measurers` caches the parts' Measurers."""
+    p_WQ, X_WS = evaluator.scan(np.asarray(q, dtype=float))
+    rng = np.random.default_rng([scenario.seed, view, part])
+    p_RQ, X_RS = as_reported(p_WQ, X_WS, scenario, rng)
+    if part not in measurers:
+        measurers[part] = part_measurer(scenario, evaluator, part)
+    measurer = measurers[part]
+    tic = time.perf_counter()
+    measurement = measurer.measure(p_RQ, X_RS)
+    match = measurement.match
+    measurer.estimate(measurement, match.X_CP if match.found else measurer.X_WP_nominal)
+    return time.perf_counter() - tic
+
+
 def measurement_times(evaluator: AssemblyEvaluator, scenario: Scenario, stops: dict[int, list[int]],
-                      q: np.ndarray) -> dict[tuple[int, int], float]:
+                      q: np.ndarray, pool=None) -> dict[tuple[int, int], float]:
     """Seconds of each (view, part) measurement of `stops` ({candidate index: part indices}) on
-    the render at q[view] (q: (M, 7) radians): the measurement and the estimate at its pose."""
-    measurers: dict[int, Measurer] = {}
-    times: dict[tuple[int, int], float] = {}
-    rng = np.random.default_rng(scenario.seed)
+    the render at q[view] (q: (M, 7) radians): the measurement and the estimate at its pose. With
+    a `pool` (`offline.assembly_pool.AssemblyPool`) the measurements run on its workers too."""
+    tasks = [(view, part) for view, parts in stops.items() for part in parts]
     start = time.perf_counter()
-    for view, parts in stops.items():
-        if not parts:
-            continue
-        p_WQ, X_WS = evaluator.scan(np.asarray(q[view], dtype=float))
-        p_RQ, X_RS = as_reported(p_WQ, X_WS, scenario, rng)
-        for k in parts:
-            if k not in measurers:
-                measurers[k] = part_measurer(scenario, evaluator, k)
-            measurer = measurers[k]
-            tic = time.perf_counter()
-            measurement = measurer.measure(p_RQ, X_RS)
-            match = measurement.match
-            measurer.estimate(measurement, match.X_CP if match.found else measurer.X_WP_nominal)
-            times[(view, k)] = time.perf_counter() - tic
-    _log.info("the stops' measurements timed as the inspection runs them: %d in %.1f s", len(times),
+    if pool is not None:
+        seconds = pool.measure([(view, part, np.asarray(q[view], dtype=float)) for view, part in tasks])
+    else:
+        measurers: dict[int, Measurer] = {}
+        seconds = [measure_once(evaluator, scenario, measurers, view, part, q[view]) for view, part in tasks]
+    _log.info("the stops' measurements timed as the inspection runs them: %d in %.1f s", len(tasks),
               time.perf_counter() - start)
-    return times
+    return dict(zip(tasks, seconds))
