@@ -80,8 +80,9 @@ class CatchUp:
     def command(self, q_target, target_rates, q_last, dq_last, ddq_last, lower_velocity,
                 upper_velocity, lost: bool = False) -> np.ndarray:
         """The command (7,) to send for the trajectory's state (q_target and `target_rates()`, its
-        velocity and acceleration, asked for only when a catch-up needs them), given the robot's reference (q_last, dq_last, ddq_last: its last command and their
-        differences) and whether cycles were `lost` since the last command.
+        velocity and acceleration, asked for only when a catch-up needs them), given the robot's
+        reference (q_last, dq_last, ddq_last: its last command and their differences) and whether
+        cycles were `lost` since the last command.
 
         A catch-up starts from the robot's reference and goes on from its own state (ruckig's
         state is continuous, not differenced, so it stays one smooth motion); cycles lost during
