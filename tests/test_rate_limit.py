@@ -57,3 +57,15 @@ def test_lost_cycles_break_the_jerk_limit_and_the_catch_up_keeps_every_limit():
     assert caught > 0
     assert np.all(worst < 1.0), worst  # velocity, acceleration and jerk within the FCI's limits
     assert late < 1e-6  # back on the trajectory, and at rest on its end (no ringing)
+
+
+def test_a_stopped_motion_resumes_from_where_it_stopped_on_its_path():
+    from bestview_drake.hardware.franka import remaining_path
+
+    waypoints = np.array([[0.0] * 7, [0.4] + [0.0] * 6, [0.4, 0.3] + [0.0] * 5])
+    q = np.array([0.4, 0.1001] + [0.0] * 5)  # on the second segment
+    rest = remaining_path(waypoints, q, 1e-3)
+    assert np.allclose(rest, [q, waypoints[2]])
+    q = np.array([0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0005])  # on the first, within the tolerance
+    assert np.allclose(remaining_path(waypoints, q, 1e-3), [q, waypoints[1], waypoints[2]])
+    assert remaining_path(waypoints, np.array([0.2, 0.05] + [0.0] * 5), 1e-3) is None  # off the path

@@ -29,6 +29,7 @@ it; see the README's "Real cells".
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import socket
@@ -41,6 +42,9 @@ from pydrake.math import RigidTransform, RotationMatrix
 from bestview_drake.errors import BestviewError
 from bestview_drake.hardware.interfaces import Execution
 from bestview_drake.hardware.rate_limit import CatchUp
+
+#: How often a motion stopped by a discontinuity reflex (lost control cycles) is resumed.
+DISCONTINUITY_RETRIES = 2
 from bestview_drake.hardware.settle import WINDOW, GoalHold
 from bestview_drake.hardware.trajectory import JointLimitError, JointTrajectory
 from bestview_drake.scenario.hardware import FrankaConfig
@@ -222,12 +226,34 @@ class FrankaRobot:
             return Execution(False, 0, 0, math.nan, q0, f"refused, nothing moved: the path starts {start:.4g} rad from "
                              f"where the robot is (tolerance {self._config.start_tolerance_rad:g})")
         arm = self._arm
+        waypoints = np.vstack([q0, path[1:]])
         try:
-            trajectory = JointTrajectory(np.vstack([q0, path[1:]]), arm.velocity, arm.acceleration, arm.jerk,
+            trajectory = JointTrajectory(waypoints, arm.velocity, arm.acceleration, arm.jerk,
                                          self._config.speed_factor, arm.lower, arm.upper, arm.envelope)
         except JointLimitError as error:
             return Execution(False, 0, 0, math.nan, q0, f"refused, nothing moved: {error}")
-        return self._stream(trajectory)
+        result = self._stream(trajectory)
+        configurations = result.configurations
+        for _ in range(DISCONTINUITY_RETRIES):
+            # A discontinuity reflex is the stream's (cycles lost on this host), not a contact: the
+            # arm stopped on its path, so the reflex is cleared and the rest of the path streamed.
+            if result.completed or "discontinuity" not in result.reason or "collision" in result.reason:
+                break
+            rest = remaining_path(waypoints, result.q, self._config.start_tolerance_rad)
+            if rest is None:
+                break
+            _log.warning("franka:%s: %s; the reflex cleared and the rest of the path streamed again", self.host,
+                         result.reason)
+            try:
+                self._robot.automatic_error_recovery()
+                trajectory = JointTrajectory(rest, arm.velocity, arm.acceleration, arm.jerk,
+                                             self._config.speed_factor, arm.lower, arm.upper, arm.envelope)
+            except (self._pf.FrankaException, JointLimitError) as error:
+                _log.error("franka:%s: could not resume: %s", self.host, error)
+                break
+            result = self._stream(trajectory)
+            configurations += result.configurations
+        return dataclasses.replace(result, configurations=configurations)
 
     def _stream(self, trajectory: JointTrajectory) -> Execution:
         """Streams the trajectory, then holds its end (`settle.GoalHold`) until the arm has settled
@@ -307,6 +333,25 @@ class FrankaRobot:
                         and np.max(np.ptp(np.array(window), axis=0)) <= self._config.settle_tolerance_rad)):
                 return window[-1]
             time.sleep(0.001)
+
+
+def remaining_path(waypoints: np.ndarray, q: np.ndarray, tolerance_rad: float) -> np.ndarray | None:
+    """The rest of the joint path `waypoints` (K, 7) from q (7,), an arm stopped on it: q and the
+    waypoints after the segment q lies on; None when q is farther than tolerance_rad (the largest
+    joint's) from every segment (the arm left the path: not to be resumed blindly)."""
+    waypoints = np.asarray(waypoints, dtype=float)
+    q = np.asarray(q, dtype=float)
+    best, index = math.inf, -1
+    for i in range(len(waypoints) - 1):
+        a, b = waypoints[i], waypoints[i + 1]
+        d = b - a
+        s = float(np.clip(np.dot(q - a, d) / max(float(np.dot(d, d)), 1e-18), 0.0, 1.0))
+        off = float(np.max(np.abs(a + s * d - q)))
+        if off < best:
+            best, index = off, i
+    if index < 0 or best > tolerance_rad:
+        return None
+    return np.vstack([q, waypoints[index + 1:]])
 
 
 def _target_rates(trajectory: JointTrajectory, t: float, hold):
