@@ -38,6 +38,7 @@ from bestview_drake.perception.symmetry import telling_samples
 from bestview_drake.planning.reachability import reachability_checker
 from bestview_drake.scenario import load_scenario, pose
 from bestview_drake.sensing.scan import take_scan
+from bestview_drake.sensing.view_proxy import raycasting_scene
 from bestview_drake.station.assets import prepare_assets
 from bestview_drake.station.builder import camera_model, make_station
 from bestview_drake.views import view_sphere
@@ -75,18 +76,15 @@ def rendered_seen(p_WM: np.ndarray, n_WM: np.ndarray, depth: np.ndarray, K: np.n
 
 def forecast_before(p_WM, n_WM, p_WC, p_WT, triangles_W, half_fov_rad, depth_range_m, max_incidence_deg):
     """`sensing.view_proxy.seen_mask` as it was before issue 26 (code e93db58), verbatim but for
-    its docstring: one imager, rays started 0.1 mm off the sample along the ray, the incidence cut
-    at the dropout's start. The bench's "before"."""
+    its docstring and its ray-casting scene (`view_proxy.raycasting_scene`, the same code): one
+    imager, rays started 0.1 mm off the sample along the ray, the incidence cut at the dropout's
+    start. The bench's "before"."""
     import open3d as o3d
 
     chunk = 200_000
     p_WC = np.atleast_2d(np.asarray(p_WC, dtype=np.float64))
     p_WT = np.broadcast_to(np.asarray(p_WT, dtype=np.float64), p_WC.shape)
-    scene = o3d.t.geometry.RaycastingScene()
-    for vertices, faces in triangles_W:
-        if len(faces):
-            scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)),
-                                o3d.core.Tensor(np.asarray(faces, np.uint32)))
+    scene = raycasting_scene(triangles_W)
     axis = p_WT - p_WC
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
     to_camera = p_WC[:, None, :] - p_WM[None, :, :]

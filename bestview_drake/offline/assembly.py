@@ -158,10 +158,13 @@ class AssemblyEvaluator:
         scenario: a loaded scenario with its `parts`.
         poses: where the station puts the parts ({name: RigidTransform or None (absent)}, the
             truth's); the matchers still search near, and judge against, the nominal poses.
+        check: refuse parts that overlap in the CAD (`check_overlaps`); False where the caller
+            already did (the plan checks before it starts its workers).
     """
 
-    def __init__(self, scenario: Scenario, poses: dict | None = None):
-        check_overlaps(scenario)
+    def __init__(self, scenario: Scenario, poses: dict | None = None, check: bool = True):
+        if check:
+            check_overlaps(scenario)
         self.scenario = scenario
         whole = part_scenario(scenario, 0, poses)
         self.checker = reachability_checker(part_scenario(scenario, 0))

@@ -39,7 +39,7 @@ def _start(text: str, source: str) -> None:
     global _evaluator, _scenario
     limit_threads()
     _scenario = scenario_from_text(text, source)
-    _evaluator = AssemblyEvaluator(_scenario)
+    _evaluator = AssemblyEvaluator(_scenario, check=False)  # the caller checked the parts (check_overlaps)
 
 
 def _measure(view: int, part: int, q: np.ndarray) -> float:

@@ -129,7 +129,7 @@ def plan_assembly_run(scenario: Scenario, out_dir: Path, workers: int = 1) -> As
     # the workers build their stations while this process builds its own
     pool = AssemblyPool(scenario, None, workers) if workers > 1 else None
     try:
-        evaluator = AssemblyEvaluator(scenario)
+        evaluator = AssemblyEvaluator(scenario, check=False)  # checked above
         if pool is not None:
             pool.local = evaluator
         setup_s = time.perf_counter() - start

@@ -42,6 +42,19 @@ def seen_fraction(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np
                      chunk, p_WI, offset_m).mean(axis=1)
 
 
+def raycasting_scene(triangles_W):
+    """Open3D's ray-casting scene of the surfaces `triangles_W`: (vertices (K, 3), faces (F, 3))
+    per mesh, in W (the meshes without faces left out)."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    for vertices, faces in triangles_W:
+        if len(faces):
+            scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)),
+                                o3d.core.Tensor(np.asarray(faces, np.uint32)))
+    return scene
+
+
 def seen_mask(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np.ndarray,
               triangles_W: list[tuple[np.ndarray, np.ndarray]], half_fov_rad: float,
               depth_range_m: tuple[float, float], max_incidence_deg: float = 75.0,
@@ -69,11 +82,7 @@ def seen_mask(p_WM: np.ndarray, n_WM: np.ndarray, p_WC: np.ndarray, p_WT: np.nda
     n_WM = np.asarray(n_WM, dtype=np.float64)
     p_WC = np.atleast_2d(np.asarray(p_WC, dtype=np.float64))
     p_WT = np.broadcast_to(np.asarray(p_WT, dtype=np.float64), p_WC.shape)
-    scene = o3d.t.geometry.RaycastingScene()
-    for vertices, faces in triangles_W:
-        if len(faces):
-            scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)),
-                                o3d.core.Tensor(np.asarray(faces, np.uint32)))
+    scene = raycasting_scene(triangles_W)
     axis = p_WT - p_WC
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
     to_camera = p_WC[:, None, :] - p_WM[None, :, :]  # (V, M, 3)
