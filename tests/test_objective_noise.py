@@ -12,7 +12,15 @@ from bestview_drake.geometry.viewpoints import SphereLimits, direction
 from bestview_drake.io.views_csv import ViewRecord, expected_objective, ranked
 from bestview_drake.offline.evaluation import Outcome
 from bestview_drake.offline.rescore import rescore, top_correct
-from bestview_drake.optimization.bo import candidate_views, initial_state, nothing_better_left, observe
+from bestview_drake.optimization.bo import (
+    candidate_views,
+    fit_gp,
+    initial_state,
+    latent_sd,
+    nothing_better_left,
+    observe,
+    prior_bound,
+)
 from bestview_drake.optimization.costs import cost, score_of_cost
 from bestview_drake.scenario.planner import BoConfig, CostConfig
 
@@ -147,3 +155,24 @@ def test_bo_stops_early_only_when_nothing_left_can_beat_the_best():
     assert not nothing_better_left(state, candidates, config, set(state.observed), 0, None)  # off without scores
     off = BoConfig(**{**config.__dict__, "stop_sigmas": 0.0})
     assert not nothing_better_left(state, candidates, off, set(state.observed), 0, identity)
+
+
+def test_bo_does_not_stop_on_one_good_view_among_zeros():
+    """Heavy-tailed scores: 20 views spread over the sphere, one of them good. The GP fits a prior
+    about the zeros under which the good view is an outlier; its bound nowhere exceeds the best,
+    and neither does its prior bound, so the bound cannot tell and BO goes on."""
+    limits = SphereLimits()
+    config = BoConfig(initial_views=20, iterations=80, candidates=300, stop_sigmas=2.0, stop_after=20)
+    candidates = candidate_views(limits, config.candidates)
+    identity = lambda costs: np.asarray(costs)  # noqa: E731
+    state = initial_state(candidates, config, 0)
+    spread = np.linspace(0, len(candidates.d) - 1, 20).astype(int)
+    for k, i in enumerate(spread):
+        state = observe(state, int(i), 0.12 if k == 7 else 0.0)
+    excluded = set(state.observed)
+    assert not nothing_better_left(state, candidates, config, excluded, 0, identity)
+    gp = fit_gp(candidates.X[list(state.observed)], np.asarray(state.costs), 0, 0)
+    mu, sd = gp.predict(candidates.X[[i for i in range(len(candidates.d)) if i not in excluded]], return_std=True)
+    best = float(np.max(gp.predict(candidates.X[list(state.observed)])))
+    assert np.max(mu + 2.0 * latent_sd(gp, sd)) <= best  # the bound alone would have stopped
+    assert prior_bound(gp, 2.0) <= best

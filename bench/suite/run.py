@@ -1,4 +1,4 @@
-"""The planner on the scene suite (issue 11): BO against the 20 x 20 grid on every scene.
+"""The planner on the scene suite (issues 11 and 26): BO against the 20 x 20 grid on every scene.
 
     .venv/bin/python bench/suite/run.py --out bench/suite/results.md --seeds 10 [--four-d]
 
@@ -76,9 +76,9 @@ def _merge(source: str, extra: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_missing(jobs: list[PlanJob], variants: list[Path], runs: Path, workers: int) -> None:
+def run_missing(jobs: list[PlanJob], variants: list[Path], runs: Path, workers: int) -> int:
     """Runs the jobs whose folder holds no summary.json yet (a resumed benchmark reuses the rest),
-    `workers` plans at a time, then removes the variant scenario files."""
+    `workers` plans at a time, then removes the variant scenario files. Returns how many ran."""
     todo = [job for job in jobs if not (job.out_dir / "summary.json").is_file()]
     _log.info("%d plans, %d to run", len(jobs), len(todo))
     try:
@@ -87,6 +87,7 @@ def run_missing(jobs: list[PlanJob], variants: list[Path], runs: Path, workers: 
     finally:
         for path in variants:
             path.unlink(missing_ok=True)
+    return len(todo)
 
 
 def _row(folder: Path) -> dict:
@@ -153,12 +154,14 @@ def main() -> int:
             jobs += [PlanJob(bo4, folder / f"bo4d_{seed}", "bo", seed) for seed in range(args.seeds)]
             jobs.append(PlanJob(ref, folder / "random4d", "random", 0))
     start = time.perf_counter()
-    run_missing(jobs, variants, args.runs, args.workers)
+    ran = run_missing(jobs, variants, args.runs, args.workers)
     wall = time.perf_counter() - start
+    plans_s = sum(json.loads((job.out_dir / "summary.json").read_text())["wall_time_s"] for job in jobs)
+    timing = (f"{wall / 60:.0f} min for the {ran} plans not reused" if ran else "every plan reused from --runs")
 
     lines = ["# The planner on the scene suite (issues 11 and 26)", "",
              f"Command: `.venv/bin/python {' '.join(['bench/suite/run.py', *sys.argv[1:]])}` "
-             f"({wall / 60:.0f} min for the plans not reused; {platform.machine()}, {os.cpu_count()} cores, "
+             f"({timing}; the {len(jobs)} plans' wall times sum to {plans_s / 60:.0f} min; {platform.machine()}, {os.cpu_count()} cores, "
              f"load average at the end {os.getloadavg()[0]:.1f}).", ""]
     if seeds_2d:
         lines += [
@@ -216,27 +219,32 @@ def main() -> int:
                   f"(blue dot) with its range over {seeds_2d} seeds (blue line).*"]
     if args.four_d:
         lines += ["", "## 4-D (roll in [-90, 90] deg, radius in [0.35, 0.65] m)", "",
-                  f"BO 20 + 80 views in 4-D, median over the seeds; the random 4-D reference: {args.reference} views "
-                  "(the issue asks for 2,000; fewer here for time).", "",
+                  f"BO 20 + 80 views in 4-D, median over the seeds; the random 4-D reference: {args.reference} views"
+                  + (" (issue 26 asks for 2,000; fewer here for time)." if args.reference < 2000 else ".")
+                  + " Every best is an expected objective: the mean of its 5 noise draws (the re-scoring).", "",
                   "| scene | 2-D grid best | 4-D BO median | 4-D BO worst - best | median >= 2-D grid | "
                   "4-D random best | BO median % of random | worst % of random | BO wall s (median) | random wall s |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
-        beats, of_random, worst_of_random = 0, [], []
+        beats, of_random, worst_of_random, blind = 0, [], [], []
         for scene in scenes:
             folder = args.runs / scene.stem
             g = _row(folder / "grid")["best"]
             rows = [_row(folder / f"bo4d_{seed}") for seed in range(args.seeds)]
             runs = np.array([r["best"] for r in rows])
             ref = _row(folder / "random4d")
-            beats += np.median(runs) >= g
+            if g <= 0 and ref["best"] <= 0 and runs.max() <= 0:  # no method found a correct view
+                blind.append(scene.stem)
+            beats += g > 0 and np.median(runs) >= g
             of_random.append(100 * np.median(runs) / ref["best"] if ref["best"] > 0 else np.nan)
             worst_of_random.append(100 * runs.min() / ref["best"] if ref["best"] > 0 else np.nan)
             lines.append(f"| {scene.stem} | {g:.3f} | {np.median(runs):.3f} | {runs.min():.3f} - {runs.max():.3f} | "
-                         f"{'yes' if np.median(runs) >= g else 'no'} | {ref['best']:.3f} | {of_random[-1]:.1f} | "
+                         f"{('yes' if np.median(runs) >= g else 'no') if g > 0 else '-'} | {ref['best']:.3f} | {of_random[-1]:.1f} | "
                          f"{worst_of_random[-1]:.1f} | {np.median([r['wall'] for r in rows]):.1f} | {ref['wall']:.1f} |")
-        lines += ["", f"4-D BO (median over {args.seeds} seeds) reaches the 2-D grid's best on {beats}/{len(scenes)} "
-                  f"scenes; >= 98 % of the random reference on {sum(p >= 98 for p in of_random)}/{len(scenes)} "
-                  f"(the worst seed: on {sum(p >= 98 for p in worst_of_random)}/{len(scenes)})."]
+        told = len(scenes) - len(blind)
+        lines += ["", f"4-D BO (median over {args.seeds} seeds) reaches the 2-D grid's best on {beats}/{told} "
+                  f"scenes; >= 98 % of the random reference on {sum(p >= 98 for p in of_random)}/{told} "
+                  f"(the worst seed: on {sum(p >= 98 for p in worst_of_random)}/{told})"
+                  + (f"; no method finds a correct view of {', '.join(blind)} (left out of the counts)." if blind else ".")]
     args.out.write_text("\n".join(lines) + "\n")
     _log.info("wrote %s", args.out)
     return 0

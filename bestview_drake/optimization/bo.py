@@ -375,6 +375,12 @@ def nothing_better_left(state: BoState, candidates: Candidates, config: BoConfig
     hundredths, and a GP of the costs bounds nothing), its mean plus `stop_sigmas` of its latent
     standard deviation (the observation noise left out). The best found is the largest GP mean at
     the views observed (their noise averaged out). Never with `stop_sigmas` 0 or no `score_of`.
+
+    Nor when the GP cannot tell: where its prior bound (`prior_bound`: the bound at a view far from
+    every view seen) does not exceed the best either, a bound under the best says nothing of the
+    views not seen. Scores are heavy-tailed (most views see too little of the part and score 0): a
+    GP of 20 views with one good one fits short length scales and a prior about the zeros, and the
+    one good view stands above every bound however little of the space was seen.
     """
     if score_of is None or config.stop_sigmas <= 0 or state.evaluations < config.stop_after:
         return False
@@ -392,8 +398,18 @@ def nothing_better_left(state: BoState, candidates: Candidates, config: BoConfig
         mu, sd = gp.predict(candidates.X[remaining], return_std=True)
         best = float(np.max(gp.predict(candidates.X[observed])))
     bound = float(np.max(mu + config.stop_sigmas * latent_sd(gp, sd)))
-    _log.debug("early stop after %d views: upper bound %.4f, best %.4f", state.evaluations, bound, best)
-    return bound <= best
+    prior = prior_bound(gp, config.stop_sigmas)
+    _log.debug("early stop after %d views: upper bound %.4f, prior bound %.4f, best %.4f", state.evaluations, bound,
+               prior, best)
+    return bound <= best < prior
+
+
+def prior_bound(gp, sigmas: float) -> float:
+    """A `fit_gp` GP's upper bound far from its data, in the targets' units: the targets' mean plus
+    `sigmas` of the latent prior standard deviation (the Matern term's amplitude)."""
+    amplitude = float(gp.kernel_.k1.k1.constant_value)
+    mean = float(np.atleast_1d(gp._y_train_mean)[0])
+    return mean + sigmas * np.sqrt(amplitude) * float(np.atleast_1d(gp._y_train_std)[0])
 
 
 def latent_sd(gp, sd: np.ndarray) -> np.ndarray:
