@@ -164,3 +164,14 @@ def test_plan_batch_and_grid_views_on_a_local_ray_cluster(box_scenario, tmp_path
     for name in ("a", "b"):
         assert _rows(tmp_path / "ray_batch" / name / "views.csv") == _rows(tmp_path / "local" / name / "views.csv")
     assert _rows(on_ray.csv) == _rows(tmp_path / "local" / "a" / "views.csv")
+
+
+def test_the_plan_pool_replaces_its_processes_after_some_plans():
+    """A plan leaves memory behind in its process (offline/batch.PLANS_PER_PROCESS): one worker
+    serves PLANS_PER_PROCESS tasks, then a fresh process takes the next ones."""
+    from bestview_drake.offline.batch import PLANS_PER_PROCESS, plan_pool
+
+    with plan_pool(1) as executor:
+        pids = [executor.submit(os.getpid).result() for _ in range(PLANS_PER_PROCESS + 1)]
+    assert len(set(pids[:PLANS_PER_PROCESS])) == 1
+    assert pids[PLANS_PER_PROCESS] != pids[0]

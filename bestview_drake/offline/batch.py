@@ -29,6 +29,11 @@ from bestview_drake.scenario import load_scenario, overlay_of
 
 _log = logging.getLogger(__name__)
 
+# A plan leaves about 190 MB behind in its process (measured: 5 suite plans in one worker grew it
+# from 0.75 to 1.5 GB); 70 plans in one long-lived worker were killed for memory on 24 GB. Each
+# worker process runs this many plans and is then replaced (a spawn costs a few seconds of imports).
+PLANS_PER_PROCESS = 4
+
 BATCH_COLUMNS = ("name", "scenario", "method", "seed", "evaluations", "reachable_views", "correct_matches",
                  "best_phi_deg", "best_theta_deg", "best_score", "wall_time_s", "error")
 
@@ -127,7 +132,7 @@ def plan_batch(jobs: list[PlanJob], out_dir: Path, workers: int = 1, ray=None) -
 def _locally(jobs: list[PlanJob], workers: int) -> list[dict]:
     if workers == 1:
         return [_logged(i, len(jobs), _run_or_fail(job)) for i, job in enumerate(jobs)]
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as executor:
+    with plan_pool(workers) as executor:
         with single_thread_env():  # the processes spawn at the submits
             futures = [executor.submit(_run_or_fail, job) for job in jobs]
         rows, lost = [], []
@@ -141,8 +146,14 @@ def _locally(jobs: list[PlanJob], workers: int) -> list[dict]:
     return rows
 
 
+def plan_pool(workers: int) -> ProcessPoolExecutor:
+    """`workers` spawned processes, each replaced after PLANS_PER_PROCESS plans."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               max_tasks_per_child=PLANS_PER_PROCESS)
+
+
 def _on_ray(jobs: list[PlanJob], ray) -> list[dict]:
-    task = ray.remote(num_cpus=1, max_retries=0)(run_job)
+    task = ray.remote(num_cpus=1, max_retries=0, max_calls=PLANS_PER_PROCESS)(run_job)
     refs = [task.remote(job) for job in jobs]
     rows, lost = [], []
     for i, (job, ref) in enumerate(zip(jobs, refs)):
