@@ -166,12 +166,13 @@ def test_plan_batch_and_grid_views_on_a_local_ray_cluster(box_scenario, tmp_path
     assert _rows(on_ray.csv) == _rows(tmp_path / "local" / "a" / "views.csv")
 
 
-def test_the_plan_pool_replaces_its_processes_after_some_plans():
-    """A plan leaves memory behind in its process (offline/batch.PLANS_PER_PROCESS): one worker
-    serves PLANS_PER_PROCESS tasks, then a fresh process takes the next ones."""
+def test_the_plan_pool_gives_each_plan_a_fresh_process_and_does_not_hang():
+    """A plan leaves memory behind in its process (offline/batch.PLANS_PER_PROCESS): each task gets
+    a fresh one. The tasks are queued at once, as plan_batch queues its plans: the backlog under
+    which CPython's replacement of workers hung with more tasks per process."""
     from bestview_drake.offline.batch import PLANS_PER_PROCESS, plan_pool
 
-    with plan_pool(1) as executor:
-        pids = [executor.submit(os.getpid).result() for _ in range(PLANS_PER_PROCESS + 1)]
-    assert len(set(pids[:PLANS_PER_PROCESS])) == 1
-    assert pids[PLANS_PER_PROCESS] != pids[0]
+    with plan_pool(2) as executor:
+        futures = [executor.submit(os.getpid) for _ in range(6)]
+        pids = [future.result(timeout=120) for future in futures]
+    assert PLANS_PER_PROCESS == 1 and len(set(pids)) == 6

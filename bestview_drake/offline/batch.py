@@ -30,9 +30,11 @@ from bestview_drake.scenario import load_scenario, overlay_of
 _log = logging.getLogger(__name__)
 
 # A plan leaves about 190 MB behind in its process (measured: 5 suite plans in one worker grew it
-# from 0.75 to 1.5 GB); 70 plans in one long-lived worker were killed for memory on 24 GB. Each
-# worker process runs this many plans and is then replaced (a spawn costs a few seconds of imports).
-PLANS_PER_PROCESS = 4
+# from 0.75 to 1.5 GB); 70 plans in one long-lived worker were killed for memory on 24 GB. So each
+# plan gets a fresh process (a spawn costs a few seconds of imports against a plan's 10-60 s). Not
+# more plans per process: with max_tasks_per_child > 1, CPython up to 3.12.x stops replacing the
+# workers and the pool hangs (python/cpython#115634; seen here after 8 plans on 2 workers).
+PLANS_PER_PROCESS = 1
 
 BATCH_COLUMNS = ("name", "scenario", "method", "seed", "evaluations", "reachable_views", "correct_matches",
                  "best_phi_deg", "best_theta_deg", "best_score", "wall_time_s", "error")
@@ -147,7 +149,7 @@ def _locally(jobs: list[PlanJob], workers: int) -> list[dict]:
 
 
 def plan_pool(workers: int) -> ProcessPoolExecutor:
-    """`workers` spawned processes, each replaced after PLANS_PER_PROCESS plans."""
+    """`workers` spawned processes, each replaced after PLANS_PER_PROCESS plans (one)."""
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                max_tasks_per_child=PLANS_PER_PROCESS)
 
