@@ -42,12 +42,12 @@ from pydrake.math import RigidTransform, RotationMatrix
 from bestview_drake.errors import BestviewError
 from bestview_drake.hardware.interfaces import Execution
 from bestview_drake.hardware.rate_limit import CatchUp
-
-#: How often a motion stopped by a discontinuity reflex (lost control cycles) is resumed.
-DISCONTINUITY_RETRIES = 2
 from bestview_drake.hardware.settle import WINDOW, GoalHold
 from bestview_drake.hardware.trajectory import JointLimitError, JointTrajectory
 from bestview_drake.scenario.hardware import FrankaConfig
+
+#: How often a motion stopped by a discontinuity reflex (lost control cycles) is resumed.
+DISCONTINUITY_RETRIES = 2
 
 _log = logging.getLogger(__name__)
 

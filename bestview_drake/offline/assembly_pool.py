@@ -108,7 +108,7 @@ class AssemblyPool:
         (a part's measurements stay in one process: its Measurer is built and warmed up once)."""
         from bestview_drake.offline.assembly_timing import measure_once
 
-        here = [i for i, (_, part, _) in enumerate(tasks) if part % self.workers == 0 or self.workers == 1]
+        here = [i for i, (_, part, _) in enumerate(tasks) if part % self.workers == 0]
         futures = {i: self._executor.submit(_measure, *tasks[i]) for i in range(len(tasks)) if i not in here}
         seconds: dict[int, float] = {}
         measurers: dict = {}

@@ -395,13 +395,16 @@ def nothing_better_left(state: BoState, candidates: Candidates, config: BoConfig
         return False
     with threadpool_limits(limits=1, user_api="blas"):
         gp = fit_gp(candidates.X[observed], y, seed, 0)
-        mu, sd = gp.predict(candidates.X[remaining], return_std=True)
         best = float(np.max(gp.predict(candidates.X[observed])))
+        prior = prior_bound(gp, config.stop_sigmas)
+        if best >= prior:  # the GP cannot tell
+            _log.debug("no early stop after %d views: prior bound %.4f, best %.4f", state.evaluations, prior, best)
+            return False
+        mu, sd = gp.predict(candidates.X[remaining], return_std=True)
     bound = float(np.max(mu + config.stop_sigmas * latent_sd(gp, sd)))
-    prior = prior_bound(gp, config.stop_sigmas)
     _log.debug("early stop after %d views: upper bound %.4f, prior bound %.4f, best %.4f", state.evaluations, bound,
                prior, best)
-    return bound <= best < prior
+    return bound <= best
 
 
 def prior_bound(gp, sigmas: float) -> float:
